@@ -1,0 +1,23 @@
+# Defaults of every parameter of the ihpe_ros nodes (ros2 run ihpe_ros tracker --ros-args
+# --params-file config/tracker.yaml). Names, ranges and descriptions: ihpe_ros/ros/tracker_node.py
+# (PARAMETERS) and ihpe_ros/ros/gestures_node.py (GESTURE_PARAMETERS).
+hand_tracker:
+  ros__parameters:
+    reliable_qos: false          # read-only; false = sensor-data QoS (best effort, keep last)
+    queue_depth: 1               # read-only; 1..100
+    publish_debug_image: false
+    smoothing: false             # One Euro filter on the joints
+    smoothing_min_cutoff: 1.0    # Hz, 0.01..30
+    smoothing_beta: 0.01         # 1/mm, 0..10
+    smoothing_d_cutoff: 1.0      # Hz, 0.01..30
+    diagnostics_period: 1.0      # read-only; s, 0.1..60
+    log_throttle: 5.0            # s, 0..3600
+    model_dir: ''                # read-only; '' = models shipped with the package
+hand_gestures:
+  ros__parameters:
+    press_mm: 25.0               # 5..200
+    release_mm: 45.0             # 5..300
+    min_hold_frames: 2           # 1..100
+    min_hold_ms: 60.0            # 0..5000
+    zoom_min_frames: 2           # 1..100
+    zoom_min_spread_mm: 20.0     # 1..300

@@ -1,0 +1,375 @@
+# Copyright 2026 The ihpe_ros authors. Licensed under the Apache License, Version 2.0.
+"""rosbag2 helpers on top of rosbags: open any bag robustly, find topics by type, write safely.
+
+* :class:`BagSource` opens a rosbag2 given as a folder (with ``metadata.yaml``, or without it but
+  holding one ``.mcap``/``.db3``) or as a single ``.mcap``/``.db3`` file. A truncated ``.mcap``
+  (no footer or summary, as left by a killed recorder) is read by a salvaging scanner up to the
+  last complete record. Read errors in the middle of a bag end the iteration and are recorded in
+  :attr:`BagSource.problems` instead of raising, so callers process everything readable.
+* :func:`find_topic` picks a topic by message type (or checks a given one).
+* :class:`SafeWriter` writes a new bag into a hidden temporary folder beside the target and renames
+  it into place when closed — also when the caller is interrupted (Ctrl-C) or fails — so the target
+  is either absent or a complete, finalised bag.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import struct
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any, NamedTuple
+
+from ihpe_ros.errors import BagError
+
+__all__ = ['BagMessage', 'BagSource', 'SafeWriter', 'find_topic', 'jazzy_typestore']
+
+_MCAP_MAGIC = b'\x89MCAP0\r\n'
+
+
+def jazzy_typestore() -> Any:
+    """The rosbags type store of ROS 2 Jazzy's standard messages."""
+    from rosbags.typesys import Stores, get_typestore
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+class BagMessage(NamedTuple):
+    """One raw message: topic, type (``'pkg/msg/Name'``), log time (ns) and CDR bytes."""
+
+    topic: str
+    msgtype: str
+    timestamp: int
+    rawdata: bytes
+
+
+def _bag_file_in(folder: Path) -> Path | None:
+    files = sorted([*folder.glob('*.mcap'), *folder.glob('*.db3')])
+    return files[0] if len(files) == 1 else None
+
+
+class _McapSalvage:
+    """Sequential MCAP scanner that stops quietly at the first incomplete record."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.topics: dict[str, str] = {}
+        self.problems: list[str] = []
+        self._data = path.read_bytes()
+        if not self._data.startswith(_MCAP_MAGIC):
+            raise BagError(f'{path} is not an MCAP file (bad magic)')
+        self._channels: dict[int, tuple[str, str]] = {}
+        self._schemas: dict[int, str] = {}
+        self._scan_meta = True
+        for _ in self.messages():
+            pass
+        self.problems.clear()
+
+    @staticmethod
+    def _string(buf: bytes, pos: int) -> tuple[str, int]:
+        (n,) = struct.unpack_from('<I', buf, pos)
+        return buf[pos + 4:pos + 4 + n].decode('utf-8', 'replace'), pos + 4 + n
+
+    def _records(self, buf: bytes, pos: int, end: int) -> Iterator[tuple[int, bytes]]:
+        while pos + 9 <= end:
+            op = buf[pos]
+            (size,) = struct.unpack_from('<Q', buf, pos + 1)
+            if pos + 9 + size > end:
+                self.problems.append(f'{self.path}: record at byte {pos} is truncated; '
+                                     f'stopped reading there')
+                if op == 0x06:  # a cut chunk: its complete records are still readable
+                    yield 0x106, buf[pos + 9:end]
+                return
+            yield op, buf[pos + 9:pos + 9 + size]
+            pos += 9 + size
+
+    def _handle(self, op: int, body: bytes) -> Iterator[BagMessage]:
+        if op == 0x03:
+            (sid,) = struct.unpack_from('<H', body, 0)
+            name, _ = self._string(body, 2)
+            self._schemas[sid] = name
+        elif op == 0x04:
+            cid, sid = struct.unpack_from('<HH', body, 0)
+            topic, _ = self._string(body, 4)
+            msgtype = self._schemas.get(sid, '')
+            self._channels[cid] = (topic, msgtype)
+            if msgtype:
+                self.topics.setdefault(topic, msgtype)
+        elif op == 0x05:
+            cid, _, log_time, _ = struct.unpack_from('<HIQQ', body, 0)
+            if cid in self._channels:
+                topic, msgtype = self._channels[cid]
+                yield BagMessage(topic, msgtype, log_time, bytes(body[22:]))
+        elif op == 0x06:
+            from rosbags.rosbag2.storage_mcap import decompress
+            _, _, size, crc = struct.unpack_from('<QQQI', body, 0)
+            compression, pos = self._string(body, 28)
+            (n,) = struct.unpack_from('<Q', body, pos)
+            raw = decompress(body[pos + 8:pos + 8 + n], compression, size, crc)
+            for sub_op, sub_body in self._records(raw, 0, len(raw)):
+                yield from self._handle(sub_op, sub_body)
+        elif op == 0x106 and len(body) > 40:
+            compression, pos = self._string(body, 28)
+            if compression:
+                self.problems.append(f'{self.path}: the last chunk is cut and {compression}-'
+                                     f'compressed; its messages are lost')
+                return
+            records = body[pos + 8:]
+            for sub_op, sub_body in self._records(records, 0, len(records)):
+                yield from self._handle(sub_op, sub_body)
+
+    def messages(self) -> Iterator[BagMessage]:
+        buf = self._data
+        pos = len(_MCAP_MAGIC)
+        for op, body in self._records(buf, pos, len(buf)):
+            if op == 0x0F or op == 0x02:  # data end / footer
+                return
+            try:
+                yield from self._handle(op, body)
+            except Exception as err:  # noqa: BLE001 - a corrupt chunk: skip it, keep scanning
+                self.problems.append(f'{self.path}: skipped a corrupt record (op {op:#x}): '
+                                     f'{err}')
+
+
+class BagSource:
+    """A readable rosbag2 (context manager).
+
+    Parameters
+    ----------
+    path : str or Path
+        A bag folder, or a ``.mcap`` / ``.db3`` file.
+
+    Attributes
+    ----------
+    topics : dict of str to str
+        Topic -> message type, e.g. ``'/camera/camera/depth/image_rect_raw'`` ->
+        ``'sensor_msgs/msg/Image'``.
+    problems : list of str
+        What could not be read (filled while opening and iterating).
+    salvaged : bool
+        True when the bag was read by the truncated-MCAP scanner.
+    """
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        self.path = Path(path)
+        self.topics: dict[str, str] = {}
+        self.problems: list[str] = []
+        self.salvaged = False
+        self._reader: Any = None
+        self._salvage: _McapSalvage | None = None
+        self._typestore: Any = None
+
+    def __enter__(self) -> BagSource:
+        self.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _target(self) -> Path:
+        path = self.path
+        if not path.exists():
+            raise BagError(f'bag {str(path)!r} does not exist')
+        if path.is_dir() and not (path / 'metadata.yaml').exists():
+            inner = _bag_file_in(path)
+            if inner is None:
+                raise BagError(f'{str(path)!r} is a folder without metadata.yaml and without a '
+                               f'single .mcap or .db3 file; expected a rosbag2')
+            self.problems.append(f'{path}: no metadata.yaml; reading {inner.name} directly')
+            return inner
+        if path.is_file() and path.suffix not in ('.mcap', '.db3'):
+            raise BagError(f'{str(path)!r}: expected a rosbag2 folder, .mcap or .db3 file, got a '
+                           f'{path.suffix or "suffix-less"} file')
+        return path
+
+    def open(self) -> None:
+        """Open the bag; raises :class:`BagError` if nothing in it is readable."""
+        from rosbags.highlevel import AnyReader
+
+        target = self._target()
+        try:
+            reader = AnyReader([target], default_typestore=jazzy_typestore())
+            reader.open()
+        except Exception as err:  # noqa: BLE001 - rosbags raises several types
+            mcap = target if target.suffix == '.mcap' else (
+                _bag_file_in(target) if target.is_dir() else None)
+            if mcap is None or mcap.suffix != '.mcap':
+                raise BagError(f'cannot open bag {str(target)!r}: {err}') from err
+            try:
+                self._salvage = _McapSalvage(mcap)
+            except (OSError, BagError, struct.error) as err2:
+                raise BagError(f'cannot open bag {str(target)!r}: {err}; salvaging failed: '
+                               f'{err2}') from err
+            self.salvaged = True
+            self.problems.append(f'{mcap}: {err}; reading it as a truncated MCAP file up to the '
+                                 f'last complete record')
+            self.topics = dict(self._salvage.topics)
+            self._typestore = jazzy_typestore()
+            return
+        self._reader = reader
+        self.topics = {c.topic: c.msgtype for c in reader.connections}
+
+    def close(self) -> None:
+        if self._reader is not None:
+            self._reader.close()
+            self._reader = None
+
+    def message_count(self, topic: str) -> int:
+        """Messages on ``topic`` according to the bag's index (0 when unknown, e.g. salvaged)."""
+        if self._reader is None:
+            return 0
+        return sum(c.msgcount for c in self._reader.connections if c.topic == topic)
+
+    def messages(self, topics: set[str] | None = None) -> Iterator[BagMessage]:
+        """Raw messages in time order, of ``topics`` (default: all); stops at a read error."""
+        count = 0
+        try:
+            if self._salvage is not None:
+                for msg in self._salvage.messages():
+                    if topics is None or msg.topic in topics:
+                        count += 1
+                        yield msg
+                self.problems.extend(self._salvage.problems)
+                return
+            reader = self._reader
+            if reader is None:
+                raise BagError('bag is not open')
+            conns = [c for c in reader.connections if topics is None or c.topic in topics]
+            if not conns:
+                return
+            for conn, timestamp, raw in reader.messages(connections=conns):
+                count += 1
+                yield BagMessage(conn.topic, conn.msgtype, timestamp, bytes(raw))
+        except BagError:
+            raise
+        except Exception as err:  # noqa: BLE001 - keep what was read, report the rest
+            self.problems.append(f'{self.path}: read error after {count} messages, the rest of '
+                                 f'the bag is skipped: {err!r}')
+
+    def deserialize(self, msg: BagMessage) -> Any:
+        """Deserialise a raw message (raises on corrupt data; callers count that)."""
+        if self._reader is not None:
+            return self._reader.deserialize(msg.rawdata, msg.msgtype)
+        return self._typestore.deserialize_cdr(msg.rawdata, msg.msgtype)
+
+
+def find_topic(topics: dict[str, str], msgtype: str, given: str | None = None,
+               prefer: tuple[str, ...] = ()) -> str | None:
+    """The topic of type ``msgtype``.
+
+    Parameters
+    ----------
+    topics : dict of str to str
+        Topic -> type, e.g. :attr:`BagSource.topics`.
+    msgtype : str
+        E.g. ``'sensor_msgs/msg/Image'``.
+    given : str, optional
+        A topic the user named: checked to exist and to have that type.
+    prefer : tuple of str
+        Substrings that rank topics when several have the type (e.g. ``('depth',)``); the first
+        topic (sorted) containing the most of them wins.
+
+    Returns
+    -------
+    str or None
+        None when no topic has the type (and none was given).
+    """
+    if given:
+        if given not in topics:
+            raise BagError(f'topic {given!r} is not in the bag; it has {sorted(topics)}')
+        if topics[given] != msgtype:
+            raise BagError(f'topic {given!r} has type {topics[given]!r}, expected {msgtype!r}')
+        return given
+    candidates = sorted(t for t, m in topics.items() if m == msgtype)
+    if not candidates:
+        return None
+    return max(candidates, key=lambda t: (sum(p in t for p in prefer), -candidates.index(t)))
+
+
+class SafeWriter:
+    """Write a new rosbag2 at ``path`` via a temporary folder, renamed into place on close.
+
+    Parameters
+    ----------
+    path : str or Path
+        Target bag folder; must not exist.
+    storage : {'mcap', 'sqlite3'}
+    typestore : rosbags Typestore, optional
+        Default: :func:`jazzy_typestore`.
+    compress : bool
+        zstd compression: per chunk for mcap (readable by ``ros2 bag`` and Foxglove as is),
+        per message for sqlite3.
+
+    Use as a context manager; :meth:`add_topic` then :meth:`write`. On leaving the block, by any
+    exit including ``KeyboardInterrupt``, the bag is finalised and renamed to ``path``.
+    """
+
+    def __init__(self, path: str | os.PathLike, storage: str = 'mcap',
+                 typestore: Any = None, compress: bool = False) -> None:
+        self.path = Path(path)
+        if self.path.exists():
+            raise BagError(f'output bag {str(self.path)!r} exists already; choose a new path '
+                           f'or remove it')
+        if storage not in ('mcap', 'sqlite3'):
+            raise BagError(f'storage must be mcap or sqlite3, got {storage!r}')
+        if not self.path.parent.exists():
+            raise BagError(f'folder {str(self.path.parent)!r} of the output bag does not exist')
+        self.storage = storage
+        self.compress = bool(compress)
+        self.typestore = typestore or jazzy_typestore()
+        self.temp_path = self.path.parent / f'.{self.path.name}.partial-{os.getpid()}'
+        self.counts: dict[str, int] = {}
+        self._writer: Any = None
+        self._connections: dict[str, Any] = {}
+
+    def __enter__(self) -> SafeWriter:
+        from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+
+        if self.temp_path.exists():
+            shutil.rmtree(self.temp_path)
+        plugin = StoragePlugin.MCAP if self.storage == 'mcap' else StoragePlugin.SQLITE3
+        self._writer = Writer(self.temp_path, version=8, storage_plugin=plugin)
+        if self.compress:
+            mode = CompressionMode.STORAGE if self.storage == 'mcap' else CompressionMode.MESSAGE
+            self._writer.set_compression(mode, CompressionFormat.ZSTD)
+        self._writer.open()
+        return self
+
+    def add_topic(self, topic: str, msgtype: str) -> None:
+        """Declare a topic before writing to it."""
+        if topic not in self._connections:
+            self._connections[topic] = self._writer.add_connection(
+                topic, msgtype, typestore=self.typestore)
+            self.counts[topic] = 0
+
+    def write(self, topic: str, timestamp_ns: int, msg: Any) -> None:
+        """Serialise ``msg`` (a rosbags message of the topic's type) at ``timestamp_ns``."""
+        conn = self._connections[topic]
+        self._writer.write(conn, int(timestamp_ns),
+                           self.typestore.serialize_cdr(msg, conn.msgtype))
+        self.counts[topic] += 1
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Finalise the bag and move it to :attr:`path`."""
+        if self._writer is None:
+            return
+        writer, self._writer = self._writer, None
+        try:
+            writer.close()
+        except Exception as err:
+            shutil.rmtree(self.temp_path, ignore_errors=True)
+            raise BagError(f'could not finalise output bag {str(self.path)!r}: {err}') from err
+        if self.path.exists():
+            raise BagError(f'output bag {str(self.path)!r} appeared while writing; the result '
+                           f'is kept in {str(self.temp_path)!r}')
+        os.replace(self.temp_path, self.path)
+        # rosbags names the storage file after the folder; keep the name matching the bag.
+        for old in self.path.glob(f'{self.temp_path.name}*'):
+            new = self.path / old.name.replace(self.temp_path.name, self.path.name, 1)
+            old.rename(new)
+        meta = self.path / 'metadata.yaml'
+        if meta.exists():
+            meta.write_text(meta.read_text().replace(self.temp_path.name, self.path.name))

@@ -1,0 +1,146 @@
+# Copyright 2026 The ihpe_ros authors. Licensed under the Apache License, Version 2.0.
+"""Pinhole camera intrinsics and projection, in the camera optical frame of REP 103.
+
+The optical frame has x right, y down and z forward. Inside the package, 3D points are in
+millimetres; ROS topics carry metres (the node converts at its boundary). Dataset conventions that
+differ (MSRA's y-up, z-negative joint files; NYU's y-up evaluation) are converted by their readers.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ihpe_ros.errors import IntrinsicsError
+
+__all__ = ['Intrinsics', 'MSRA_INTRINSICS', 'ICVL_INTRINSICS', 'NYU_INTRINSICS']
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """Pinhole intrinsics of a depth camera.
+
+    Attributes
+    ----------
+    fx, fy : float
+        Focal lengths, pixels.
+    cx, cy : float
+        Principal point, pixels (pixel centres at integer coordinates).
+    width, height : int
+        Image size, pixels.
+    """
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+
+    def __post_init__(self) -> None:
+        values = (self.fx, self.fy, self.cx, self.cy)
+        if not all(math.isfinite(v) for v in values):
+            raise IntrinsicsError(f'intrinsics must be finite, got fx, fy, cx, cy = {values!r}')
+        if self.fx <= 0 or self.fy <= 0:
+            raise IntrinsicsError(f'focal lengths must be positive, got fx={self.fx!r}, '
+                                  f'fy={self.fy!r}')
+        if self.width <= 0 or self.height <= 0:
+            raise IntrinsicsError(f'image size must be positive, got {self.width!r}x'
+                                  f'{self.height!r}')
+
+    @classmethod
+    def from_k(cls, k, width: int, height: int) -> Intrinsics:
+        """Build from a row-major 3x3 camera matrix, e.g. ``sensor_msgs/CameraInfo.k``.
+
+        Parameters
+        ----------
+        k : sequence of 9 float
+            ``[fx, 0, cx, 0, fy, cy, 0, 0, 1]``.
+        width, height : int
+            Image size, pixels.
+        """
+        k = np.asarray(k, dtype=np.float64).reshape(-1)
+        if k.size != 9:
+            raise IntrinsicsError(f'camera matrix K must have 9 entries, got {k.size}')
+        return cls(fx=float(k[0]), fy=float(k[4]), cx=float(k[2]), cy=float(k[5]),
+                   width=int(width), height=int(height))
+
+    def k_matrix(self) -> np.ndarray:
+        """Return the (3, 3) float64 camera matrix."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    def scaled(self, factor: float) -> Intrinsics:
+        """Intrinsics of the same camera with the image resized by ``factor``."""
+        return Intrinsics(self.fx * factor, self.fy * factor, (self.cx + 0.5) * factor - 0.5,
+                          (self.cy + 0.5) * factor - 0.5, max(1, round(self.width * factor)),
+                          max(1, round(self.height * factor)))
+
+    def project(self, points_mm: np.ndarray) -> np.ndarray:
+        """Project 3D points to pixels.
+
+        Parameters
+        ----------
+        points_mm : ndarray of shape (..., 3)
+            Points in the camera optical frame, mm; z must be positive.
+
+        Returns
+        -------
+        ndarray of shape (..., 3), float64
+            ``(u, v, z)``: pixel column, pixel row, depth in mm.
+        """
+        p = np.asarray(points_mm, dtype=np.float64)
+        z = p[..., 2]
+        with np.errstate(divide='ignore', invalid='ignore'):
+            u = self.fx * p[..., 0] / z + self.cx
+            v = self.fy * p[..., 1] / z + self.cy
+        return np.stack([u, v, z], axis=-1)
+
+    def unproject(self, uvz: np.ndarray) -> np.ndarray:
+        """Back-project pixels with depth to 3D.
+
+        Parameters
+        ----------
+        uvz : ndarray of shape (..., 3)
+            Pixel column, pixel row, depth in mm.
+
+        Returns
+        -------
+        ndarray of shape (..., 3), float64
+            Points in the camera optical frame, mm.
+        """
+        q = np.asarray(uvz, dtype=np.float64)
+        z = q[..., 2]
+        x = (q[..., 0] - self.cx) * z / self.fx
+        y = (q[..., 1] - self.cy) * z / self.fy
+        return np.stack([x, y, z], axis=-1)
+
+    def unproject_image(self, depth_mm: np.ndarray) -> np.ndarray:
+        """Back-project every pixel of a depth image.
+
+        Parameters
+        ----------
+        depth_mm : ndarray of shape (H, W)
+            Depth, mm (0 = invalid).
+
+        Returns
+        -------
+        ndarray of shape (H, W, 3), float32
+            Points in the camera optical frame, mm; invalid pixels have z = 0.
+        """
+        h, w = depth_mm.shape
+        z = depth_mm.astype(np.float32)
+        u = np.arange(w, dtype=np.float32)[None, :]
+        v = np.arange(h, dtype=np.float32)[:, None]
+        x = (u - np.float32(self.cx)) * z / np.float32(self.fx)
+        y = (v - np.float32(self.cy)) * z / np.float32(self.fy)
+        return np.stack([x, y, z], axis=-1)
+
+
+#: MSRA15 and ICVL tracking camera: 320x240, f = 241.42, centre (160, 120).
+MSRA_INTRINSICS = Intrinsics(241.42, 241.42, 160.0, 120.0, 320, 240)
+#: ICVL test-set evaluation intrinsics (published results): f = 240.99 / 240.96, centre (160, 120).
+ICVL_INTRINSICS = Intrinsics(240.99, 240.96, 160.0, 120.0, 320, 240)
+#: NYU Kinect: 640x480, fx 588.03, fy 587.07, centre (320, 240).
+NYU_INTRINSICS = Intrinsics(588.03, 587.07, 320.0, 240.0, 640, 480)

@@ -1,0 +1,196 @@
+# Copyright 2026 The ihpe_ros authors. Licensed under the Apache License, Version 2.0.
+"""``ihpe-ros evaluate``: the paper's metrics for prediction files, or the tracker on a dataset.
+
+Mode 1, ``--gt GT --pred PRED [--pred PRED2 ...]``: scores prediction files against ground truth.
+Mode 2, ``--data DIR``: runs the tracker (baseline and refined) over a dataset.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+HELP = "Score hand-pose predictions with the paper's metrics (per joint, fingers, fingertips)."
+
+_EPILOG = """\
+inputs (recognised by content):
+  - uvd label files, one frame per line, [name] u1 v1 d1 ... (ICVL 16, NYU 14, MSRA 21 joints);
+    back-projected with the intrinsics the published evaluation used (icvl: 240.99 240.96 160 120,
+    nyu: 588.03 587.07 320 240, msra: 241.42 241.42 160 120) unless --fx/--fy/--cx/--cy are given;
+  - ihpe_ros result files (first line "# ihpe_ros joints v1"), any layout;
+  - --format msra: a joint.txt (stretched.txt beside it is used) or an MSRA15 folder (P0 ... P8).
+  Predictions in another layout than the ground truth are mapped to it where joints correspond.
+
+output: a table on stdout; --json/--csv save it; --plots DIR writes per_joint.png,
+  threshold_curve.png, per_finger.png and, with stretched-finger labels, per_finger_stretched.png.
+  With one --pred the JSON is the summary itself (keys frames, mean_mm, per_joint_mm,
+  all_fingers_mm, all_fingertips_mm, [stretched_fingers_mm, stretched_fingertips_mm], ...);
+  with several, an object of method name -> summary.
+
+example:
+  ihpe-ros evaluate --format icvl --gt msg_samples/sample_predictions/icvl_gt.txt \\
+      --pred msg_samples/sample_predictions/icvl_v2v_posenet.txt --json out/eval.json
+"""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    parser.epilog = _EPILOG
+    mode = parser.add_mutually_exclusive_group(required=True)
+    mode.add_argument('--gt', metavar='GT_FILE', help='ground-truth joints file (or MSRA folder)')
+    mode.add_argument('--data', metavar='DIR',
+                      help='run the tracker (baseline and refined) over this dataset')
+    parser.add_argument('--pred', metavar='PRED_FILE', action='append',
+                        help='prediction file; repeat to compare methods side by side')
+    parser.add_argument('--name', action='append', metavar='NAME',
+                        help='method name for each --pred (default: the file name)')
+    parser.add_argument('--format', required=True, choices=('msra', 'icvl', 'nyu'),
+                        help='dataset convention of the files (layout, intrinsics)')
+    parser.add_argument('--stretched', metavar='FILE',
+                        help="stretched.txt with the ground truth's stretched-out flags")
+    parser.add_argument('--subjects', nargs='+', metavar='S',
+                        help='with --data msra: subjects to evaluate, e.g. 8 or P8')
+    parser.add_argument('--labels', metavar='FILE',
+                        help='with --data icvl: the label file (default DIR/labels.txt)')
+    parser.add_argument('--models', metavar='DIR',
+                        help='with --data: model folder (default: the shipped models)')
+    parser.add_argument('--json', metavar='OUT', help='write the metrics as JSON')
+    parser.add_argument('--csv', metavar='OUT', help='write the metrics as CSV')
+    parser.add_argument('--plots', metavar='DIR', help='write PNG figures into DIR')
+    for axis, text in (('fx', 'focal length x'), ('fy', 'focal length y'),
+                       ('cx', 'principal point x'), ('cy', 'principal point y')):
+        parser.add_argument(f'--{axis}', type=float, help=f'{text} (pixels) for uvd files')
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.data is not None:
+        return run_on_dataset(args)
+    return run_on_files(args)
+
+
+def _intrinsics(args: argparse.Namespace):
+    from ihpe_ros.camera import Intrinsics
+    from ihpe_ros.datasets.results import EVALUATION_INTRINSICS
+
+    base = EVALUATION_INTRINSICS[args.format]
+    given = {k: getattr(args, k, None) for k in ('fx', 'fy', 'cx', 'cy')}
+    if all(v is None for v in given.values()):
+        return base
+    values = {k: (v if v is not None else getattr(base, k)) for k, v in given.items()}
+    return Intrinsics(width=base.width, height=base.height, **values)
+
+
+def _method_names(args: argparse.Namespace) -> list[str]:
+    from pathlib import Path
+
+    from ihpe_ros.errors import IhpeError
+
+    if args.name and len(args.name) != len(args.pred):
+        raise IhpeError(f'{len(args.name)} --name for {len(args.pred)} --pred')
+    names = args.name or [Path(p).stem for p in args.pred]
+    if len(set(names)) != len(names):
+        raise IhpeError(f'method names must differ, got {names}; use --name')
+    return names
+
+
+def save_outputs(named: dict[str, dict], layout, args: argparse.Namespace,
+                 extra: dict | None = None) -> None:
+    """Print the table and write ``--json``, ``--csv`` and ``--plots`` for named summaries.
+
+    With one method the JSON is its summary, with several an object name -> summary; ``extra``
+    (e.g. ``{'detection': {...}}``) is merged into the JSON's top level.
+    """
+    from pathlib import Path
+
+    from ihpe_ros.evaluation import format_table, write_report
+
+    print(format_table(named))
+    report = dict(next(iter(named.values())) if len(named) == 1 else named)
+    report.update(extra or {})
+    for out in (args.json, args.csv):
+        if out:
+            Path(out).parent.mkdir(parents=True, exist_ok=True)
+    write_report(report, args.json, args.csv)
+    if args.plots:
+        from ihpe_ros import plots
+
+        folder = Path(args.plots)
+        folder.mkdir(parents=True, exist_ok=True)
+        plots.plot_per_joint_errors(named, layout, folder / 'per_joint.png',
+                                    title=f'Mean 3D error per joint ({layout.name})')
+        plots.plot_threshold_curves(named, folder / 'threshold_curve.png')
+        plots.plot_per_finger(named, folder / 'per_finger.png')
+        if all('stretched_per_finger_mm' in s for s in named.values()):
+            plots.plot_per_finger(named, folder / 'per_finger_stretched.png', stretched=True)
+    written = [p for p in (args.json, args.csv, args.plots) if p]
+    if written:
+        print('wrote ' + ', '.join(written))
+
+
+def run_on_files(args: argparse.Namespace) -> int:
+    """Mode 1: score each ``--pred`` file against ``--gt``."""
+    import numpy as np
+
+    from ihpe_ros.datasets.results import load_joints_file
+    from ihpe_ros.errors import IhpeError
+    from ihpe_ros.evaluation import summarize
+    from ihpe_ros.joints import convert_joints
+
+    if not args.pred:
+        raise IhpeError('--gt needs at least one --pred PRED_FILE')
+    intrinsics = _intrinsics(args)
+    gt, layout, stretched = load_joints_file(args.gt, args.format, intrinsics, args.stretched)
+    named = {}
+    for name, pred_path in zip(_method_names(args), args.pred):
+        pred, pred_layout, _ = load_joints_file(pred_path, args.format, intrinsics)
+        if pred_layout.name != layout.name:
+            pred = convert_joints(pred, pred_layout, layout)
+        if pred.shape != gt.shape:
+            raise IhpeError(f'{pred_path} has {len(pred)} frames of {pred.shape[1]} joints, the '
+                            f'ground truth {args.gt} has {len(gt)} of {gt.shape[1]}')
+        named[name] = summarize(gt, np.asarray(pred), layout, stretched)
+    save_outputs(named, layout, args)
+    return 0
+
+
+def run_on_dataset(args: argparse.Namespace) -> int:
+    """Mode 2: run the baseline and the refined tracker over the dataset in ``--data``."""
+    from pathlib import Path
+
+    from ihpe_ros.errors import IhpeError
+    from ihpe_ros.experiment import run_experiment
+    from ihpe_ros.progress import Progress
+    from ihpe_ros.tracker import HandTracker
+
+    root = Path(args.data)
+    if not root.is_dir():
+        raise IhpeError(f'--data {args.data!r} is not a folder')
+    if args.format == 'msra':
+        from ihpe_ros.datasets.msra import iter_msra, read_msra_labels
+
+        subjects = args.subjects
+        total = len(read_msra_labels(root, subjects)[0])
+        frames = iter_msra(root, subjects)
+    elif args.format == 'icvl':
+        from ihpe_ros.datasets.icvl import iter_icvl
+
+        label_file = args.labels or root / 'labels.txt'
+        frames = iter_icvl(root, label_file)
+        total = None
+    else:
+        raise IhpeError('evaluate --data supports --format msra and icvl')
+    tracker = HandTracker(args.models)
+    with Progress(total, desc='tracking') as progress:
+        result = run_experiment(frames, tracker, progress)
+    report = result.report()
+    if report['frames'] == 0:
+        raise IhpeError(f'no frames found in {args.data!r} (subjects {args.subjects})')
+    named = {'baseline': report['baseline'], 'refined': report['refined']}
+    extra = {key: report[key] for key in ('frames', 'hand_found', 'detection', 'median_ms')}
+    print(f"hand found in {report['hand_found']} of {report['frames']} frames; "
+          f"median {report['median_ms']:.2f} ms per frame")
+    detection = report['detection']
+    if detection is not None:
+        print(f"stretched-finger detection: precision {detection['precision']:.3f}, "
+              f"recall {detection['recall']:.3f}")
+    save_outputs(named, result.layout, args, extra=extra)
+    return 0

@@ -1,0 +1,223 @@
+# Copyright 2026 The ihpe_ros authors. Licensed under the Apache License, Version 2.0.
+"""``ihpe-ros synth``: render synthetic labelled depth hands to MSRA15 / ICVL folders or bags."""
+
+from __future__ import annotations
+
+import argparse
+
+HELP = 'render synthetic depth hands with exact labels (MSRA15, ICVL or rosbag2 output)'
+
+BAG_KINDS = ('click', 'zoom', 'wave')
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('--format', choices=('msra', 'icvl', 'bag'), default='msra',
+                        help='output layout (default msra)')
+    parser.add_argument('--out', help='output folder (required unless --bench)')
+    parser.add_argument('--subjects', default='0,1,2,3,4,5,6,7,8',
+                        help='comma-separated subject ids 0..8 (default all nine)')
+    parser.add_argument('--frames-per-gesture', type=int, default=20,
+                        help='frames per subject and gesture (default 20)')
+    parser.add_argument('--gestures', default='',
+                        help='comma-separated MSRA15 gesture names (default all 17)')
+    parser.add_argument('--random-poses', type=float, default=0.0,
+                        help='fraction of frames replaced by free random poses (default 0)')
+    parser.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
+    parser.add_argument('--width', type=int, default=None, help='image width, pixels')
+    parser.add_argument('--height', type=int, default=None, help='image height, pixels')
+    parser.add_argument('--fx', type=float, default=None, help='focal length x, pixels')
+    parser.add_argument('--fy', type=float, default=None, help='focal length y, pixels')
+    parser.add_argument('--cx', type=float, default=None, help='principal point x, pixels')
+    parser.add_argument('--cy', type=float, default=None, help='principal point y, pixels')
+    parser.add_argument('--realsense', action='store_true',
+                        help='random RealSense-like 640x480 intrinsics per frame (fx 380-620)')
+    parser.add_argument('--scene', action='store_true',
+                        help='add torso, table, ball and wall behind/below the hand')
+    parser.add_argument('--no-noise', action='store_true', help='perfect sensor (no effects)')
+    parser.add_argument('--jobs', type=int, default=1, help='worker processes (default 1)')
+    parser.add_argument('--preview', metavar='PNG', default=None,
+                        help='also write a contact sheet of random frames to PNG')
+    parser.add_argument('--bench', action='store_true',
+                        help='print frames/s at 320x240 and 640x480 on one core and the size '
+                             'of a 10k-frame MSRA-format dataset, then exit')
+    parser.add_argument('--kinds', default=','.join(BAG_KINDS),
+                        help='--format bag: sequences to write (default click,zoom,wave)')
+    parser.add_argument('--seconds', type=float, default=3.5,
+                        help='--format bag: length of each sequence, s (default 3.5)')
+    parser.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap',
+                        help='--format bag: rosbag2 storage (default mcap)')
+    parser.add_argument('--no-compression', action='store_true',
+                        help='--format bag: no zstd message compression')
+
+
+def _intrinsics(args: argparse.Namespace, default):
+    from ihpe_ros.camera import Intrinsics
+    if args.realsense:
+        from ihpe_ros.synth import REALSENSE
+        return REALSENSE
+    if all(v is None for v in (args.width, args.height, args.fx, args.fy, args.cx, args.cy)):
+        return default
+    width = args.width or default.width
+    height = args.height or default.height
+    scale = width / default.width
+    fx = args.fx if args.fx is not None else default.fx * scale
+    fy = args.fy if args.fy is not None else fx
+    cx = args.cx if args.cx is not None else (width - 1) / 2.0 if width != default.width \
+        else default.cx
+    cy = args.cy if args.cy is not None else (height - 1) / 2.0 if height != default.height \
+        else default.cy
+    return Intrinsics(fx, fy, cx, cy, width, height)
+
+
+def _subjects(text: str) -> list[int]:
+    from ihpe_ros.errors import IhpeError
+    try:
+        ids = [int(s) for s in text.split(',') if s.strip()]
+    except ValueError:
+        raise IhpeError(f'--subjects must be comma-separated integers 0..8, got {text!r}') from None
+    bad = [s for s in ids if not 0 <= s <= 8]
+    if bad or not ids:
+        raise IhpeError(f'--subjects must list ids 0..8, got {text!r}')
+    return ids
+
+
+def to_icvl_frame(frame):
+    """The frame with ICVL16 joints (ICVL's palm joint = mean of the wrist and the 4 MCPs)."""
+    import dataclasses
+
+    import numpy as np
+
+    from ihpe_ros.joints import ICVL16, MSRA21, convert_joints
+    j = convert_joints(frame.joints_mm, MSRA21, ICVL16)
+    j[0] = frame.joints_mm[[0, 1, 5, 9, 13]].mean(axis=0)
+    name = f'P{frame.subject}/{frame.gesture}/{frame.name.rsplit("/", 1)[-1]}.png'
+    return dataclasses.replace(frame, joints_mm=j.astype(np.float32), layout=ICVL16, name=name)
+
+
+def bench(seconds: float = 3.0) -> dict:
+    """Frames/s at 320x240 (MSRA camera) and 640x480 (RealSense-like) on this process's core,
+    and the estimated on-disk size of a 10k-frame MSRA-format dataset."""
+    import tempfile
+    import time
+    from pathlib import Path
+
+    from ihpe_ros.camera import MSRA_INTRINSICS, Intrinsics
+    from ihpe_ros.synth import generate_frames
+    out = {}
+    cams = {'320x240': MSRA_INTRINSICS, '640x480': Intrinsics(480.0, 480.0, 319.5, 239.5, 640,
+                                                              480)}
+    for label, intr in cams.items():
+        list(generate_frames([0], 1, seed=99, intrinsics=intr))   # warm up (templates)
+        n, t0 = 0, time.perf_counter()
+        seed = 0
+        while time.perf_counter() - t0 < seconds:
+            for _ in generate_frames([seed % 9], 1, seed=seed, intrinsics=intr):
+                n += 1
+            seed += 1
+        out[f'fps_{label}'] = n / (time.perf_counter() - t0)
+    sample = list(generate_frames(range(9), 2, seed=7))
+    try:
+        from ihpe_ros.datasets.msra import MsraWriter
+    except ImportError:
+        MsraWriter = None
+    if MsraWriter is not None:
+        with tempfile.TemporaryDirectory() as tmp:
+            with MsraWriter(Path(tmp)) as w:
+                for f in sample:
+                    w.write(f)
+            size = sum(p.stat().st_size for p in Path(tmp).rglob('*') if p.is_file())
+        out['msra_bytes_per_frame'] = size / len(sample)
+    else:
+        import numpy as np
+        per = []
+        for f in sample:
+            ys, xs = np.nonzero(f.mask)
+            per.append(24 + 4 * (np.ptp(xs) + 1) * (np.ptp(ys) + 1) + 63 * 9 + 10)
+        out['msra_bytes_per_frame'] = float(np.mean(per))
+    out['msra_10k_mb'] = out['msra_bytes_per_frame'] * 10_000 / 1e6
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    import sys
+    from pathlib import Path
+
+    from ihpe_ros.camera import MSRA_INTRINSICS
+    from ihpe_ros.errors import IhpeError
+    from ihpe_ros.progress import Progress
+
+    if args.bench:
+        res = bench()
+        print(f'synth: {res["fps_320x240"]:.0f} frames/s at 320x240, '
+              f'{res["fps_640x480"]:.0f} frames/s at 640x480 (one core); '
+              f'10k MSRA-format frames ~ {res["msra_10k_mb"]:.0f} MB '
+              f'({res["msra_bytes_per_frame"] / 1e3:.1f} kB/frame)')
+        return 0
+    if not args.out and not args.preview:
+        raise IhpeError('--out DIR is required (or --preview PNG, or --bench)')
+    subjects = _subjects(args.subjects)
+    if args.frames_per_gesture < 1:
+        raise IhpeError(f'--frames-per-gesture must be >= 1, got {args.frames_per_gesture}')
+    if args.jobs < 1:
+        raise IhpeError(f'--jobs must be >= 1, got {args.jobs}')
+    from ihpe_ros.synth import GESTURES, generate_frames
+    gestures = [g for g in args.gestures.split(',') if g] or list(GESTURES)
+    bad = [g for g in gestures if g not in GESTURES]
+    if bad:
+        raise IhpeError(f'--gestures: unknown {bad}; expected names from {list(GESTURES)}')
+    noise = not args.no_noise
+
+    if args.format == 'bag':
+        from ihpe_ros.synth.bag_export import BAG_INTRINSICS, write_sequence_bag
+        if not args.out:
+            raise IhpeError('--format bag needs --out DIR')
+        kinds = [k for k in args.kinds.split(',') if k]
+        bad = [k for k in kinds if k not in BAG_KINDS]
+        if bad:
+            raise IhpeError(f'--kinds: unknown {bad}; expected some of {list(BAG_KINDS)}')
+        intr = _intrinsics(args, BAG_INTRINSICS)
+        if isinstance(intr, str):
+            raise IhpeError('--realsense draws intrinsics per frame; give --fx/--width for bags')
+        with Progress(len(kinds), 'synth bags', unit='bags') as bar:
+            for k in kinds:
+                path = write_sequence_bag(Path(args.out), k, k, args.seed, storage=args.storage,
+                                          compression=not args.no_compression, intrinsics=intr,
+                                          seconds=args.seconds, subject=subjects[0],
+                                          scene=True, noise=noise)
+                bar.update()
+                print(f'wrote {path}', file=sys.stderr)
+        return 0
+
+    intr = _intrinsics(args, MSRA_INTRINSICS)
+    total = len(subjects) * len(gestures) * args.frames_per_gesture
+    frames = generate_frames(subjects, args.frames_per_gesture, args.seed, intrinsics=intr,
+                             scene=args.scene, noise=noise, gestures=gestures,
+                             random_poses=args.random_poses, jobs=args.jobs)
+    preview = []
+    import random
+    pick = set(random.Random(args.seed).sample(range(total), min(24, total)))
+    writer = None
+    if args.out:
+        if args.format == 'msra':
+            from ihpe_ros.datasets.msra import MsraWriter
+            writer = MsraWriter(Path(args.out))
+        else:
+            from ihpe_ros.datasets.icvl import IcvlWriter
+            writer = IcvlWriter(Path(args.out))
+        writer.__enter__()
+    try:
+        with Progress(total, f'synth {args.format}', unit='frames') as bar:
+            for i, frame in enumerate(frames):
+                if writer is not None:
+                    writer.write(frame if args.format == 'msra' else to_icvl_frame(frame))
+                if i in pick:
+                    preview.append(frame)
+                bar.update()
+    finally:
+        if writer is not None:
+            writer.__exit__(None, None, None)
+    if args.preview:
+        from ihpe_ros.synth.preview import write_contact_sheet
+        write_contact_sheet(Path(args.preview), preview)
+        print(f'wrote {args.preview}', file=sys.stderr)
+    return 0

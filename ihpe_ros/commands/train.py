@@ -1,0 +1,212 @@
+# Copyright 2026 The ihpe_ros authors. Licensed under the Apache License, Version 2.0.
+"""``ihpe-ros train``: train the models (``baseline`` = the cascaded hierarchical regressor)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+HELP = 'Train a model: "baseline" (cascaded hierarchical regression) on synthetic, MSRA15 or ICVL.'
+
+_EPILOG = """\
+examples:
+  ihpe-ros train baseline --format synthetic --subjects 0-7 --test-subject 8 \\
+      --frames-per-gesture 20 --out models/
+  ihpe-ros train baseline --format msra --data /data/msra --subjects 0-7 --test-subject 8 \\
+      --out msra_p8/                    # one fold of the leave-one-subject-out protocol
+  ihpe-ros train baseline --format icvl --data /data/icvl/Training/Depth \\
+      --label-file labels.txt --out icvl_model/
+"""
+
+
+def parse_subjects(text: str) -> list[str]:
+    """``'0-7'`` -> ``['0', ..., '7']``; ``'0,2,5'`` -> ``['0', '2', '5']``."""
+    out: list[str] = []
+    for part in text.split(','):
+        part = part.strip()
+        if not part:
+            continue
+        if '-' in part:
+            lo, hi = part.split('-', 1)
+            out.extend(str(i) for i in range(int(lo), int(hi) + 1))
+        else:
+            out.append(part)
+    return out
+
+
+def add_data_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options shared by every model kind: where the training frames come from."""
+    parser.add_argument('--data', metavar='DIR', help='dataset root (not needed for synthetic)')
+    parser.add_argument('--format', default='synthetic', choices=('msra', 'icvl', 'synthetic'),
+                        help='dataset format (default: synthetic, rendered on the fly)')
+    parser.add_argument('--out', metavar='DIR', required=True, help='output model directory')
+    parser.add_argument('--subjects', default='0-7',
+                        help='training subjects, e.g. 0-7 or 0,2,5 (synthetic, msra)')
+    parser.add_argument('--test-subject', default=None,
+                        help='held-out subject evaluated after training (synthetic, msra)')
+    parser.add_argument('--frames-per-gesture', type=int, default=10,
+                        help='synthetic frames per subject and gesture (default 10)')
+    parser.add_argument('--test-frames-per-gesture', type=int, default=5,
+                        help='synthetic held-out frames per gesture (default 5)')
+    parser.add_argument('--random-poses', type=float, default=0.0,
+                        help='fraction of synthetic frames with free random poses')
+    parser.add_argument('--stride', type=int, default=1,
+                        help='use every STRIDE-th real frame (msra, icvl)')
+    parser.add_argument('--label-file', default='labels.txt', help='ICVL label file')
+    parser.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
+    parser.add_argument('--jobs', type=int, default=1,
+                        help='worker processes for rendering and threads for forests')
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    kinds = parser.add_subparsers(dest='kind', metavar='KIND', required=True)
+    base = kinds.add_parser('baseline', help='cascaded hierarchical regression (paper Sec. 2)',
+                            description='Train the cascaded hierarchical regressor.',
+                            epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_data_arguments(base)
+    base.add_argument('--trees', type=int, default=8, help='trees per forest (default 8)')
+    base.add_argument('--max-depth', type=int, default=20, help='tree depth (default 20)')
+    base.add_argument('--max-features', type=int, default=200,
+                      help='candidate features tried per split (default 200)')
+    base.add_argument('--candidates', type=int, default=600,
+                      help='random feature bank per forest (default 600)')
+    base.add_argument('--min-samples-leaf', type=int, default=5, help='(default 5)')
+    base.add_argument('--n-init', type=int, default=3,
+                      help='initialisations per training image (default 3)')
+    base.add_argument('--forest', default='extra', choices=('extra', 'random'),
+                      help='ExtraTrees (default) or RandomForest')
+    base.add_argument('--segmentation', default='auto', choices=('auto', 'segmenter', 'mask'),
+                      help='how training frames are segmented (default auto)')
+    base.set_defaults(train=_train_baseline)
+
+
+class _Lines:
+    """Fallback progress reporter: a line every 10 %."""
+
+    def __init__(self, total: int, desc: str) -> None:
+        self.total, self.desc, self.n, self.last = max(total, 1), desc, 0, -1
+        self.t0 = time.perf_counter()
+
+    def __enter__(self) -> _Lines:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        print(f'{self.desc}: {self.n}/{self.total} in {time.perf_counter() - self.t0:.1f} s',
+              file=sys.stderr)
+
+    def update(self, n: int = 1) -> None:
+        self.n += n
+        tenth = 10 * self.n // self.total
+        if tenth != self.last and self.n < self.total:
+            self.last = tenth
+            print(f'{self.desc}: {self.n}/{self.total}', file=sys.stderr)
+
+
+def _progress(total: int, desc: str):
+    try:
+        from ihpe_ros.progress import Progress
+    except ImportError:
+        return _Lines(total, desc)
+    return Progress(total, desc)
+
+
+def _counted(frames, total: int, desc: str):
+    with _progress(total, desc) as bar:
+        for frame in frames:
+            yield frame
+            bar.update(1)
+
+
+def _frames(args, subjects: list[str], per_gesture: int, seed: int):
+    """(iterator of frames, expected count) for ``args.format``."""
+    from ihpe_ros.errors import IhpeError
+
+    if args.format == 'synthetic':
+        from ihpe_ros import synth
+        from ihpe_ros.synth.poses import GESTURES
+        frames = synth.generate_frames(subjects, per_gesture, seed,
+                                       random_poses=args.random_poses, jobs=args.jobs)
+        return frames, len(subjects) * len(GESTURES) * per_gesture
+    if not args.data:
+        raise IhpeError(f'--data DIR is required with --format {args.format}')
+    if args.format == 'msra':
+        from ihpe_ros.datasets.msra import iter_msra
+        frames = list(iter_msra(args.data, subjects=subjects))[::args.stride]
+    else:
+        from ihpe_ros.datasets.icvl import iter_icvl
+        frames = list(iter_icvl(args.data, args.label_file))[::args.stride]
+    return iter(frames), len(frames)
+
+
+def _evaluate(model, frames) -> dict:
+    import numpy as np
+
+    from ihpe_ros.cascade import segment_from_mask
+
+    preds, masked, truths = [], [], []
+    for frame in frames:
+        preds.append(model.predict(frame.depth_mm, frame.intrinsics))
+        if frame.mask is not None:
+            seg = segment_from_mask(frame.depth_mm, frame.intrinsics, frame.mask)
+            masked.append(model.predict(frame.depth_mm, frame.intrinsics, segment=seg))
+        truths.append(frame.joints_mm)
+    truth = np.stack(truths)
+    tips = list(model.layout_.fingertips)
+    out = {'n_frames': len(truths)}
+    for name, pred in (('segmenter', preds), ('gt_mask', masked)):
+        if len(pred) != len(truths):
+            continue
+        err = np.linalg.norm(np.stack(pred) - truth, axis=-1)
+        found = np.isfinite(err).all(axis=1)
+        out[name] = {'mean_mm': float(err[found].mean()) if found.any() else None,
+                     'fingertips_mm': float(err[found][:, tips].mean()) if found.any() else None,
+                     'per_joint_mm': [float(v) for v in err[found].mean(axis=0)],
+                     'found_fraction': float(found.mean())}
+    return out
+
+
+def _train_baseline(args) -> int:
+    from ihpe_ros.cascade import CascadedHandRegressor
+
+    subjects = parse_subjects(args.subjects)
+    if args.format == 'msra' and args.test_subject is not None:
+        subjects = [s for s in subjects if s != args.test_subject]
+    frames, total = _frames(args, subjects, args.frames_per_gesture, args.seed)
+    model = CascadedHandRegressor(
+        n_trees=args.trees, max_depth=args.max_depth, max_features=args.max_features,
+        n_candidates=args.candidates, min_samples_leaf=args.min_samples_leaf,
+        n_init=args.n_init, forest_kind=args.forest, segmentation=args.segmentation,
+        random_state=args.seed, n_jobs=args.jobs)
+    t0 = time.perf_counter()
+    model.fit(_counted(frames, total, 'frames'),
+              progress=lambda msg: print(msg, file=sys.stderr))
+    train_s = time.perf_counter() - t0
+    metrics = {}
+    if args.test_subject is not None:
+        test, n_test = _frames(args, [args.test_subject], args.test_frames_per_gesture,
+                               args.seed + 1000)
+        metrics = _evaluate(model, _counted(test, n_test, 'held-out frames'))
+        for key in ('segmenter', 'gt_mask'):
+            if key in metrics and metrics[key]['mean_mm'] is not None:
+                print(f'held-out subject {args.test_subject} ({key}): mean '
+                      f'{metrics[key]["mean_mm"]:.2f} mm, fingertips '
+                      f'{metrics[key]["fingertips_mm"]:.2f} mm, found '
+                      f'{100 * metrics[key]["found_fraction"]:.0f} %')
+    manifest = {
+        'command': 'ihpe-ros train ' + ' '.join(sys.argv[2:]) if len(sys.argv) > 2 else '',
+        'training_data': {'format': args.format, 'data': args.data, 'subjects': subjects,
+                          'frames_per_gesture': args.frames_per_gesture
+                          if args.format == 'synthetic' else None,
+                          'stride': args.stride, 'seed': args.seed,
+                          'n_frames': model.n_training_frames_},
+        'held_out': {'subject': args.test_subject, 'metrics': metrics},
+        'training_wall_s': train_s,
+    }
+    npz, _ = model.save(args.out, extra_manifest=manifest)
+    print(f'wrote {npz} ({npz.stat().st_size / 1e6:.1f} MB) after {train_s:.0f} s of training')
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    return int(args.train(args))

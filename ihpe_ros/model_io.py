@@ -1,0 +1,202 @@
+# Copyright 2026 The ihpe_ros authors. Licensed under the Apache License, Version 2.0.
+"""Model files: arrays in ``NAME.npz`` plus a ``NAME.json`` manifest; no pickle anywhere.
+
+The manifest records the format version, the model kind, an ``arrays`` table (name -> shape and
+dtype), the sha256 of the ``.npz``, the library versions that wrote it, and whatever the caller
+adds (joint layout, feature settings, training data, metrics). :func:`load_model` checks all of it
+and raises :class:`~ihpe_ros.errors.ModelFileError` naming the file and the problem.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import platform
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ihpe_ros.errors import ModelFileError
+
+__all__ = ['FORMAT_VERSION', 'load_model', 'model_paths', 'save_model']
+
+#: Version of the on-disk layout; files of another version are refused.
+FORMAT_VERSION = 1
+
+
+def model_paths(path: str | Path, name: str = 'model') -> tuple[Path, Path]:
+    """Return ``(npz, json)`` paths for ``path``.
+
+    ``path`` may be a directory (then ``name.npz`` / ``name.json`` inside it), a path without
+    extension, or a path to either the ``.npz`` or the ``.json`` file.
+    """
+    path = Path(path)
+    if path.is_dir():
+        path = path / name
+    elif path.suffix in ('.npz', '.json'):
+        path = path.with_suffix('')
+    return path.with_name(path.name + '.npz'), path.with_name(path.name + '.json')
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, 'rb') as stream:
+        for block in iter(lambda: stream.read(1 << 20), b''):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _library_versions() -> dict[str, str]:
+    versions = {'python': platform.python_version(), 'numpy': np.__version__}
+    try:
+        import sklearn
+        versions['scikit-learn'] = sklearn.__version__
+    except ImportError:  # pragma: no cover - training always has sklearn
+        pass
+    try:
+        from ihpe_ros import __version__
+        versions['ihpe_ros'] = __version__
+    except ImportError:  # pragma: no cover
+        pass
+    return versions
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def save_model(path: str | Path, arrays: dict[str, np.ndarray], manifest: dict[str, Any],
+               name: str = 'model') -> tuple[Path, Path]:
+    """Write ``arrays`` to ``NAME.npz`` (compressed) and ``manifest`` to ``NAME.json``.
+
+    Parameters
+    ----------
+    path : str or Path
+        Existing directory (files ``name.npz``/``name.json`` inside) or a path without
+        extension (its parent directory is created if missing).
+    arrays : dict of str to ndarray
+        Numeric arrays only (no object dtype).
+    manifest : dict
+        Must hold ``kind`` (str). ``format_version``, ``arrays``, ``npz_sha256`` and
+        ``library_versions`` are filled in.
+    name : str
+        File stem used when ``path`` is a directory.
+
+    Returns
+    -------
+    (Path, Path)
+        The ``.npz`` and ``.json`` paths written.
+    """
+    if 'kind' not in manifest:
+        raise ValueError('a model manifest needs a "kind"')
+    npz_path, json_path = model_paths(path, name)
+    npz_path.parent.mkdir(parents=True, exist_ok=True)
+    table = {}
+    clean = {}
+    for key, value in arrays.items():
+        value = np.ascontiguousarray(value)
+        if value.dtype.kind not in 'biuf':
+            raise ValueError(f'model array {key!r} has dtype {value.dtype}; only numeric arrays '
+                             'can be saved')
+        clean[key] = value
+        table[key] = {'shape': list(value.shape), 'dtype': value.dtype.str}
+    np.savez_compressed(npz_path, **clean)
+    full = dict(_jsonable(manifest))
+    full.update(format_version=FORMAT_VERSION, arrays=table, npz_file=npz_path.name,
+                npz_sha256=_sha256(npz_path), npz_bytes=npz_path.stat().st_size,
+                library_versions=_library_versions())
+    json_path.write_text(json.dumps(full, indent=2, sort_keys=True) + '\n', encoding='utf-8')
+    return npz_path, json_path
+
+
+def load_model(path: str | Path, kind: str | None = None, name: str = 'model',
+               expected: dict[str, tuple[tuple[int | None, ...] | None, str | None]] | None = None,
+               ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Load and validate a model written by :func:`save_model`.
+
+    Parameters
+    ----------
+    path : str or Path
+        Directory, path without extension, or the ``.npz`` / ``.json`` path.
+    kind : str, optional
+        Expected ``manifest['kind']``.
+    name : str
+        File stem used when ``path`` is a directory.
+    expected : dict, optional
+        ``array name -> (shape or None, dtype kind or None)``; ``None`` entries in a shape match
+        any length. Listed arrays must exist and match.
+
+    Returns
+    -------
+    arrays : dict of str to ndarray
+    manifest : dict
+
+    Raises
+    ------
+    ModelFileError
+        Missing file, unreadable manifest, other format version or kind, checksum mismatch,
+        corrupt or truncated archive, missing array or wrong shape/dtype.
+    """
+    npz_path, json_path = model_paths(path, name)
+    for p in (json_path, npz_path):
+        if not p.is_file():
+            raise ModelFileError(f'model file {str(p)!r} does not exist')
+    try:
+        manifest = json.loads(json_path.read_text(encoding='utf-8'))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ModelFileError(f'model manifest {str(json_path)!r} is not valid JSON: '
+                             f'{err}') from err
+    if not isinstance(manifest, dict):
+        raise ModelFileError(f'model manifest {str(json_path)!r} must hold a JSON object')
+    version = manifest.get('format_version')
+    if version != FORMAT_VERSION:
+        raise ModelFileError(f'model manifest {str(json_path)!r} has format_version {version!r}; '
+                             f'this ihpe_ros reads format_version {FORMAT_VERSION}')
+    if kind is not None and manifest.get('kind') != kind:
+        raise ModelFileError(f'model {str(json_path)!r} is of kind {manifest.get("kind")!r}, '
+                             f'expected {kind!r}')
+    digest = _sha256(npz_path)
+    if digest != manifest.get('npz_sha256'):
+        raise ModelFileError(f'model file {str(npz_path)!r} has sha256 {digest}, but its manifest '
+                             f'records {manifest.get("npz_sha256")!r}: the file is corrupt or '
+                             'does not belong to this manifest')
+    arrays: dict[str, np.ndarray] = {}
+    try:
+        with np.load(npz_path, allow_pickle=False) as archive:
+            for key in archive.files:
+                arrays[key] = archive[key]
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as err:
+        raise ModelFileError(f'model file {str(npz_path)!r} cannot be read as an .npz archive: '
+                             f'{err}') from err
+    table = manifest.get('arrays', {})
+    if set(table) != set(arrays):
+        raise ModelFileError(f'model file {str(npz_path)!r} holds arrays {sorted(arrays)}, but '
+                             f'its manifest lists {sorted(table)}')
+    for key, value in arrays.items():
+        entry = table[key]
+        if list(value.shape) != list(entry.get('shape', [])) or value.dtype.str != entry.get(
+                'dtype'):
+            raise ModelFileError(f'array {key!r} of {str(npz_path)!r} has shape {value.shape} '
+                                 f'dtype {value.dtype.str}; manifest says {entry}')
+    for key, (shape, dtype_kind) in (expected or {}).items():
+        if key not in arrays:
+            raise ModelFileError(f'model file {str(npz_path)!r} lacks array {key!r}')
+        value = arrays[key]
+        if shape is not None and (len(shape) != value.ndim or any(
+                s is not None and s != v for s, v in zip(shape, value.shape))):
+            raise ModelFileError(f'array {key!r} of {str(npz_path)!r} has shape {value.shape}, '
+                                 f'expected {tuple(shape)}')
+        if dtype_kind is not None and value.dtype.kind not in dtype_kind:
+            raise ModelFileError(f'array {key!r} of {str(npz_path)!r} has dtype {value.dtype}, '
+                                 f'expected kind {dtype_kind!r}')
+    return arrays, manifest

@@ -1,0 +1,304 @@
+# Copyright 2026 The ihpe_ros authors. Licensed under the Apache License, Version 2.0.
+"""Offline replay: run the tracker node's logic on every depth frame of a rosbag2, without ROS.
+
+:func:`replay_bag` reads the bag with rosbags (:class:`ihpe_ros.bagio.BagSource`), finds the depth
+``sensor_msgs/Image`` topic and its ``sensor_msgs/CameraInfo`` topic by type (or uses the given
+ones), feeds them in log-time order through :class:`ihpe_ros.ros.node_core.TrackerCore` (every
+frame is processed; nothing is dropped) and writes ``/hand/joints``, ``/hand/fingertips``,
+``/hand/skeleton``, ``/diagnostics`` (once per second of bag time and at the end) and, with
+``gestures=True``, ``/gestures/click`` and ``/gestures/zoom``, at the input frames' log times, into
+a new bag (:class:`ihpe_ros.bagio.SafeWriter`: temp folder, renamed when done, also after Ctrl-C).
+
+Bad frames (undecodable, wrong encoding, no camera_info yet, corrupt CDR) are counted per reason
+and skipped; other topics and unknown types are ignored; read errors end the input early and are
+reported in :attr:`ReplaySummary.problems`.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ihpe_ros.bagio import BagSource, SafeWriter, find_topic
+from ihpe_ros.errors import BagError
+
+__all__ = ['OUTPUT_TOPICS', 'ReplaySummary', 'replay_bag']
+
+IMAGE = 'sensor_msgs/msg/Image'
+INFO = 'sensor_msgs/msg/CameraInfo'
+OUTPUT_TOPICS = {
+    '/hand/joints': 'geometry_msgs/msg/PoseArray',
+    '/hand/fingertips': 'visualization_msgs/msg/MarkerArray',
+    '/hand/skeleton': 'visualization_msgs/msg/MarkerArray',
+    '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+}
+DEBUG_TOPIC = '/hand/debug_image'
+
+
+@dataclass
+class ReplaySummary:
+    """What a replay did."""
+
+    input_path: str
+    output_path: str
+    depth_topic: str
+    info_topic: str | None
+    frames: int = 0
+    processed: int = 0
+    hands: int = 0
+    rejected: Counter = field(default_factory=Counter)
+    clicks: int = 0
+    zooms: int = 0
+    written: dict = field(default_factory=dict)
+    problems: list = field(default_factory=list)
+    wall_s: float = 0.0
+    interrupted: bool = False
+    overlay_files: int = 0
+    video: str | None = None
+
+    @property
+    def rate_hz(self) -> float:
+        return self.frames / self.wall_s if self.wall_s > 0 else 0.0
+
+    def text(self) -> str:
+        """Human-readable summary (several lines)."""
+        rej = ', '.join(f'{k}: {v}' for k, v in sorted(self.rejected.items())) or 'none'
+        lines = [
+            f'replayed {self.input_path} -> {self.output_path}'
+            + (' (interrupted; output finalised)' if self.interrupted else ''),
+            f'  depth topic {self.depth_topic}, camera_info topic {self.info_topic}',
+            f'  frames: {self.frames}, processed: {self.processed}, hands found: {self.hands}, '
+            f'rejected: {sum(self.rejected.values())} ({rej})',
+            f'  {self.wall_s:.1f} s, {self.rate_hz:.1f} frames/s',
+        ]
+        if self.clicks or self.zooms:
+            lines.append(f'  gestures: {self.clicks} clicks, {self.zooms} zoom messages')
+        if self.overlay_files:
+            lines.append(f'  overlays: {self.overlay_files} PNGs' +
+                         (f', video {self.video}' if self.video else ''))
+        lines += [f'  skipped: {p}' for p in self.problems]
+        return '\n'.join(lines)
+
+
+class _Overlays:
+    def __init__(self, folder: Path, fps: float = 30.0) -> None:
+        folder.mkdir(parents=True, exist_ok=True)
+        self.folder, self.fps = folder, fps
+        self.count = 0
+        self._video: Any = None
+        self.video_path: Path | None = None
+        self._video_failed = False
+
+    def add(self, image: Any) -> None:
+        import cv2
+        cv2.imwrite(str(self.folder / f'frame_{self.count:06d}.png'), image)
+        self.count += 1
+        if self._video_failed:
+            return
+        if self._video is None:
+            h, w = image.shape[:2]
+            for suffix, codec in (('.mp4', 'mp4v'), ('.avi', 'MJPG')):
+                path = self.folder / f'overlay{suffix}'
+                writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*codec), self.fps,
+                                         (w, h))
+                if writer.isOpened():
+                    self._video, self.video_path, self._size = writer, path, (w, h)
+                    break
+                writer.release()
+            else:
+                self._video_failed = True
+                return
+        if (image.shape[1], image.shape[0]) == self._size:
+            self._video.write(image)
+
+    def close(self) -> None:
+        if self._video is not None:
+            self._video.release()
+
+
+def _progress(total: int, desc: str) -> Any:
+    try:
+        from ihpe_ros.progress import Progress
+        return Progress(total, desc)
+    except ImportError:
+        return _SimpleProgress(total, desc)
+
+
+class _SimpleProgress:
+    """Fallback when ihpe_ros.progress is missing: a line every 10 %."""
+
+    def __init__(self, total: int, desc: str) -> None:
+        self.total, self.desc, self.n, self._next = max(total, 1), desc, 0, 0.1
+
+    def __enter__(self) -> _SimpleProgress:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        print(f'{self.desc}: {self.n}/{self.total}', file=sys.stderr)
+
+    def update(self, n: int = 1) -> None:
+        self.n += n
+        if self.n / self.total >= self._next:
+            print(f'{self.desc}: {self.n}/{self.total}', file=sys.stderr)
+            self._next += 0.1
+
+
+def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
+               gestures: bool = False, depth_topic: str | None = None,
+               info_topic: str | None = None, overlay_dir: str | Path | None = None,
+               storage: str = 'mcap', progress: bool = True, config: Any = None,
+               diagnostics_period_s: float = 1.0) -> ReplaySummary:
+    """Replay ``bag`` through the tracker and write the outputs to the new bag ``output``.
+
+    Parameters
+    ----------
+    bag : path
+        A rosbag2 folder or ``.mcap``/``.db3`` file.
+    output : path
+        The output bag folder; must not exist.
+    tracker : object with ``track(depth_mm, intrinsics)``, optional
+        Default: ``ihpe_ros.tracker.HandTracker()`` (via ``config.model_dir``).
+    gestures : bool
+        Also run the gesture detector and write ``/gestures/click`` and ``/gestures/zoom``.
+    depth_topic, info_topic : str, optional
+        Default: found by type (an Image topic with 'depth' in its name preferred).
+    overlay_dir : path, optional
+        Write one PNG overlay per processed frame there, and ``overlay.mp4`` (or ``.avi``).
+    storage : {'mcap', 'sqlite3'}
+    config : TrackerConfig, optional
+    diagnostics_period_s : float
+        Bag-time interval between ``/diagnostics`` messages.
+
+    Returns
+    -------
+    ReplaySummary
+    """
+    from ihpe_ros.ros.gestures import (
+        GESTURE_TOPICS,
+        GestureDetector,
+        decode_fingertips,
+        event_message,
+    )
+    from ihpe_ros.ros.messages import RosbagsFactory, render_overlay
+    from ihpe_ros.ros.node_core import TrackerCore
+
+    bag, output = Path(bag), Path(output)
+    if output.exists():
+        raise BagError(f'output bag {str(output)!r} exists already; choose a new path or remove '
+                       f'it')
+    start = time.perf_counter()
+    with BagSource(bag) as source:
+        depth = find_topic(source.topics, IMAGE, depth_topic, prefer=('depth', 'rect'))
+        if depth is None:
+            raise BagError(f'no sensor_msgs/msg/Image topic in {str(bag)!r}; topics: '
+                           f'{source.topics}')
+        info = find_topic(source.topics, INFO, info_topic, prefer=_namespaces(depth))
+        summary = ReplaySummary(str(bag), str(output), depth, info)
+        factory = RosbagsFactory()
+        core = TrackerCore(factory, tracker=tracker, config=config)
+        core.ensure_tracker()
+        detector = GestureDetector() if gestures else None
+        overlays = _Overlays(Path(overlay_dir)) if overlay_dir is not None else None
+        total = source.message_count(depth)
+        wanted = {depth} | ({info} if info else set())
+        last_diag: int | None = None
+        last_t = 0
+        hardware = ''
+        writer = SafeWriter(output, storage=storage, typestore=factory.typestore)
+        try:
+            with writer, (_progress(total, 'replay') if progress else _NoProgress()) as bar:
+                for topic, msgtype in OUTPUT_TOPICS.items():
+                    writer.add_topic(topic, msgtype)
+                if core.config.publish_debug_image:
+                    writer.add_topic(DEBUG_TOPIC, IMAGE)
+                if gestures:
+                    for topic, msgtype in GESTURE_TOPICS.items():
+                        writer.add_topic('/' + topic, msgtype)
+                try:
+                    for raw in source.messages(wanted):
+                        last_t = raw.timestamp
+                        if last_diag is None:
+                            last_diag = raw.timestamp
+                            core.start_window(raw.timestamp)
+                        try:
+                            msg = source.deserialize(raw)
+                        except Exception as err:  # noqa: BLE001 - corrupt CDR: count, go on
+                            if raw.topic == depth:
+                                summary.frames += 1
+                                summary.rejected['deserialize'] += 1
+                                bar.update(1)
+                            else:
+                                summary.problems.append(f'{raw.topic} at {raw.timestamp}: '
+                                                        f'undecodable CameraInfo: {err!r}')
+                            continue
+                        if raw.topic == info:
+                            core.on_camera_info(msg)
+                            continue
+                        summary.frames += 1
+                        bar.update(1)
+                        out = core.process(msg)
+                        if out is not None:
+                            hardware = out.stamp.frame_id
+                            t = raw.timestamp
+                            writer.write('/hand/joints', t, out.joints)
+                            writer.write('/hand/fingertips', t, out.fingertips)
+                            writer.write('/hand/skeleton', t, out.skeleton)
+                            if out.debug_image is not None:
+                                writer.write(DEBUG_TOPIC, t, out.debug_image)
+                            if detector is not None:
+                                for event in detector.update(decode_fingertips(out.fingertips)):
+                                    topic, event_msg = event_message(factory, event)
+                                    writer.write('/' + topic, t, event_msg)
+                                    summary.clicks += topic.endswith('click')
+                                    summary.zooms += topic.endswith('zoom')
+                            if overlays is not None:
+                                overlays.add(render_overlay(out.depth_mm, out.result,
+                                                            out.intrinsics))
+                        if raw.timestamp - last_diag >= diagnostics_period_s * 1e9:
+                            writer.write('/diagnostics', raw.timestamp,
+                                         core.diagnostics(raw.timestamp, hardware))
+                            last_diag = raw.timestamp
+                except KeyboardInterrupt:
+                    summary.interrupted = True
+                if summary.frames:
+                    writer.write('/diagnostics', last_t, core.diagnostics(last_t, hardware))
+        finally:
+            if overlays is not None:
+                overlays.close()
+                summary.overlay_files = overlays.count
+                summary.video = str(overlays.video_path) if overlays.video_path else None
+        summary.problems += source.problems
+    summary.processed = core.stats.processed
+    summary.hands = core.stats.hands
+    for reason, count in core.stats.rejected.items():
+        if reason != 'camera_info':
+            summary.rejected[reason] += count
+        else:
+            summary.problems.append(f'{count} unusable CameraInfo messages ignored')
+    summary.written = dict(writer.counts)
+    summary.wall_s = time.perf_counter() - start
+    return summary
+
+
+def _namespaces(topic: str) -> tuple[str, ...]:
+    """Prefixes of ``topic``'s namespace, longest first (``/a/b/c`` -> ``/a/b/``, ``/a/``).
+
+    A CameraInfo topic sharing more of them with the depth topic wins (its camera_info sibling).
+    """
+    parts = topic.split('/')[:-1]
+    return tuple('/'.join(parts[:n]) + '/' for n in range(len(parts), 1, -1)) + ('depth',)
+
+
+class _NoProgress:
+    def __enter__(self) -> _NoProgress:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        pass
+
+    def update(self, n: int = 1) -> None:
+        pass

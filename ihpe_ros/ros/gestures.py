@@ -1,0 +1,200 @@
+# Copyright 2026 The ihpe_ros authors. Licensed under the Apache License, Version 2.0.
+"""Click and zoom gestures from the ``hand/fingertips`` markers, without rclpy.
+
+Gestures
+--------
+**click** — a thumb–index pinch. The pinch *presses* once the thumb-tip to index-tip distance has
+stayed below ``press_mm`` (default 25 mm) for at least ``min_hold_frames`` consecutive frames
+(default 2) **and** ``min_hold_ms`` (default 60 ms); it *releases* when the distance rises above
+``release_mm`` (default 45 mm) or the hand is lost. One click event is emitted at the press (the
+stamp of the frame that confirmed it); no new click until released (hysteresis).
+
+**zoom** — the change of spread between two stretched fingertips: thumb+index, or index+middle,
+while exactly that pair is stretched and the other three fingers are folded (so an open hand or a
+wave is no zoom). The zoom starts after the pair has been held ``zoom_min_frames`` frames (default
+2); its start spread ``d0`` is taken then; every following frame with the pose held emits
+``scale = d / d0``. It ends when the pose changes or the hand is lost. No zoom during a pinch.
+
+Published by the gestures node (and ``ihpe-ros replay --gestures``), stamped with the fingertips'
+header (the input depth image's stamp and frame):
+
+==================  ==============================  =========================================
+topic               type                            content
+==================  ==============================  =========================================
+``gestures/click``  ``geometry_msgs/PointStamped``  midpoint of thumb and index tips, metres
+``gestures/zoom``   ``geometry_msgs/Vector3Stamped``  x = scale d/d0, y = spread d (m), z = d0 (m)
+==================  ==============================  =========================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ihpe_ros.joints import FINGER_NAMES
+
+__all__ = ['GESTURE_TOPICS', 'ClickEvent', 'Fingertips', 'GestureConfig', 'GestureDetector',
+           'ZoomEvent', 'decode_fingertips', 'event_message']
+
+INDEX, MIDDLE, RING, LITTLE, THUMB = range(5)
+ZOOM_PAIRS = ((THUMB, INDEX), (INDEX, MIDDLE))
+
+
+@dataclass
+class Fingertips:
+    """One frame of fingertips: ``tips_mm`` (5, 3) float64 mm, ``stretched`` (5,) bool."""
+
+    stamp_ns: int
+    frame_id: str
+    tips_mm: np.ndarray
+    stretched: np.ndarray
+
+
+@dataclass
+class ClickEvent:
+    stamp_ns: int
+    frame_id: str
+    position_mm: np.ndarray
+
+
+@dataclass
+class ZoomEvent:
+    stamp_ns: int
+    frame_id: str
+    scale: float
+    spread_mm: float
+    start_spread_mm: float
+    fingers: tuple[int, int] = field(default=(THUMB, INDEX))
+
+
+@dataclass
+class GestureConfig:
+    """Thresholds (the gestures node's parameters of the same names)."""
+
+    press_mm: float = 25.0
+    release_mm: float = 45.0
+    min_hold_frames: int = 2
+    min_hold_ms: float = 60.0
+    zoom_min_frames: int = 2
+    zoom_min_spread_mm: float = 20.0
+
+    def __post_init__(self) -> None:
+        if not 0 < self.press_mm < self.release_mm:
+            raise ValueError(f'need 0 < press_mm < release_mm, got {self.press_mm!r}, '
+                             f'{self.release_mm!r}')
+        if self.min_hold_frames < 1 or self.zoom_min_frames < 1 or self.min_hold_ms < 0:
+            raise ValueError('min_hold_frames and zoom_min_frames must be >= 1, '
+                             'min_hold_ms >= 0')
+
+
+def decode_fingertips(marker_array: Any) -> Fingertips | None:
+    """Read a ``hand/fingertips`` MarkerArray (rclpy or rosbags) as the tracker encodes it.
+
+    Returns None when there is no hand (markers with action DELETE or ``':none'`` text) or the
+    array is not a fingertips array.
+    """
+    tips = np.zeros((5, 3))
+    stretched = np.zeros(5, bool)
+    seen = np.zeros(5, bool)
+    stamp_ns, frame_id = 0, ''
+    for marker in getattr(marker_array, 'markers', []):
+        if marker.ns != 'fingertips' or not 0 <= marker.id < 5:
+            continue
+        name, _, state = str(marker.text).partition(':')
+        if marker.action != 0 or state == 'none':
+            return None
+        finger = int(marker.id)
+        if name and name != FINGER_NAMES[finger]:
+            continue
+        p = marker.pose.position
+        tips[finger] = (p.x * 1000.0, p.y * 1000.0, p.z * 1000.0)
+        stretched[finger] = state == 'stretched'
+        seen[finger] = True
+        stamp = marker.header.stamp
+        stamp_ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+        frame_id = marker.header.frame_id
+    if not seen.all():
+        return None
+    return Fingertips(stamp_ns, frame_id, tips, stretched)
+
+
+class GestureDetector:
+    """Stateful click/zoom detector; feed it one :class:`Fingertips` (or None) per frame."""
+
+    def __init__(self, config: GestureConfig | None = None) -> None:
+        self.config = config or GestureConfig()
+        self.reset()
+
+    def reset(self) -> None:
+        self.pressed = False
+        self._pinch_frames = 0
+        self._pinch_start_ns = 0
+        self._zoom_pair: tuple[int, int] | None = None
+        self._zoom_frames = 0
+        self._zoom_d0 = 0.0
+
+    def _zoom_pair_of(self, stretched: np.ndarray) -> tuple[int, int] | None:
+        for pair in ZOOM_PAIRS:
+            if stretched[list(pair)].all() and stretched.sum() == 2:
+                return pair
+        return None
+
+    def update(self, tips: Fingertips | None) -> list[ClickEvent | ZoomEvent]:
+        """Advance by one frame; return the events it produces (often none)."""
+        if tips is None:
+            self.reset()
+            return []
+        cfg = self.config
+        events: list[ClickEvent | ZoomEvent] = []
+        thumb, index = tips.tips_mm[THUMB], tips.tips_mm[INDEX]
+        pinch = float(np.linalg.norm(thumb - index))
+        if self.pressed:
+            if pinch > cfg.release_mm:
+                self.pressed = False
+                self._pinch_frames = 0
+        elif pinch < cfg.press_mm:
+            if self._pinch_frames == 0:
+                self._pinch_start_ns = tips.stamp_ns
+            self._pinch_frames += 1
+            held_ms = (tips.stamp_ns - self._pinch_start_ns) / 1e6
+            if self._pinch_frames >= cfg.min_hold_frames and held_ms >= cfg.min_hold_ms:
+                self.pressed = True
+                events.append(ClickEvent(tips.stamp_ns, tips.frame_id, (thumb + index) / 2))
+        else:
+            self._pinch_frames = 0
+        pair = None if (self.pressed or self._pinch_frames) else self._zoom_pair_of(
+            np.asarray(tips.stretched, bool))
+        if pair is None or pair != self._zoom_pair:
+            self._zoom_pair, self._zoom_frames = pair, 0
+        if pair is not None:
+            spread = float(np.linalg.norm(tips.tips_mm[pair[0]] - tips.tips_mm[pair[1]]))
+            self._zoom_frames += 1
+            if self._zoom_frames == cfg.zoom_min_frames:
+                self._zoom_d0 = spread
+            if self._zoom_frames > cfg.zoom_min_frames and self._zoom_d0 >= cfg.zoom_min_spread_mm:
+                events.append(ZoomEvent(tips.stamp_ns, tips.frame_id, spread / self._zoom_d0,
+                                        spread, self._zoom_d0, pair))
+        return events
+
+
+def event_message(factory: Any, event: ClickEvent | ZoomEvent) -> tuple[str, Any]:
+    """(relative topic, message) for an event, built with a message factory."""
+    from ihpe_ros.ros.messages import Stamp, header
+
+    head = header(factory, Stamp.from_ns(event.stamp_ns, event.frame_id))
+    if isinstance(event, ClickEvent):
+        p = np.asarray(event.position_mm, float) / 1000.0
+        point = factory.new('geometry_msgs/msg/Point', x=float(p[0]), y=float(p[1]),
+                            z=float(p[2]))
+        return 'gestures/click', factory.new('geometry_msgs/msg/PointStamped', header=head,
+                                             point=point)
+    vec = factory.new('geometry_msgs/msg/Vector3', x=float(event.scale),
+                      y=event.spread_mm / 1000.0, z=event.start_spread_mm / 1000.0)
+    return 'gestures/zoom', factory.new('geometry_msgs/msg/Vector3Stamped', header=head,
+                                        vector=vec)
+
+
+GESTURE_TOPICS = {'gestures/click': 'geometry_msgs/msg/PointStamped',
+                  'gestures/zoom': 'geometry_msgs/msg/Vector3Stamped'}

@@ -1,0 +1,317 @@
+# Copyright 2026 The ihpe_ros authors. Licensed under the Apache License, Version 2.0.
+"""``sensor_msgs/Image`` and ``sensor_msgs/CameraInfo`` <-> numpy, without rclpy or cv_bridge.
+
+The functions read only field names (``height``, ``width``, ``encoding``, ``is_bigendian``,
+``step``, ``data``; ``k``, ``p``), so they work on rclpy's messages (``data`` is an
+``array.array('B')``), on rosbags' message classes (``data`` is a numpy uint8 array) and on any
+object with those attributes (``data`` may also be ``bytes``, ``bytearray`` or ``memoryview``).
+
+Depth output contract
+---------------------
+:func:`decode_depth` always returns ``(H, W) float32`` **millimetres** with **0 for invalid**, so
+the tracker has one input type whatever the camera publishes:
+
+==========  ==================  ===========================================================
+encoding    pixel type          conversion
+==========  ==================  ===========================================================
+``16UC1``   uint16, mm (REP 118)  as is; 0 stays invalid
+``mono16``  uint16, mm          treated as ``16UC1`` (some drivers label depth so)
+``32FC1``   float32, m (REP 118)  x 1000; NaN, +-inf, zero and negative -> 0
+==========  ==================  ===========================================================
+
+Both byte orders (``is_bigendian``) are honoured, rows may be padded (``step`` larger than
+``width * bytes_per_pixel``; the padding is cropped). Every failure raises
+:class:`~ihpe_ros.errors.ImageDecodeError` with a ``reason`` attribute, one of
+:data:`DECODE_REASONS`, that the node counts in its diagnostics:
+
+============  ==========================================================================
+reason        meaning
+============  ==========================================================================
+``empty``     height or width is 0
+``encoding``  an encoding that is not a depth encoding (e.g. ``rgb8``) or not known at all
+``step``      ``step`` smaller than ``width * bytes_per_pixel``
+``size``      ``len(data) != step * height``, or the image exceeds :data:`MAX_PIXELS`
+``data``      ``data`` is not a byte buffer, or a field is missing / of the wrong type
+============  ==========================================================================
+
+CameraInfo
+----------
+:func:`intrinsics_from_camera_info` uses ``K`` (the camera matrix of the topic's image). If ``K``
+is all zeros or not finite, it falls back to ``P``'s left 3x3 block (for a rectified image such as
+``image_rect_raw``, ``P`` is by definition its camera matrix, and drivers fill both), and raises
+:class:`~ihpe_ros.errors.IntrinsicsError` when neither is usable. ``binning_*`` and ``roi`` are
+not applied (RealSense and most depth drivers leave them 0).
+"""
+
+from __future__ import annotations
+
+import array
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ihpe_ros.camera import Intrinsics
+from ihpe_ros.errors import ImageDecodeError, IntrinsicsError
+
+__all__ = [
+    'DECODE_REASONS',
+    'DEPTH_ENCODINGS',
+    'ENCODINGS',
+    'MAX_PIXELS',
+    'Encoding',
+    'decode_depth',
+    'encode_depth',
+    'image_fields',
+    'intrinsics_from_camera_info',
+    'reject',
+]
+
+#: Reasons carried by :class:`ImageDecodeError` from :func:`decode_depth`.
+DECODE_REASONS = ('empty', 'encoding', 'step', 'size', 'data')
+#: Larger images are rejected (reason ``size``) before any allocation: 16 Mpixel.
+MAX_PIXELS = 4096 * 4096
+
+
+@dataclass(frozen=True)
+class Encoding:
+    """One ``sensor_msgs/Image`` encoding: numpy base type, channels, and depth scale to mm."""
+
+    dtype: str
+    channels: int
+    mm_per_unit: float | None = None
+
+    @property
+    def pixel_bytes(self) -> int:
+        return np.dtype(self.dtype).itemsize * self.channels
+
+
+def _table() -> dict[str, Encoding]:
+    table = {
+        'rgb8': Encoding('u1', 3), 'bgr8': Encoding('u1', 3), 'rgba8': Encoding('u1', 4),
+        'bgra8': Encoding('u1', 4), 'mono8': Encoding('u1', 1), 'rgb16': Encoding('u2', 3),
+        'bgr16': Encoding('u2', 3), 'rgba16': Encoding('u2', 4), 'bgra16': Encoding('u2', 4),
+        'mono16': Encoding('u2', 1, 1.0), 'yuv422': Encoding('u1', 2),
+        'yuv422_yuy2': Encoding('u1', 2), 'bayer_rggb8': Encoding('u1', 1),
+        'bayer_bggr8': Encoding('u1', 1), 'bayer_gbrg8': Encoding('u1', 1),
+        'bayer_grbg8': Encoding('u1', 1), 'bayer_rggb16': Encoding('u2', 1),
+        'bayer_bggr16': Encoding('u2', 1), 'bayer_gbrg16': Encoding('u2', 1),
+        'bayer_grbg16': Encoding('u2', 1),
+    }
+    for bits, kinds in ((8, 'US'), (16, 'US'), (32, 'SF'), (64, 'F')):
+        for kind in kinds:
+            base = {'U': 'u', 'S': 'i', 'F': 'f'}[kind] + str(bits // 8)
+            for channels in (1, 2, 3, 4):
+                table[f'{bits}{kind}C{channels}'] = Encoding(base, channels)
+    table['16UC1'] = Encoding('u2', 1, 1.0)
+    table['32FC1'] = Encoding('f4', 1, 1000.0)
+    return table
+
+
+#: Every ``sensor_msgs/image_encodings`` name this module knows, for checks and messages.
+ENCODINGS: dict[str, Encoding] = _table()
+#: Encodings :func:`decode_depth` accepts.
+DEPTH_ENCODINGS = tuple(name for name, enc in ENCODINGS.items() if enc.mm_per_unit is not None)
+
+
+def reject(reason: str, message: str) -> ImageDecodeError:
+    """Build an :class:`ImageDecodeError` carrying ``reason`` (one of :data:`DECODE_REASONS`)."""
+    err = ImageDecodeError(message)
+    err.reason = reason
+    return err
+
+
+def _byte_buffer(data: object) -> np.ndarray:
+    """View any byte container as a 1-D uint8 array (no copy where possible)."""
+    if isinstance(data, np.ndarray):
+        if data.dtype != np.uint8:
+            raise reject('data', f'image data must be uint8, got numpy dtype {data.dtype}')
+        return data.reshape(-1)
+    if isinstance(data, array.array):
+        if data.itemsize != 1:
+            raise reject('data', f'image data must be a byte array, got array typecode '
+                                 f'{data.typecode!r}')
+        return np.frombuffer(data, dtype=np.uint8)
+    if isinstance(data, (bytes, bytearray, memoryview)):
+        return np.frombuffer(data, dtype=np.uint8)
+    if isinstance(data, (list, tuple)):
+        try:
+            return np.asarray(data, dtype=np.uint8).reshape(-1)
+        except (ValueError, OverflowError, TypeError) as err:
+            raise reject('data', f'image data list is not bytes: {err}') from None
+    raise reject('data', f'image data must be bytes, array.array or numpy uint8, got '
+                         f'{type(data).__name__}')
+
+
+def _int_field(msg: object, name: str) -> int:
+    try:
+        value = getattr(msg, name)
+    except AttributeError:
+        raise reject('data', f'image message has no field {name!r}') from None
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+        raise reject('data', f'image field {name} must be a non-negative integer, got {value!r}')
+    return int(value)
+
+
+def decode_depth(msg: object) -> np.ndarray:
+    """Decode a depth ``sensor_msgs/Image`` into millimetres.
+
+    Parameters
+    ----------
+    msg : sensor_msgs/Image (rclpy or rosbags) or any object with its fields
+        Encoding one of :data:`DEPTH_ENCODINGS`.
+
+    Returns
+    -------
+    ndarray of shape (height, width), float32, mm
+        A new array (never a view of ``msg.data``); 0 marks invalid pixels; never NaN or inf.
+
+    Raises
+    ------
+    ImageDecodeError
+        With ``reason`` in :data:`DECODE_REASONS`.
+    """
+    height = _int_field(msg, 'height')
+    width = _int_field(msg, 'width')
+    step = _int_field(msg, 'step')
+    encoding = getattr(msg, 'encoding', None)
+    if not isinstance(encoding, str):
+        raise reject('data', f'image encoding must be a string, got {encoding!r}')
+    enc = ENCODINGS.get(encoding)
+    if enc is None or enc.mm_per_unit is None:
+        known = 'a known non-depth' if enc is not None else 'an unknown'
+        raise reject('encoding', f'expected a depth encoding {list(DEPTH_ENCODINGS)}, got '
+                                 f'{known} encoding {encoding!r}')
+    if height == 0 or width == 0:
+        raise reject('empty', f'image is empty: {width}x{height}')
+    if height * width > MAX_PIXELS:
+        raise reject('size', f'image {width}x{height} exceeds {MAX_PIXELS} pixels')
+    pixel = enc.pixel_bytes
+    if step < width * pixel:
+        raise reject('step', f'step must be >= width * {pixel} = {width * pixel} bytes for '
+                             f'{encoding}, got {step}')
+    buf = _byte_buffer(getattr(msg, 'data', None))
+    if buf.size != step * height:
+        raise reject('size', f'data has {buf.size} bytes, expected step * height = '
+                             f'{step} * {height} = {step * height}')
+    big = bool(getattr(msg, 'is_bigendian', False))
+    dtype = np.dtype(enc.dtype).newbyteorder('>' if big else '<')
+    rows = buf.reshape(height, step)[:, :width * pixel]
+    pixels = np.ascontiguousarray(rows).view(dtype).reshape(height, width)
+    depth = pixels.astype(np.float32)
+    if enc.mm_per_unit != 1.0:
+        with np.errstate(over='ignore', invalid='ignore'):
+            depth *= np.float32(enc.mm_per_unit)
+    if depth.dtype.kind == 'f' and enc.dtype.startswith('f'):
+        depth[~np.isfinite(depth) | (depth < 0)] = 0.0
+    return depth
+
+
+def encode_depth(depth: np.ndarray, encoding: str = '16UC1', *, bigendian: bool = False,
+                 row_padding: int = 0) -> dict:
+    """Build the fields of a depth ``sensor_msgs/Image`` (for tests, bag writers and replays).
+
+    Parameters
+    ----------
+    depth : ndarray of shape (H, W)
+        Depth in mm (for ``16UC1``/``mono16``; rounded, clipped to 0..65535) or mm converted to m
+        for ``32FC1``; 0 = invalid (stored as NaN in ``32FC1``, as REP 118 asks).
+    encoding : str
+        One of :data:`DEPTH_ENCODINGS`.
+    bigendian : bool
+        Byte order of ``data``.
+    row_padding : int
+        Extra bytes at the end of each row (``step = width * pixel + row_padding``).
+
+    Returns
+    -------
+    dict
+        ``height``, ``width``, ``encoding``, ``is_bigendian`` (int 0/1), ``step``, ``data``
+        (bytes).
+    """
+    enc = ENCODINGS.get(encoding)
+    if enc is None or enc.mm_per_unit is None:
+        raise ValueError(f'expected a depth encoding {list(DEPTH_ENCODINGS)}, got {encoding!r}')
+    depth = np.asarray(depth, dtype=np.float64)
+    if depth.ndim != 2:
+        raise ValueError(f'depth must be 2-D, got shape {depth.shape}')
+    if enc.dtype == 'u2':
+        values = np.clip(np.rint(np.nan_to_num(depth)), 0, 65535)
+    else:
+        values = np.where(depth > 0, depth / enc.mm_per_unit, np.nan)
+    dtype = np.dtype(enc.dtype).newbyteorder('>' if bigendian else '<')
+    pixels = values.astype(dtype)
+    h, w = depth.shape
+    rows = pixels.view(np.uint8).reshape(h, w * enc.pixel_bytes)
+    if row_padding:
+        rows = np.concatenate([rows, np.full((h, row_padding), 0xAB, np.uint8)], axis=1)
+    return {'height': h, 'width': w, 'encoding': encoding, 'is_bigendian': int(bigendian),
+            'step': w * enc.pixel_bytes + row_padding, 'data': rows.tobytes()}
+
+
+def image_fields(image: np.ndarray, encoding: str = 'bgr8') -> dict:
+    """Fields of a ``sensor_msgs/Image`` holding ``image`` (little-endian, unpadded).
+
+    Parameters
+    ----------
+    image : ndarray of shape (H, W) or (H, W, C)
+        Pixel array whose dtype and channels match ``encoding``, e.g. (H, W, 3) uint8 for bgr8.
+    encoding : str
+        A name from :data:`ENCODINGS`.
+    """
+    enc = ENCODINGS.get(encoding)
+    if enc is None:
+        raise ValueError(f'unknown image encoding {encoding!r}')
+    image = np.ascontiguousarray(image, dtype=np.dtype(enc.dtype).newbyteorder('<'))
+    channels = 1 if image.ndim == 2 else image.shape[2]
+    if channels != enc.channels:
+        raise ValueError(f'{encoding} needs {enc.channels} channels, got shape {image.shape}')
+    h, w = image.shape[:2]
+    return {'height': h, 'width': w, 'encoding': encoding, 'is_bigendian': 0,
+            'step': w * enc.pixel_bytes, 'data': image.tobytes()}
+
+
+def _camera_matrix(values: object, size: int) -> tuple[float, float, float, float] | None:
+    try:
+        m = np.asarray(values, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        return None
+    if m.size != size:
+        return None
+    stride = 3 if size == 9 else 4
+    fx, cx, fy, cy = m[0], m[2], m[stride + 1], m[stride + 2]
+    if not all(math.isfinite(v) for v in (fx, fy, cx, cy)) or fx <= 0 or fy <= 0:
+        return None
+    return float(fx), float(fy), float(cx), float(cy)
+
+
+def intrinsics_from_camera_info(info: object, image_size: tuple[int, int] | None = None
+                                ) -> Intrinsics:
+    """Intrinsics from a ``sensor_msgs/CameraInfo`` (``K``, falling back to ``P``).
+
+    Parameters
+    ----------
+    info : sensor_msgs/CameraInfo (rclpy or rosbags)
+    image_size : (width, height), optional
+        Used when the message's ``width``/``height`` are 0.
+
+    Raises
+    ------
+    IntrinsicsError
+        When neither ``K`` nor ``P`` holds positive finite focal lengths and a finite principal
+        point, or the image size is unknown.
+    """
+    params = _camera_matrix(getattr(info, 'k', None), 9)
+    if params is None:
+        params = _camera_matrix(getattr(info, 'p', None), 12)
+    if params is None:
+        raise IntrinsicsError(f'CameraInfo has no usable camera matrix: K = '
+                              f'{list(np.asarray(getattr(info, "k", []), float).ravel())!r}, '
+                              f'P = {list(np.asarray(getattr(info, "p", []), float).ravel())!r}')
+    width, height = int(getattr(info, 'width', 0) or 0), int(getattr(info, 'height', 0) or 0)
+    if (width == 0 or height == 0) and image_size is not None:
+        width, height = int(image_size[0]), int(image_size[1])
+    if width <= 0 or height <= 0:
+        raise IntrinsicsError(f'CameraInfo has no image size: {width}x{height}')
+    fx, fy, cx, cy = params
+    return Intrinsics(fx, fy, cx, cy, width, height)

@@ -1,0 +1,387 @@
+# Copyright 2026 The ihpe_ros authors. Licensed under the Apache License, Version 2.0.
+"""The tracker node's logic without rclpy: shared by ``tracker_node`` (live) and ``replay`` (bags).
+
+* **Newest frame wins** (live): the image callback calls :meth:`TrackerCore.offer`, which only
+  stores the message (replacing, and counting as *dropped*, an unprocessed older one) and returns;
+  the worker calls :meth:`TrackerCore.process_pending`, which processes the newest frame only.
+  Latency is therefore bounded by about one frame's processing time, whatever the camera rate.
+  Replay calls :meth:`TrackerCore.process` on every frame (nothing is dropped).
+* **camera_info cache**: :meth:`TrackerCore.on_camera_info` keeps the last valid intrinsics; a
+  CameraInfo whose size differs from the image by one common factor (binned stream) is scaled.
+* **Rejections** are counted per reason (:data:`REJECT_REASONS`) and reported by the optional
+  ``log(reason, text)`` callback; no exception escapes :meth:`process` / :meth:`on_camera_info`.
+* **Diagnostics**: :meth:`TrackerCore.diagnostics` builds a ``diagnostic_msgs/DiagnosticArray``
+  with rate, latency, processing time, drops and rejections per reason since the last call.
+* **Smoothing**: an optional One Euro filter on the joints (reset when the hand is lost).
+
+Frames that are rejected produce no output messages; a frame without a hand produces the "no hand"
+messages described in :mod:`ihpe_ros.ros.messages`.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from ihpe_ros.camera import Intrinsics
+from ihpe_ros.errors import IhpeError, ImageDecodeError, IntrinsicsError
+from ihpe_ros.joints import NUM_FINGERS, NUM_JOINTS
+from ihpe_ros.result import TrackResult
+from ihpe_ros.ros import messages as msgs
+from ihpe_ros.ros.image_codec import DECODE_REASONS, decode_depth, intrinsics_from_camera_info
+from ihpe_ros.ros.messages import MessageFactory, Stamp
+from ihpe_ros.ros.smoothing import OneEuroFilter
+
+__all__ = ['REJECT_REASONS', 'CoreStats', 'FrameOutput', 'TrackerConfig', 'TrackerCore']
+
+#: Why a frame (or a CameraInfo) can be rejected; the keys of ``CoreStats.rejected``.
+REJECT_REASONS = DECODE_REASONS + (
+    'header',                # the image has no usable header
+    'no_camera_info',        # no valid CameraInfo received yet
+    'camera_info',           # a CameraInfo message with unusable K/P or size (the message)
+    'camera_info_mismatch',  # CameraInfo size does not match the image and is no scaled version
+    'tracker_error',         # the tracker raised (a bug; logged)
+    'output_error',          # building the output messages failed (a bug; logged)
+)
+
+DIAGNOSTIC_NAME = 'ihpe_ros: hand tracker'
+OK, WARN, ERROR = 0, 1, 2
+
+
+@dataclass
+class TrackerConfig:
+    """Settings of :class:`TrackerCore` (the node's parameters of the same names)."""
+
+    publish_debug_image: bool = False
+    smoothing: bool = False
+    smoothing_min_cutoff: float = 1.0
+    smoothing_beta: float = 0.01
+    smoothing_d_cutoff: float = 1.0
+    model_dir: str = ''
+
+
+@dataclass
+class CoreStats:
+    """Counters since start (``rejected``: reason -> count)."""
+
+    received: int = 0
+    processed: int = 0
+    dropped: int = 0
+    hands: int = 0
+    camera_infos: int = 0
+    rejected: Counter = field(default_factory=Counter)
+
+    @property
+    def rejected_total(self) -> int:
+        return sum(self.rejected.values())
+
+
+@dataclass
+class FrameOutput:
+    """The messages for one processed frame, and what they were made from."""
+
+    stamp: Stamp
+    result: TrackResult
+    depth_mm: np.ndarray
+    intrinsics: Intrinsics
+    joints: Any
+    fingertips: Any
+    skeleton: Any
+    debug_image: Any = None
+    processing_ms: float = 0.0
+
+
+def default_tracker_factory(model_dir: str = '') -> Any:
+    """Create the real tracker (imported lazily: ``ihpe_ros.tracker.HandTracker``)."""
+    try:
+        from ihpe_ros.tracker import HandTracker
+    except ImportError as err:
+        raise IhpeError(f'the hand tracker (ihpe_ros.tracker) cannot be imported: {err}') from err
+    return HandTracker(model_dir=model_dir or None)
+
+
+class _Window:
+    """Per-diagnostics-period figures."""
+
+    def __init__(self, start_ns: int | None) -> None:
+        self.start_ns = start_ns
+        self.processed = 0
+        self.latency_ms: list[float] = []
+        self.processing_ms: list[float] = []
+        self.rejected: Counter = Counter()
+        self.dropped = 0
+
+
+class TrackerCore:
+    """Node logic shared by the live node and replay.
+
+    Parameters
+    ----------
+    factory : MessageFactory
+        Builds the output messages (rosbags' classes in replay/tests, rclpy's in the node).
+    tracker : object with ``track(depth_mm, intrinsics) -> TrackResult``, optional
+        Default: ``HandTracker(model_dir=config.model_dir)``, created on first use or by
+        :meth:`ensure_tracker`. It receives depth as (H, W) float32 mm, 0 = invalid.
+    config : TrackerConfig, optional
+    log : callable(reason: str, text: str), optional
+        Told about every rejection and error (the node logs it throttled).
+    tracker_factory : callable(model_dir) -> tracker, optional
+        Used instead of :func:`default_tracker_factory` when ``tracker`` is None.
+    """
+
+    def __init__(self, factory: MessageFactory, tracker: Any = None,
+                 config: TrackerConfig | None = None,
+                 log: Callable[[str, str], None] | None = None,
+                 tracker_factory: Callable[[str], Any] | None = None) -> None:
+        self.factory = factory
+        self.config = config or TrackerConfig()
+        self._tracker = tracker
+        self._tracker_factory = tracker_factory or default_tracker_factory
+        self._log = log
+        self._lock = threading.Lock()
+        self._pending: tuple[Any, int] | None = None
+        self.camera_info: Intrinsics | None = None
+        self.stats = CoreStats()
+        self._window = _Window(None)
+        self._filter: OneEuroFilter | None = None
+        self.configure(self.config)
+
+    # -- setup -------------------------------------------------------------------------------
+    def configure(self, config: TrackerConfig) -> None:
+        """Apply (new) settings; a changed smoothing setting restarts the filter."""
+        self.config = config
+        if config.smoothing:
+            self._filter = OneEuroFilter(config.smoothing_min_cutoff, config.smoothing_beta,
+                                         config.smoothing_d_cutoff)
+        else:
+            self._filter = None
+
+    def ensure_tracker(self) -> Any:
+        """Create the tracker now if needed (so model errors show at start-up) and return it."""
+        if self._tracker is None:
+            self._tracker = self._tracker_factory(self.config.model_dir)
+        return self._tracker
+
+    # -- inputs ------------------------------------------------------------------------------
+    def _reject(self, reason: str, text: str) -> None:
+        with self._lock:
+            self.stats.rejected[reason] += 1
+            self._window.rejected[reason] += 1
+        if self._log is not None:
+            self._log(reason, text)
+
+    def on_camera_info(self, msg: Any) -> None:
+        """Cache the intrinsics of a ``sensor_msgs/CameraInfo``; bad ones are counted, ignored."""
+        try:
+            intrinsics = intrinsics_from_camera_info(msg)
+        except IntrinsicsError as err:
+            self._reject('camera_info', f'ignoring CameraInfo: {err}')
+            return
+        except Exception as err:  # noqa: BLE001 - a malformed message must not kill the node
+            self._reject('camera_info', f'ignoring malformed CameraInfo: {err!r}')
+            return
+        with self._lock:
+            self.camera_info = intrinsics
+            self.stats.camera_infos += 1
+
+    def offer(self, msg: Any, now_ns: int | None = None) -> bool:
+        """Store ``msg`` as the newest frame (live path). Returns True if an older one was dropped.
+
+        Never processes anything, so it returns at once.
+        """
+        now_ns = time.monotonic_ns() if now_ns is None else int(now_ns)
+        with self._lock:
+            self.stats.received += 1
+            dropped = self._pending is not None
+            if dropped:
+                self.stats.dropped += 1
+                self._window.dropped += 1
+            self._pending = (msg, now_ns)
+        return dropped
+
+    def has_pending(self) -> bool:
+        with self._lock:
+            return self._pending is not None
+
+    def process_pending(self, now_ns: int | None = None) -> FrameOutput | None:
+        """Process the newest stored frame, if any (live path)."""
+        with self._lock:
+            pending, self._pending = self._pending, None
+        if pending is None:
+            return None
+        return self._process(pending[0], now_ns)
+
+    def process(self, msg: Any, now_ns: int | None = None) -> FrameOutput | None:
+        """Process one frame now (replay path: every frame, no dropping).
+
+        Parameters
+        ----------
+        msg : sensor_msgs/Image
+        now_ns : int, optional
+            The current time on the clock of the image stamps (node clock; bag time in replay),
+            for the latency figure. Default: the stamp itself (latency 0).
+
+        Returns
+        -------
+        FrameOutput, or None when the frame was rejected (counted; see ``stats.rejected``).
+        """
+        with self._lock:
+            self.stats.received += 1
+        return self._process(msg, now_ns)
+
+    # -- processing --------------------------------------------------------------------------
+    def _intrinsics_for(self, depth: np.ndarray) -> Intrinsics | None:
+        info = self.camera_info
+        if info is None:
+            self._reject('no_camera_info', 'no valid CameraInfo received yet; skipping frame')
+            return None
+        h, w = depth.shape
+        if (info.width, info.height) == (w, h):
+            return info
+        factor = w / info.width
+        if abs(h / info.height - factor) < 1e-6:
+            return info.scaled(factor)
+        self._reject('camera_info_mismatch', f'CameraInfo is {info.width}x{info.height} but the '
+                                             f'image is {w}x{h}; skipping frame')
+        return None
+
+    def _sanitise(self, result: Any, intrinsics: Intrinsics) -> TrackResult:
+        if not isinstance(result, TrackResult):
+            raise TypeError(f'tracker returned {type(result).__name__}, expected TrackResult')
+        if not result.hand:
+            return result
+        joints = np.asarray(result.joints_mm, dtype=np.float32)
+        if joints.shape != (NUM_JOINTS, 3) or not np.isfinite(joints).all():
+            return TrackResult.no_hand('tracker returned non-finite joints', result.timings_ms)
+        stretched = np.asarray(result.stretched, dtype=bool).reshape(-1)
+        if stretched.size != NUM_FINGERS:
+            stretched = np.zeros(NUM_FINGERS, bool)
+        result.joints_mm, result.stretched = joints, stretched
+        return result
+
+    def _smooth(self, result: TrackResult, stamp: Stamp) -> TrackResult:
+        if self._filter is None:
+            return result
+        if not result.hand:
+            self._filter.reset()
+            return result
+        result.joints_mm = self._filter(result.joints_mm, stamp.ns * 1e-9).astype(np.float32)
+        return result
+
+    def _process(self, msg: Any, now_ns: int | None) -> FrameOutput | None:
+        start = time.perf_counter()
+        try:
+            stamp = Stamp.of(msg)
+        except Exception as err:  # noqa: BLE001
+            self._reject('header', f'image without a usable header: {err!r}')
+            return None
+        try:
+            depth = decode_depth(msg)
+        except ImageDecodeError as err:
+            self._reject(getattr(err, 'reason', 'data'), f'rejecting depth image: {err}')
+            return None
+        except Exception as err:  # noqa: BLE001
+            self._reject('data', f'rejecting malformed depth image: {err!r}')
+            return None
+        intrinsics = self._intrinsics_for(depth)
+        if intrinsics is None:
+            return None
+        try:
+            tracker = self.ensure_tracker()
+            result = self._sanitise(tracker.track(depth, intrinsics), intrinsics)
+        except Exception as err:  # noqa: BLE001 - a tracker bug must not stop the node
+            self._reject('tracker_error', f'tracker failed: {err!r}')
+            return None
+        try:
+            result = self._smooth(result, stamp)
+            out = FrameOutput(
+                stamp=stamp, result=result, depth_mm=depth, intrinsics=intrinsics,
+                joints=msgs.joints_pose_array(self.factory, stamp, result),
+                fingertips=msgs.fingertip_markers(self.factory, stamp, result),
+                skeleton=msgs.skeleton_markers(self.factory, stamp, result))
+            if self.config.publish_debug_image:
+                overlay = msgs.render_overlay(depth, result, intrinsics)
+                out.debug_image = msgs.overlay_image_msg(self.factory, stamp, overlay)
+        except Exception as err:  # noqa: BLE001
+            self._reject('output_error', f'building output messages failed: {err!r}')
+            return None
+        out.processing_ms = (time.perf_counter() - start) * 1000.0
+        latency_ms = (out.processing_ms if now_ns is None
+                      else max(0.0, (int(now_ns) - stamp.ns) / 1e6) + out.processing_ms)
+        with self._lock:
+            self.stats.processed += 1
+            self.stats.hands += int(result.hand)
+            self._window.processed += 1
+            self._window.latency_ms.append(latency_ms)
+            self._window.processing_ms.append(out.processing_ms)
+        return out
+
+    # -- diagnostics -------------------------------------------------------------------------
+    def start_window(self, now_ns: int) -> None:
+        """Start the first diagnostics period at ``now_ns`` (else it starts at the first call)."""
+        with self._lock:
+            self._window.start_ns = int(now_ns)
+
+    def diagnostics(self, now_ns: int, hardware_id: str = '') -> Any:
+        """A ``diagnostic_msgs/DiagnosticArray`` about the period since the previous call.
+
+        Parameters
+        ----------
+        now_ns : int
+            Its stamp (node clock; bag time in replay), nanoseconds; also the window's end.
+        hardware_id : str
+            E.g. the depth image's frame_id.
+        """
+        f = self.factory
+        with self._lock:
+            window, self._window = self._window, _Window(int(now_ns))
+            stats = self.stats
+            counts = {
+                'frames_received': stats.received, 'frames_processed': stats.processed,
+                'frames_dropped': stats.dropped, 'frames_rejected': stats.rejected_total,
+                'hands_found': stats.hands, 'camera_infos': stats.camera_infos}
+            rejected_all = dict(stats.rejected)
+            have_info = self.camera_info is not None
+        span_s = (int(now_ns) - window.start_ns) / 1e9 if window.start_ns is not None else 0.0
+        rate = window.processed / span_s if span_s > 0 else 0.0
+        lat = np.asarray(window.latency_ms) if window.latency_ms else np.zeros(1)
+        proc = np.asarray(window.processing_ms) if window.processing_ms else np.zeros(1)
+        values = {
+            'rate_hz': f'{rate:.2f}', 'latency_ms_mean': f'{lat.mean():.2f}',
+            'latency_ms_max': f'{lat.max():.2f}', 'processing_ms_mean': f'{proc.mean():.2f}',
+            'processing_ms_max': f'{proc.max():.2f}',
+            'window_frames_processed': str(window.processed),
+            'window_frames_dropped': str(window.dropped),
+            'window_frames_rejected': str(sum(window.rejected.values())),
+        }
+        values.update({k: str(v) for k, v in counts.items()})
+        for reason in REJECT_REASONS:
+            values[f'rejected.{reason}'] = str(rejected_all.get(reason, 0))
+        errors = window.rejected['tracker_error'] + window.rejected['output_error']
+        if errors:
+            level = ERROR
+        elif not have_info or sum(window.rejected.values()) or not window.processed:
+            level = WARN
+        else:
+            level = OK
+        message = (f'{rate:.1f} Hz, latency {lat.mean():.1f} ms, {window.dropped} dropped, '
+                   f'{sum(window.rejected.values())} rejected')
+        if not have_info:
+            message += ', waiting for camera_info'
+        if not window.processed and not window.rejected:
+            message += ', no depth frames in this period'
+        if window.rejected:
+            message += ' (' + ', '.join(f'{k}: {v}' for k, v in sorted(window.rejected.items())) \
+                + ')'
+        status = f.new(
+            'diagnostic_msgs/msg/DiagnosticStatus', level=f.byte(level), name=DIAGNOSTIC_NAME,
+            message=message, hardware_id=hardware_id,
+            values=[f.new('diagnostic_msgs/msg/KeyValue', key=k, value=v)
+                    for k, v in values.items()])
+        return f.new('diagnostic_msgs/msg/DiagnosticArray',
+                     header=msgs.header(f, Stamp.from_ns(int(now_ns))), status=[status])

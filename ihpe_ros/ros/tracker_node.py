@@ -1,0 +1,243 @@
+# Copyright 2026 The ihpe_ros authors. Licensed under the Apache License, Version 2.0.
+"""``ros2 run ihpe_ros tracker``: the hand-tracking node (rclpy, ROS 2 Jazzy). Thin by design.
+
+Subscribes (relative names, so namespaces and remaps apply):
+  ``camera/depth/image_rect_raw`` (sensor_msgs/Image, 16UC1 mm / 32FC1 m / mono16) and
+  ``camera/depth/camera_info`` (sensor_msgs/CameraInfo), sensor-data QoS (best effort, keep last)
+  unless ``reliable_qos`` is true.
+Publishes ``hand/joints``, ``hand/fingertips``, ``hand/skeleton``, ``hand/debug_image`` (if
+``publish_debug_image``) and ``/diagnostics`` (every ``diagnostics_period`` s); see
+:mod:`ihpe_ros.ros.messages` for the encodings.
+
+Threading: the image callback only stores the newest message (:meth:`TrackerCore.offer`) and
+triggers a guard condition; the guard condition's callback, in its own mutually exclusive callback
+group, processes the newest frame. With the :class:`MultiThreadedExecutor` used by :func:`main`,
+frames that arrive while one is processed replace each other (counted as dropped), so latency
+stays about one processing time. Every callback catches its exceptions; rejections are logged at
+most once per ``log_throttle`` seconds per reason (rclpy's ``throttle_duration_sec`` throttles per
+call site, which would hide all reasons but the first), with the count of the suppressed ones.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any
+
+try:
+    import rclpy
+    from rcl_interfaces.msg import (
+        FloatingPointRange,
+        IntegerRange,
+        ParameterDescriptor,
+        SetParametersResult,
+    )
+    from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+except ImportError as _err:  # no ROS 2 environment: main() explains, nothing else works
+    rclpy = None
+    _IMPORT_ERROR: ImportError | None = _err
+    Node = object
+else:
+    _IMPORT_ERROR = None
+
+from ihpe_ros.ros.node_core import TrackerConfig, TrackerCore
+
+__all__ = ['DEPTH_TOPIC', 'INFO_TOPIC', 'PARAMETERS', 'TrackerNode', 'main']
+
+DEPTH_TOPIC = 'camera/depth/image_rect_raw'
+INFO_TOPIC = 'camera/depth/camera_info'
+MISSING_ROS = ('rclpy is not importable ({err}) — source a ROS 2 Jazzy setup '
+               '(source /opt/ros/jazzy/setup.bash) and run again')
+
+#: name -> (default, description, range (lo, hi) or None, read_only); config/tracker.yaml
+#: mirrors it.
+PARAMETERS: dict[str, tuple[Any, str, tuple | None, bool]] = {
+    'reliable_qos': (False, 'Subscribe with reliable QoS instead of sensor-data (best effort) QoS',
+                     None, True),
+    'queue_depth': (1, 'Subscription history depth (keep last)', (1, 100), True),
+    'publish_debug_image': (False, 'Publish hand/debug_image (bgr8 overlay of mask and skeleton)',
+                            None, False),
+    'smoothing': (False, 'Smooth the joints over time with a One Euro filter', None, False),
+    'smoothing_min_cutoff': (1.0, 'One Euro minimum cutoff, Hz (lower: smoother, more lag)',
+                             (0.01, 30.0), False),
+    'smoothing_beta': (0.01, 'One Euro speed coefficient, 1/mm (higher: less lag when fast)',
+                       (0.0, 10.0), False),
+    'smoothing_d_cutoff': (1.0, 'One Euro derivative cutoff, Hz', (0.01, 30.0), False),
+    'diagnostics_period': (1.0, 'Seconds between /diagnostics messages', (0.1, 60.0), True),
+    'log_throttle': (5.0, 'Log each rejection reason at most once per this many seconds',
+                     (0.0, 3600.0), False),
+    'model_dir': ('', 'Tracker model folder; empty: the models shipped with the package',
+                  None, True),
+}
+
+
+def _descriptor(name: str) -> Any:
+    default, description, bounds, read_only = PARAMETERS[name]
+    d = ParameterDescriptor(name=name, description=description, read_only=read_only)
+    if bounds is not None and isinstance(default, float):
+        d.floating_point_range = [FloatingPointRange(from_value=float(bounds[0]),
+                                                     to_value=float(bounds[1]), step=0.0)]
+    elif bounds is not None:
+        d.integer_range = [IntegerRange(from_value=int(bounds[0]), to_value=int(bounds[1]),
+                                        step=1)]
+    return d
+
+
+class TrackerNode(Node):
+    """The tracker node. ``tracker`` / ``factory`` are for tests (defaults: HandTracker, rclpy
+    message classes)."""
+
+    def __init__(self, *, tracker: Any = None, factory: Any = None, **node_kwargs: Any) -> None:
+        super().__init__('hand_tracker', **node_kwargs)
+        for name, (default, *_rest) in PARAMETERS.items():
+            self.declare_parameter(name, default, _descriptor(name))
+        if factory is None:
+            from ihpe_ros.ros.messages import ImportlibFactory
+            factory = ImportlibFactory()
+        self.factory = factory
+        self._last_log: dict[str, float] = {}
+        self._suppressed: dict[str, int] = {}
+        self.core = TrackerCore(factory, tracker=tracker, config=self._config(),
+                                log=self._log_rejection)
+        self.core.ensure_tracker()  # model problems fail here, with the file named
+
+        depth = int(self.get_parameter('queue_depth').value)
+        if self.get_parameter('reliable_qos').value:
+            qos = QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
+                             reliability=ReliabilityPolicy.RELIABLE)
+        else:
+            qos = QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
+                             reliability=qos_profile_sensor_data.reliability)
+        self.input_qos = qos
+        out_qos = QoSProfile(depth=5)
+        cls = factory.cls
+        self.io_group = MutuallyExclusiveCallbackGroup()
+        self.work_group = MutuallyExclusiveCallbackGroup()
+        self.image_sub = self.create_subscription(
+            cls('sensor_msgs/msg/Image'), DEPTH_TOPIC, self.image_callback, qos,
+            callback_group=self.io_group)
+        self.info_sub = self.create_subscription(
+            cls('sensor_msgs/msg/CameraInfo'), INFO_TOPIC, self.info_callback, qos,
+            callback_group=self.io_group)
+        self.joints_pub = self.create_publisher(cls('geometry_msgs/msg/PoseArray'),
+                                                'hand/joints', out_qos)
+        self.fingertips_pub = self.create_publisher(cls('visualization_msgs/msg/MarkerArray'),
+                                                    'hand/fingertips', out_qos)
+        self.skeleton_pub = self.create_publisher(cls('visualization_msgs/msg/MarkerArray'),
+                                                  'hand/skeleton', out_qos)
+        self.debug_pub = self.create_publisher(cls('sensor_msgs/msg/Image'), 'hand/debug_image',
+                                               out_qos)
+        self.diag_pub = self.create_publisher(cls('diagnostic_msgs/msg/DiagnosticArray'),
+                                              '/diagnostics', QoSProfile(depth=10))
+        self.work = self.create_guard_condition(self.work_callback,
+                                                callback_group=self.work_group)
+        self.diag_timer = self.create_timer(float(self.get_parameter('diagnostics_period').value),
+                                            self.diagnostics_callback,
+                                            callback_group=self.io_group)
+        self.add_on_set_parameters_callback(self.parameters_callback)
+        self.core.start_window(self.get_clock().now().nanoseconds)
+        self._hardware_id = ''
+        kind = 'reliable' if self.get_parameter('reliable_qos').value else 'best-effort'
+        self.get_logger().info(f'hand tracker ready: {DEPTH_TOPIC} + {INFO_TOPIC}, {kind} QoS')
+
+    def _config(self, overrides: dict | None = None) -> TrackerConfig:
+        values = {name: self.get_parameter(name).value for name in PARAMETERS}
+        values.update(overrides or {})
+        return TrackerConfig(
+            publish_debug_image=bool(values['publish_debug_image']),
+            smoothing=bool(values['smoothing']),
+            smoothing_min_cutoff=float(values['smoothing_min_cutoff']),
+            smoothing_beta=float(values['smoothing_beta']),
+            smoothing_d_cutoff=float(values['smoothing_d_cutoff']),
+            model_dir=str(values['model_dir']))
+
+    def _log_rejection(self, reason: str, text: str) -> None:
+        now = time.monotonic()
+        period = float(self.get_parameter('log_throttle').value)
+        if now - self._last_log.get(reason, -1e18) < period:
+            self._suppressed[reason] = self._suppressed.get(reason, 0) + 1
+            return
+        more = self._suppressed.pop(reason, 0)
+        self._last_log[reason] = now
+        suffix = f' ({more} more "{reason}" since the last report)' if more else ''
+        self.get_logger().warning(f'[{reason}] {text}{suffix}')
+
+    # -- callbacks ------------------------------------------------------------------------
+    def image_callback(self, msg: Any) -> None:
+        try:
+            self.core.offer(msg, self.get_clock().now().nanoseconds)
+            self.work.trigger()
+        except Exception as err:  # noqa: BLE001 - never let a callback raise
+            self._log_rejection('callback', f'image callback failed: {err!r}')
+
+    def info_callback(self, msg: Any) -> None:
+        self.core.on_camera_info(msg)  # catches everything itself
+
+    def work_callback(self) -> None:
+        try:
+            out = self.core.process_pending(self.get_clock().now().nanoseconds)
+            if out is None:
+                return
+            self._hardware_id = out.stamp.frame_id
+            self.joints_pub.publish(out.joints)
+            self.fingertips_pub.publish(out.fingertips)
+            self.skeleton_pub.publish(out.skeleton)
+            if out.debug_image is not None:
+                self.debug_pub.publish(out.debug_image)
+        except Exception as err:  # noqa: BLE001
+            self._log_rejection('callback', f'processing or publishing failed: {err!r}')
+
+    def diagnostics_callback(self) -> None:
+        try:
+            self.diag_pub.publish(self.core.diagnostics(self.get_clock().now().nanoseconds,
+                                                        self._hardware_id))
+        except Exception as err:  # noqa: BLE001
+            self._log_rejection('callback', f'diagnostics failed: {err!r}')
+
+    def parameters_callback(self, params: list) -> Any:
+        changes = {p.name: p.value for p in params if p.name in PARAMETERS}
+        try:
+            config = self._config(changes)
+            if config.smoothing:
+                from ihpe_ros.ros.smoothing import OneEuroFilter
+                OneEuroFilter(config.smoothing_min_cutoff, config.smoothing_beta,
+                              config.smoothing_d_cutoff)
+        except (TypeError, ValueError) as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        self.core.configure(config)
+        return SetParametersResult(successful=True)
+
+
+def _missing_ros(program: str) -> int:
+    print(f'ihpe_ros {program}: ' + MISSING_ROS.format(err=_IMPORT_ERROR), file=sys.stderr)
+    return 1
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``ros2 run ihpe_ros tracker`` (Jazzy style)."""
+    if rclpy is None:
+        sys.exit(_missing_ros('tracker'))
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = TrackerNode()
+        executor = MultiThreadedExecutor(num_threads=2)
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception as err:  # noqa: BLE001 - start-up errors (e.g. model files): one line
+        print(f'ihpe_ros tracker: error: {err}', file=sys.stderr)
+        return 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

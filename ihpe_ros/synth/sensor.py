@@ -1,0 +1,146 @@
+# Copyright 2026 The ihpe_ros authors. Licensed under the Apache License, Version 2.0.
+"""Depth-sensor effects applied to a clean rendered depth image, each switchable.
+
+* distance-dependent noise: Gaussian, ``sigma = a + b * (z / 1 m)^2`` mm, plus a low-frequency
+  component (slightly wavy surfaces);
+* missing pixels at silhouette edges (depth discontinuities);
+* missing pixels at grazing incidence (surface nearly parallel to the ray);
+* flying pixels: just outside a silhouette, depths between the foreground and what is behind;
+* random holes: small elliptic blobs of invalid pixels;
+* 1 mm quantisation to uint16 (0 = invalid).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+__all__ = ['SensorModel', 'apply_sensor']
+
+_FAR = 1.0e5
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """Switches and strengths of the sensor effects (defaults: a structured-light/ToF camera).
+
+    Attributes
+    ----------
+    noise : bool
+    noise_a_mm, noise_b_mm : float
+        ``sigma = a + b * (z / 1000)^2`` mm.
+    lowfreq_mm : float
+        Std of the low-frequency component, mm.
+    edge_dropout : float
+        Probability that a pixel on a depth discontinuity is invalid.
+    grazing_dropout : bool
+        Drop pixels whose |cos incidence| is below ``grazing_cos`` (more likely the smaller).
+    grazing_cos : float
+    flying_pixels : float
+        Probability that a pixel just outside a silhouette gets an in-between depth.
+    holes_per_frame : float
+        Mean number of random holes.
+    quantise : bool
+        Round to 1 mm (always done when converting to uint16; False keeps sub-mm as float).
+    """
+
+    noise: bool = True
+    noise_a_mm: float = 0.6
+    noise_b_mm: float = 2.2
+    lowfreq_mm: float = 0.8
+    edge_dropout: float = 0.45
+    grazing_dropout: bool = True
+    grazing_cos: float = 0.28
+    flying_pixels: float = 0.25
+    holes_per_frame: float = 1.5
+    quantise: bool = True
+
+    @classmethod
+    def off(cls) -> SensorModel:
+        """A perfect sensor (only the conversion to uint16 mm)."""
+        return cls(noise=False, lowfreq_mm=0.0, edge_dropout=0.0, grazing_dropout=False,
+                   flying_pixels=0.0, holes_per_frame=0.0)
+
+
+def _discontinuity(z: np.ndarray, jump_mm: float) -> np.ndarray:
+    """Pixels with a 4-neighbour whose depth differs by more than ``jump_mm`` (inf = far)."""
+    zf = np.where(np.isfinite(z), z, _FAR).astype(np.float32)
+    hi = cv2.dilate(zf, np.ones((3, 3), np.uint8))
+    lo = cv2.erode(zf, np.ones((3, 3), np.uint8))
+    return ((hi - zf) > jump_mm) | ((zf - lo) > jump_mm)
+
+
+def apply_sensor(depth: np.ndarray, cos_incidence: np.ndarray, model: SensorModel,
+                 rng: np.random.Generator) -> np.ndarray:
+    """Turn a clean depth image into a sensor-like one.
+
+    Parameters
+    ----------
+    depth : ndarray of shape (H, W), float64, mm
+        Clean depth, ``inf`` where nothing was hit.
+    cos_incidence : ndarray of shape (H, W), float32
+    model : SensorModel
+    rng : numpy Generator
+
+    Returns
+    -------
+    ndarray of shape (H, W), float64, mm
+        Noisy depth, 0 where invalid (not yet quantised).
+    """
+    z = depth.copy()
+    valid = np.isfinite(z)
+    h, w = z.shape
+    drop = np.zeros((h, w), dtype=bool)
+    # Random numbers are drawn only for the pixels an effect can touch (speed).
+    if model.edge_dropout > 0 or model.flying_pixels > 0:
+        edge = _discontinuity(z, 12.0)
+    if model.flying_pixels > 0:
+        zf = np.where(valid, z, _FAR).astype(np.float32)
+        near = cv2.erode(zf, np.ones((3, 3), np.uint8))     # nearest neighbour surface
+        cand = np.flatnonzero(edge & (near < zf - 12.0))
+        cand = cand[rng.random(cand.size) < model.flying_pixels]
+        zc = z.reshape(-1)[cand]
+        nc = near.reshape(-1)[cand].astype(np.float64)
+        behind = np.where(np.isfinite(zc), zc, nc + rng.uniform(20.0, 200.0, cand.size))
+        z.reshape(-1)[cand] = nc + rng.uniform(0.1, 0.9, cand.size) * (behind - nc)
+        valid.reshape(-1)[cand] = True
+    if model.edge_dropout > 0:
+        idx = np.flatnonzero(edge & valid)
+        drop.reshape(-1)[idx[rng.random(idx.size) < model.edge_dropout]] = True
+    if model.grazing_dropout:
+        c = cos_incidence.reshape(-1)
+        idx = np.flatnonzero(valid.reshape(-1) & (c > 0) & (c < model.grazing_cos))
+        p = np.clip((model.grazing_cos - c[idx]) / model.grazing_cos, 0.0, 1.0) ** 0.7
+        drop.reshape(-1)[idx[rng.random(idx.size) < p]] = True
+    if model.holes_per_frame > 0:
+        n = rng.poisson(model.holes_per_frame)
+        vidx = np.flatnonzero(valid)
+        if n and vidx.size:
+            hole = np.zeros((h, w), np.uint8)
+            for k in vidx[rng.integers(0, vidx.size, size=n)]:
+                axes = (int(rng.integers(1, 5)), int(rng.integers(1, 4)))
+                cv2.ellipse(hole, (int(k % w), int(k // w)), axes, float(rng.uniform(0, 180)),
+                            0.0, 360.0, 1, -1)
+            drop |= hole.astype(bool)
+    keep = valid & ~drop
+    out = np.zeros((h, w))
+    idx = np.flatnonzero(keep)
+    zk = z.reshape(-1)[idx]
+    if model.noise and idx.size:
+        zm = zk / 1000.0
+        zk = zk + rng.standard_normal(idx.size) * (model.noise_a_mm + model.noise_b_mm * zm * zm)
+        if model.lowfreq_mm > 0:
+            coarse = rng.standard_normal((max(2, h // 16), max(2, w // 16))).astype(np.float32)
+            low = cv2.resize(coarse, (w, h), interpolation=cv2.INTER_CUBIC)
+            zk = zk + low.reshape(-1)[idx] * model.lowfreq_mm
+    out.reshape(-1)[idx] = zk
+    return out
+
+
+def to_uint16_mm(depth: np.ndarray, quantise: bool = True) -> np.ndarray:
+    """Round a float depth (mm, 0 or inf = invalid) to uint16 mm (0 = invalid)."""
+    z = np.where(np.isfinite(depth), depth, 0.0)
+    z = np.rint(z) if quantise else np.floor(z)
+    return np.clip(z, 0, 65535).astype(np.uint16)

@@ -1,0 +1,235 @@
+# Copyright 2026 The ihpe_ros authors. Licensed under the Apache License, Version 2.0.
+"""The whole IHPE tracker: segmentation -> cascade -> stretched-finger detection -> voting.
+
+:class:`HandTracker` is the one object the ROS node, the bag replay and the command-line tools
+call. It imports no ROS. One call maps a depth image and its intrinsics to a
+:class:`~ihpe_ros.result.TrackResult`; a frame without a usable hand gives a normal result with
+``hand=False`` and a reason, never an exception.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ihpe_ros.camera import Intrinsics
+from ihpe_ros.cascade import CascadedHandRegressor
+from ihpe_ros.features import prepare_feature_image
+from ihpe_ros.fingers import FingerParams, assign_fingers, detect_stretched_fingers
+from ihpe_ros.joints import FINGER_JOINTS, NUM_FINGERS, NUM_JOINTS
+from ihpe_ros.result import TrackResult
+from ihpe_ros.segmentation import SegmentationParams, segment_hand
+from ihpe_ros.voting import VotingForest, VotingParams, vote_joints
+
+__all__ = ['HandTracker', 'TrackerConfig', 'depth_to_mm', 'clamp_to_frustum']
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Settings of every stage of the tracker.
+
+    Attributes
+    ----------
+    segmentation : SegmentationParams
+    fingers : FingerParams
+    voting : VotingParams
+    refine : bool
+        Run the stretched-finger refinement (False gives the paper's baseline).
+    near_mm, far_mm : float
+        Depth range joints are kept in (the frustum's near and far planes), mm.
+    """
+
+    segmentation: SegmentationParams = field(default_factory=SegmentationParams)
+    fingers: FingerParams = field(default_factory=FingerParams)
+    voting: VotingParams = field(default_factory=VotingParams)
+    refine: bool = True
+    near_mm: float = 50.0
+    far_mm: float = 5000.0
+
+
+def depth_to_mm(depth: np.ndarray) -> np.ndarray:
+    """Convert a REP 118 depth image to float32 millimetres.
+
+    Parameters
+    ----------
+    depth : ndarray of shape (H, W)
+        uint16 in millimetres, or float32/float64 in metres; 0, NaN and inf are invalid.
+
+    Returns
+    -------
+    ndarray of shape (H, W), float32
+        Depth in mm, 0 where invalid (NaN, inf, negative).
+    """
+    depth = np.asarray(depth)
+    if depth.ndim != 2:
+        raise ValueError(f'expected a (H, W) depth image, got shape {depth.shape}')
+    if depth.dtype == np.uint16:
+        return depth.astype(np.float32)
+    if depth.dtype.kind == 'f':
+        with np.errstate(invalid='ignore', over='ignore'):
+            mm = depth.astype(np.float32) * np.float32(1000.0)
+        mm[~np.isfinite(mm) | (mm < 0)] = 0.0
+        return mm
+    raise ValueError(f'expected uint16 (mm) or float (m) depth, got dtype {depth.dtype}')
+
+
+def clamp_to_frustum(joints_mm: np.ndarray, intrinsics: Intrinsics, near_mm: float,
+                     far_mm: float) -> np.ndarray:
+    """Move joints into the camera frustum: depth in [near, far], pixel inside the image.
+
+    Parameters
+    ----------
+    joints_mm : ndarray of shape (J, 3), mm, finite
+    intrinsics : Intrinsics
+    near_mm, far_mm : float
+
+    Returns
+    -------
+    ndarray of shape (J, 3), float32
+    """
+    uvz = intrinsics.project(joints_mm)
+    uvz[:, 2] = np.clip(uvz[:, 2], near_mm, far_mm)
+    uvz[:, 0] = np.clip(uvz[:, 0], -0.5, intrinsics.width - 0.5)
+    uvz[:, 1] = np.clip(uvz[:, 1], -0.5, intrinsics.height - 0.5)
+    return intrinsics.unproject(uvz).astype(np.float32)
+
+
+def _joint_confidence(joints_mm: np.ndarray, mask: np.ndarray, intrinsics: Intrinsics,
+                      refined: np.ndarray, spread_mm: np.ndarray) -> np.ndarray:
+    """Heuristic per-joint confidence in [0, 1].
+
+    A joint the cascade placed over the hand mask scores 0.5 (0.25 off the mask); a joint that
+    won votes scores 0.6 to 1 depending on how tightly its votes agree.
+    """
+    uvz = intrinsics.project(joints_mm)
+    h, w = mask.shape
+    u = np.clip(np.round(uvz[:, 0]).astype(int), 0, w - 1)
+    v = np.clip(np.round(uvz[:, 1]).astype(int), 0, h - 1)
+    on_mask = mask[v, u]
+    confidence = np.where(on_mask, 0.5, 0.25).astype(np.float32)
+    voted = 0.6 + 0.4 * np.exp(-spread_mm / 10.0)
+    return np.where(refined, voted, confidence).astype(np.float32)
+
+
+class HandTracker:
+    """IHPE hand tracker: cascaded regression refined on the stretched-out fingers.
+
+    Parameters
+    ----------
+    model_dir : str or Path, optional
+        Folder with ``cascade.npz/json`` and ``voting.npz/json``; the shipped ``models/`` by
+        default. Loading validates every file (no pickle) and raises
+        :class:`~ihpe_ros.errors.ModelFileError` naming the file when one is missing or corrupt.
+    config : TrackerConfig, optional
+    cascade : CascadedHandRegressor, optional
+        An already loaded baseline (instead of reading it from ``model_dir``).
+    voting : VotingForest, optional
+        An already loaded voting forest.
+    """
+
+    def __init__(self, model_dir: str | Path | None = None, config: TrackerConfig | None = None,
+                 cascade: CascadedHandRegressor | None = None,
+                 voting: VotingForest | None = None) -> None:
+        if model_dir is None and (cascade is None or voting is None):
+            from ihpe_ros.resources import models_dir
+            model_dir = models_dir()
+        self.config = config or TrackerConfig()
+        t0 = time.perf_counter()
+        self.cascade = cascade if cascade is not None else CascadedHandRegressor.load(model_dir)
+        self.voting = voting if voting is not None else VotingForest.load(model_dir)
+        self.model_load_s = time.perf_counter() - t0
+        self.model_dir = Path(model_dir) if model_dir is not None else None
+
+    def track(self, depth: np.ndarray, intrinsics: Intrinsics) -> TrackResult:
+        """Track the hand in a REP 118 depth image (uint16 mm or float32 m).
+
+        Never raises for bad image content: an unusable frame gives ``hand=False`` with a reason.
+        """
+        try:
+            depth_mm = depth_to_mm(depth)
+        except ValueError as err:
+            return TrackResult.no_hand(f'bad depth image: {err}')
+        return self.track_mm(depth_mm, intrinsics)
+
+    def track_mm(self, depth_mm: np.ndarray, intrinsics: Intrinsics,
+                 refine: bool | None = None) -> TrackResult:
+        """Track the hand in a depth image in millimetres.
+
+        Parameters
+        ----------
+        depth_mm : ndarray of shape (H, W), float32
+            Depth, mm; 0 or non-finite marks invalid pixels.
+        intrinsics : Intrinsics
+            Must match the image size.
+        refine : bool, optional
+            Override ``config.refine`` for this call.
+
+        Returns
+        -------
+        TrackResult
+        """
+        config = self.config
+        refine = config.refine if refine is None else refine
+        timings: dict[str, float] = {}
+        t0 = time.perf_counter()
+        depth_mm = np.asarray(depth_mm)
+        if depth_mm.ndim != 2 or depth_mm.size == 0:
+            return TrackResult.no_hand(f'bad depth image shape {depth_mm.shape}')
+        if depth_mm.shape != (intrinsics.height, intrinsics.width):
+            return TrackResult.no_hand(
+                f'image is {depth_mm.shape[1]}x{depth_mm.shape[0]} but the camera info says '
+                f'{intrinsics.width}x{intrinsics.height}')
+        depth_mm = depth_mm.astype(np.float32, copy=True)
+        depth_mm[~np.isfinite(depth_mm) | (depth_mm < 0)] = 0.0
+
+        segment = segment_hand(depth_mm, intrinsics, config.segmentation)
+        t1 = time.perf_counter()
+        timings['segmentation'] = (t1 - t0) * 1e3
+        if not segment.found:
+            return TrackResult.no_hand(segment.reason, timings)
+
+        baseline = self.cascade.predict(depth_mm, intrinsics, segment=segment)
+        t2 = time.perf_counter()
+        timings['cascade'] = (t2 - t1) * 1e3
+        if baseline.shape != (NUM_JOINTS, 3) or not np.all(np.isfinite(baseline)):
+            return TrackResult.no_hand('the cascade gave no finite estimate', timings)
+        baseline = clamp_to_frustum(baseline, intrinsics, config.near_mm, config.far_mm)
+
+        joints = baseline.copy()
+        refined = np.zeros(NUM_JOINTS, bool)
+        spread = np.zeros(NUM_JOINTS, np.float32)
+        stretched = np.zeros(NUM_FINGERS, bool)
+        if refine:
+            detected = detect_stretched_fingers(segment.mask, depth_mm, intrinsics,
+                                                config.fingers, segment.palm_center_uv)
+            assigned = assign_fingers(detected, baseline) if detected else {}
+            t3 = time.perf_counter()
+            timings['finger_detection'] = (t3 - t2) * 1e3
+            update = []
+            for finger, detection in assigned.items():
+                stretched[finger] = True
+                chain = FINGER_JOINTS[finger, 1:]
+                candidate = np.asarray(detection.joints_mm[1:], dtype=np.float32)
+                if np.all(np.isfinite(candidate)):
+                    joints[chain] = candidate
+                    update.extend(int(j) for j in chain)
+            if update:
+                feature_image = prepare_feature_image(depth_mm, segment.mask)
+                votes = vote_joints(self.voting, depth_mm, segment.mask, intrinsics, joints,
+                                    np.array(update), config.voting, feature_image)
+                joints = votes.joints_mm
+                refined = votes.refined
+                spread = votes.spread_mm
+            timings['voting'] = (time.perf_counter() - t3) * 1e3
+            if not np.all(np.isfinite(joints)):
+                joints, refined = baseline.copy(), np.zeros(NUM_JOINTS, bool)
+            joints = clamp_to_frustum(joints, intrinsics, config.near_mm, config.far_mm)
+
+        confidence = _joint_confidence(joints, segment.mask, intrinsics, refined, spread)
+        timings['total'] = (time.perf_counter() - t0) * 1e3
+        return TrackResult(hand=True, joints_mm=joints.astype(np.float32), stretched=stretched,
+                           confidence=confidence, refined=refined, mask=segment.mask,
+                           timings_ms=timings, baseline_joints_mm=baseline)

@@ -1,0 +1,119 @@
+# Copyright 2026 The ihpe_ros authors. Licensed under the Apache License, Version 2.0.
+"""Tests of the cascaded hierarchical regressor on small synthetic data."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from ihpe_ros.camera import MSRA_INTRINSICS
+from ihpe_ros.cascade import CascadedHandRegressor, segment_from_mask
+from ihpe_ros.errors import ModelFileError
+from ihpe_ros.frames import LabelledFrame
+from ihpe_ros.joints import ICVL16, MSRA21, convert_joints
+
+synth = pytest.importorskip('ihpe_ros.synth')
+
+GESTURES = ('1', '5', 'Y', 'I', 'MP', 'TIP')
+SMALL = dict(n_trees=3, max_depth=10, n_candidates=150, max_features=40, n_init=2,
+             segmentation='mask', update_folds=0, random_state=0)
+
+
+def _frames(intrinsics=MSRA_INTRINSICS, subjects=('0', '1'), n=2, seed=0):
+    return list(synth.generate_frames(list(subjects), n, seed, intrinsics=intrinsics,
+                                      noise=False, gestures=GESTURES))
+
+
+def _errors(model, frames):
+    pred = model.predict_frames(frames, use_mask=True)
+    truth = np.stack([f.joints_mm for f in frames])
+    return np.linalg.norm(pred - truth, axis=-1)
+
+
+@pytest.fixture(scope='module')
+def trained():
+    frames = _frames()
+    return CascadedHandRegressor(**SMALL).fit(frames), frames
+
+
+def test_fit_predict_improves_on_initial_pose(trained):
+    model, frames = trained
+    pred = model.predict(frames[0].depth_mm, frames[0].intrinsics,
+                         segment=segment_from_mask(frames[0].depth_mm, frames[0].intrinsics,
+                                                   frames[0].mask))
+    assert pred.shape == (21, 3) and pred.dtype == np.float32 and np.isfinite(pred).all()
+    errors = _errors(model, frames)
+    # The initial pose: mean shapes at the mask centroid.
+    init = CascadedHandRegressor(**dict(SMALL, n_palm_stages=0, n_finger_stages=0))
+    init.fit(frames)
+    assert errors.mean() < 0.7 * _errors(init, frames).mean()
+    assert len(model.palm_stages_) == 3 and len(model.finger_stages_) == 3
+
+
+def test_fit_is_reproducible(trained):
+    model, frames = trained
+    again = CascadedHandRegressor(**SMALL).fit(frames)
+    assert_allclose(again.predict_frames(frames[:3], use_mask=True),
+                    model.predict_frames(frames[:3], use_mask=True))
+
+
+def test_save_load_roundtrip_and_corruption(trained, tmp_path):
+    model, frames = trained
+    npz, js = model.save(tmp_path / 'm', extra_manifest={'training_data': 'synthetic test'})
+    loaded = CascadedHandRegressor.load(tmp_path / 'm')
+    assert_allclose(loaded.predict_frames(frames[:4], use_mask=True),
+                    model.predict_frames(frames[:4], use_mask=True), atol=1e-4)
+    assert loaded.layout_ is MSRA21
+    npz.write_bytes(npz.read_bytes()[:100])
+    with pytest.raises(ModelFileError, match='sha256'):
+        CascadedHandRegressor.load(tmp_path / 'm')
+    with pytest.raises(ModelFileError, match='does not exist'):
+        CascadedHandRegressor.load(tmp_path / 'nothing')
+
+
+def test_other_camera_resolution_and_focal_length(trained):
+    """The same hands seen at 640x480, f=483 (2x upsampled) give the same estimates."""
+    model, frames = trained
+    held_out = _frames(subjects=('8',), n=1, seed=3)
+    big = []
+    for f in held_out:
+        depth = cv2.resize(f.depth_mm, None, fx=2, fy=2, interpolation=cv2.INTER_NEAREST)
+        mask = cv2.resize(f.mask.view(np.uint8), None, fx=2, fy=2,
+                          interpolation=cv2.INTER_NEAREST).astype(bool)
+        big.append(LabelledFrame(depth, f.intrinsics.scaled(2.0), f.joints_mm, mask=mask))
+    assert big[0].depth_mm.shape == (480, 640)
+    small_pred = model.predict_frames(held_out, use_mask=True)
+    big_pred = model.predict_frames(big, use_mask=True)
+    diff = np.linalg.norm(small_pred - big_pred, axis=-1)
+    e_small = _errors(model, held_out).mean()
+    assert np.median(diff) < 3.0 and diff.mean() < 0.3 * e_small, (diff.mean(), e_small)
+
+
+def test_icvl_layout():
+    frames = []
+    for f in _frames(n=1):
+        j = convert_joints(f.joints_mm, MSRA21, ICVL16)
+        j[0] = 0.5 * (f.joints_mm[0] + f.joints_mm[5])     # ICVL's palm centre
+        frames.append(LabelledFrame(f.depth_mm, f.intrinsics, j.astype(np.float32), ICVL16,
+                                    mask=f.mask))
+    model = CascadedHandRegressor(**dict(SMALL, n_palm_stages=1, n_finger_stages=1))
+    model.fit(frames)
+    pred = model.predict_frames(frames[:2], use_mask=True)
+    assert pred.shape == (2, 16, 3) and np.isfinite(pred).all()
+
+
+def test_no_hand_gives_nan_and_unfitted_raises(trained):
+    model, _ = trained
+    empty = np.zeros((240, 320), np.uint16)
+    seg = segment_from_mask(empty, MSRA_INTRINSICS, np.zeros((240, 320), bool))
+    assert not seg.found
+    assert np.isnan(model.predict(empty, MSRA_INTRINSICS, segment=seg)).all()
+    with pytest.raises(RuntimeError, match='not fitted'):
+        CascadedHandRegressor().predict(empty, MSRA_INTRINSICS, segment=seg)
+
+
+def test_fit_rejects_too_few_frames():
+    with pytest.raises(ValueError, match='at least 2'):
+        CascadedHandRegressor(**SMALL).fit(_frames(subjects=('0',), n=1)[:1])

@@ -1,0 +1,303 @@
+# Copyright 2026 The ihpe_ros authors. Licensed under the Apache License, Version 2.0.
+"""Round trips and conventions of the dataset readers and writers."""
+
+from __future__ import annotations
+
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ihpe_ros.camera import ICVL_INTRINSICS, MSRA_INTRINSICS, NYU_INTRINSICS
+from ihpe_ros.datasets import icvl, msra, nyu, results
+from ihpe_ros.errors import DatasetFormatError, ImageDecodeError
+from ihpe_ros.frames import LabelledFrame
+from ihpe_ros.joints import ICVL16, MSRA21, NYU14
+
+SHARED = Path(__file__).resolve().parents[1].parent / 'shared' / 'real'
+PUBLISHED = SHARED / 'published_results'
+
+
+def _hand_depth(rng, height=240, width=320, box=(100, 60, 180, 170)):
+    depth = np.zeros((height, width), np.float32)
+    left, top, right, bottom = box
+    depth[top:bottom, left:right] = rng.uniform(300, 500, (bottom - top, right - left))
+    depth[top + 5, left + 3] = 0.0  # a hole inside the box stays a hole
+    return depth
+
+
+def _msra_frame(rng, subject='3', gesture='IP', stretched=True):
+    joints = rng.uniform(-80, 80, (21, 3)).astype(np.float32)
+    joints[:, 2] += 400
+    flags = rng.random(5) < 0.5 if stretched else None
+    return LabelledFrame(depth_mm=_hand_depth(rng), intrinsics=MSRA_INTRINSICS, joints_mm=joints,
+                         layout=MSRA21, stretched=flags, subject=subject, gesture=gesture)
+
+
+# ----------------------------------------------------------------------------- MSRA15
+
+def test_msra_round_trip_is_exact(tmp_path):
+    rng = np.random.default_rng(0)
+    frames = [_msra_frame(rng, subject='3', gesture='IP') for _ in range(3)]
+    frames += [_msra_frame(rng, subject='P0', gesture='1') for _ in range(2)]
+    with msra.MsraWriter(tmp_path) as writer:
+        for frame in frames:
+            writer.write(frame)
+    assert (tmp_path / 'P3' / 'IP' / '000002_depth.bin').is_file()
+    assert (tmp_path / 'P3' / 'IP' / 'stretched.txt').is_file()
+    read = list(msra.iter_msra(tmp_path))
+    # P0 comes before P3
+    assert [f.name for f in read] == ['P0/1/000000_depth.bin', 'P0/1/000001_depth.bin'] + [
+        f'P3/IP/{i:06d}_depth.bin' for i in range(3)]
+    for original, back in zip(frames[3:] + frames[:3], read):
+        assert back.depth_mm.dtype == np.float32 and back.depth_mm.shape == (240, 320)
+        np.testing.assert_array_equal(back.depth_mm, original.depth_mm)
+        np.testing.assert_array_equal(back.joints_mm, original.joints_mm)
+        np.testing.assert_array_equal(back.stretched, original.stretched)
+        assert back.subject == msra.msra_subject(original.subject)
+        assert back.gesture == original.gesture
+        assert back.intrinsics == MSRA_INTRINSICS
+
+
+def test_msra_bin_header_and_tight_box(tmp_path):
+    depth = np.zeros((240, 320), np.float32)
+    depth[50:60, 70:90] = 400.0
+    path = tmp_path / '000000_depth.bin'
+    assert msra.write_msra_bin(path, depth) == (70, 50, 90, 60)
+    header = np.fromfile(path, '<i4', 6)
+    assert header.tolist() == [320, 240, 70, 50, 90, 60]
+    assert path.stat().st_size == 24 + 4 * 20 * 10
+    back, box = msra.read_msra_bin(path)
+    assert box == (70, 50, 90, 60)
+    np.testing.assert_array_equal(back, depth)
+
+
+def test_msra_bin_mask_zeroes_outside_and_empty_frame(tmp_path):
+    depth = np.full((240, 320), 900.0, np.float32)
+    mask = np.zeros((240, 320), bool)
+    mask[10:20, 30:35] = True
+    assert msra.write_msra_bin(tmp_path / 'a.bin', depth, mask) == (30, 10, 35, 20)
+    back, _ = msra.read_msra_bin(tmp_path / 'a.bin')
+    np.testing.assert_array_equal(back, np.where(mask, depth, 0))
+    assert msra.write_msra_bin(tmp_path / 'b.bin', np.zeros((240, 320))) == (0, 0, 0, 0)
+    assert not msra.read_msra_bin(tmp_path / 'b.bin')[0].any()
+
+
+def test_msra_bin_truncated_file_is_reported(tmp_path):
+    path = tmp_path / 'x.bin'
+    msra.write_msra_bin(path, _hand_depth(np.random.default_rng(1)))
+    path.write_bytes(path.read_bytes()[:-4])
+    with pytest.raises(DatasetFormatError, match='needs .* bytes'):
+        msra.read_msra_bin(path)
+
+
+def test_msra_joint_file_axis_convention(tmp_path):
+    # MSRA's joint.txt has y up and z negative: a point 400 mm in front of the camera, above
+    # its centre, is written (x, +y, -400); in the optical frame it is (x, -y, +400).
+    line = ' '.join(['10 20 -400'] * 21)
+    (tmp_path / 'joint.txt').write_text(f'1\n{line}\n')
+    joints = msra.read_msra_joints(tmp_path / 'joint.txt')
+    assert joints.shape == (1, 21, 3) and joints.dtype == np.float32
+    np.testing.assert_array_equal(joints[0, 0], [10, -20, 400])
+    u, v, z = MSRA_INTRINSICS.project(joints[0, 0])
+    assert v < MSRA_INTRINSICS.cy and z > 0  # above the centre = smaller row
+    msra.write_msra_joints(tmp_path / 'again.txt', joints)
+    assert (tmp_path / 'again.txt').read_text().split('\n')[1].split()[:3] == ['10.0', '20.0',
+                                                                             '-400.0']
+
+
+def test_msra_joint_count_mismatch_is_reported(tmp_path):
+    (tmp_path / 'joint.txt').write_text('2\n' + ' '.join(['1'] * 63) + '\n')
+    with pytest.raises(DatasetFormatError, match='says 2 frames, found 1'):
+        msra.read_msra_joints(tmp_path / 'joint.txt')
+
+
+def test_iter_msra_streams_and_filters(tmp_path):
+    rng = np.random.default_rng(2)
+    with msra.MsraWriter(tmp_path) as writer:
+        for subject in ('0', '1'):
+            for gesture in ('TIP', '5'):
+                writer.write(_msra_frame(rng, subject, gesture, stretched=False))
+    frames = msra.iter_msra(tmp_path, subjects=[1], gestures=['5'])
+    assert isinstance(frames, types.GeneratorType)
+    first = next(frames)
+    assert (first.subject, first.gesture, first.name) == ('P1', '5', 'P1/5/000000_depth.bin')
+    assert first.stretched is None
+    assert next(frames, None) is None
+    # gesture folders come in MSRA's order: '5' before 'TIP'
+    assert [f.gesture for f in msra.iter_msra(tmp_path, subjects=['P0'])] == ['5', 'TIP']
+
+
+def test_msra_subject_names():
+    assert msra.msra_subject('3') == msra.msra_subject('P3') == msra.msra_subject(3) == 'P3'
+    with pytest.raises(DatasetFormatError, match='subject'):
+        msra.msra_subject('left')
+
+
+def test_msra_writer_refuses_frames_it_cannot_store(tmp_path):
+    rng = np.random.default_rng(3)
+    frame = _msra_frame(rng, gesture='')
+    with msra.MsraWriter(tmp_path) as writer, pytest.raises(DatasetFormatError, match='gesture'):
+        writer.write(frame)
+    frame = _msra_frame(rng)
+    frame.layout, frame.joints_mm = ICVL16, np.zeros((16, 3), np.float32)
+    with msra.MsraWriter(tmp_path) as writer, pytest.raises(DatasetFormatError, match='MSRA21'):
+        writer.write(frame)
+
+
+def test_stretched_file_round_trip_and_errors(tmp_path):
+    flags = np.array([[1, 0, 0, 0, 1], [0, 0, 0, 0, 0]], bool)
+    msra.write_stretched(tmp_path / 's.txt', flags)
+    assert (tmp_path / 's.txt').read_text() == '2\n1 0 0 0 1\n0 0 0 0 0\n'
+    np.testing.assert_array_equal(msra.read_stretched(tmp_path / 's.txt'), flags)
+    (tmp_path / 'bad.txt').write_text('1\n1 0 2 0 1\n')
+    with pytest.raises(DatasetFormatError, match='five 0/1 flags'):
+        msra.read_stretched(tmp_path / 'bad.txt')
+
+
+def test_read_msra_labels_matches_iter(tmp_path):
+    rng = np.random.default_rng(4)
+    with msra.MsraWriter(tmp_path) as writer:
+        for gesture in ('1', '2'):
+            writer.write(_msra_frame(rng, '8', gesture))
+    joints, flags = msra.read_msra_labels(tmp_path)
+    frames = list(msra.iter_msra(tmp_path))
+    np.testing.assert_array_equal(joints, np.stack([f.joints_mm for f in frames]))
+    np.testing.assert_array_equal(flags, np.stack([f.stretched for f in frames]))
+
+
+# ----------------------------------------------------------------------------- ICVL / NYU
+
+def _image_frame(rng, layout, intrinsics, name):
+    depth = np.zeros((intrinsics.height, intrinsics.width), np.uint16)
+    depth[40:120, 60:160] = rng.integers(250, 600, (80, 100))
+    uvd = np.column_stack([rng.uniform(60, 160, layout.num_joints),
+                           rng.uniform(40, 120, layout.num_joints),
+                           rng.uniform(250, 600, layout.num_joints)])
+    joints = intrinsics.unproject(uvd).astype(np.float32)
+    return LabelledFrame(depth_mm=depth, intrinsics=intrinsics, joints_mm=joints, layout=layout,
+                         name=name)
+
+
+@pytest.mark.parametrize('module, writer, reader, layout, intrinsics', [
+    ('icvl', icvl.IcvlWriter, icvl.iter_icvl, ICVL16, icvl.ICVL_IMAGE_INTRINSICS),
+    ('nyu', nyu.NyuWriter, nyu.iter_nyu, NYU14, NYU_INTRINSICS),
+])
+def test_image_dataset_round_trip(tmp_path, module, writer, reader, layout, intrinsics):
+    rng = np.random.default_rng(5)
+    frames = [_image_frame(rng, layout, intrinsics, f'seq_a/image_{i:04d}.png') for i in range(3)]
+    with writer(tmp_path) as out:
+        for frame in frames:
+            out.write(frame)
+    read = reader(tmp_path, 'labels.txt')
+    assert not isinstance(read, list)
+    read = list(read)
+    assert len(read) == 3
+    for original, back in zip(frames, read):
+        assert back.depth_mm.dtype == np.uint16
+        np.testing.assert_array_equal(back.depth_mm, original.depth_mm)
+        np.testing.assert_allclose(back.joints_mm, original.joints_mm, atol=1e-3)
+        assert back.layout is layout and back.name == original.name and back.subject == 'seq_a'
+        assert back.intrinsics == intrinsics
+
+
+def test_nyu_depth_is_green_high_byte_blue_low_byte(tmp_path):
+    import cv2
+
+    image = np.zeros((480, 640, 3), np.uint8)
+    image[0, 0] = (0x34, 0x02, 0xFF)  # B, G, R: depth 2 * 256 + 0x34 = 564
+    cv2.imwrite(str(tmp_path / 'd.png'), image)
+    depth = nyu.read_nyu_depth(tmp_path / 'd.png')
+    assert depth.dtype == np.uint16 and depth[0, 0] == 564 and depth[0, 1] == 0
+
+
+def test_icvl_reader_rejects_8bit_png(tmp_path):
+    import cv2
+
+    cv2.imwrite(str(tmp_path / 'x.png'), np.zeros((240, 320), np.uint8))
+    with pytest.raises(ImageDecodeError, match='16-bit'):
+        icvl.read_icvl_depth(tmp_path / 'x.png')
+
+
+def test_icvl_labels_without_names_need_a_list_file(tmp_path):
+    rng = np.random.default_rng(6)
+    frame = _image_frame(rng, ICVL16, icvl.ICVL_IMAGE_INTRINSICS, 'image_0000.png')
+    icvl.write_icvl_depth(tmp_path / 'image_0000.png', frame.depth_mm)
+    uvd = icvl.ICVL_IMAGE_INTRINSICS.project(frame.joints_mm)[None]
+    results.write_uvd_labels(tmp_path / 'labels.txt', uvd)
+    with pytest.raises(DatasetFormatError, match='list_file'):
+        list(icvl.iter_icvl(tmp_path, 'labels.txt'))
+    (tmp_path / 'list.txt').write_text('image_0000.png\n')
+    (back,) = icvl.iter_icvl(tmp_path, 'labels.txt', list_file='list.txt')
+    np.testing.assert_allclose(back.joints_mm, frame.joints_mm, atol=1e-3)
+
+
+# ----------------------------------------------------------------------------- joint files
+
+def test_uvd_labels_with_and_without_names(tmp_path):
+    uvd = np.arange(2 * 16 * 3, dtype=np.float64).reshape(2, 16, 3) + 0.5
+    results.write_uvd_labels(tmp_path / 'a.txt', uvd, names=['x/1.png', 'x/2.png'])
+    results.write_uvd_labels(tmp_path / 'b.txt', uvd)
+    names, a = results.read_uvd_labels_with_names(tmp_path / 'a.txt', 16)
+    assert names == ['x/1.png', 'x/2.png']
+    np.testing.assert_array_equal(a, uvd)
+    np.testing.assert_array_equal(results.read_uvd_labels(tmp_path / 'b.txt', 16), uvd)
+    with pytest.raises(DatasetFormatError, match='expected 42 numbers'):
+        results.read_uvd_labels(tmp_path / 'b.txt', 14)
+
+
+def test_result_file_round_trip(tmp_path):
+    rng = np.random.default_rng(7)
+    joints = rng.uniform(-100, 500, (4, 21, 3)).astype(np.float32)
+    joints[1, 3] = np.nan
+    flags = rng.random((4, 5)) < 0.5
+    path = tmp_path / 'r.csv'
+    results.write_result_file(path, joints, MSRA21, names=['a', 'b', 'c', 'd'], stretched=flags)
+    assert path.read_text().startswith(results.RESULT_MAGIC + '\n# layout: msra\n')
+    back, layout, back_flags, names = results.read_result_file(path)
+    assert layout is MSRA21 and names == ['a', 'b', 'c', 'd']
+    np.testing.assert_array_equal(back.astype(np.float32), joints)
+    np.testing.assert_array_equal(back_flags, flags)
+    results.write_result_file(tmp_path / 'n.csv', joints[:, :14], NYU14)
+    back, layout, back_flags, _ = results.read_result_file(tmp_path / 'n.csv')
+    assert layout is NYU14 and back_flags is None and back.shape == (4, 14, 3)
+
+
+def test_result_file_with_wrong_header_is_reported(tmp_path):
+    path = tmp_path / 'r.csv'
+    results.write_result_file(path, np.zeros((1, 16, 3)), ICVL16)
+    path.write_text(path.read_text().replace('# layout: icvl', '# layout: msra'))
+    with pytest.raises(DatasetFormatError, match='column header does not match'):
+        results.read_result_file(path)
+
+
+def test_load_joints_file_recognises_each_kind(tmp_path):
+    rng = np.random.default_rng(8)
+    frames = [_msra_frame(rng, '2', '1') for _ in range(2)]
+    with msra.MsraWriter(tmp_path / 'msra') as writer:
+        for frame in frames:
+            writer.write(frame)
+    expected = np.stack([f.joints_mm for f in frames])
+    for source in (tmp_path / 'msra', tmp_path / 'msra' / 'P2' / '1' / 'joint.txt'):
+        joints, layout, flags = results.load_joints_file(source, 'msra')
+        assert layout is MSRA21
+        np.testing.assert_array_equal(joints, expected)
+        np.testing.assert_array_equal(flags, np.stack([f.stretched for f in frames]))
+    uvd = rng.uniform(100, 300, (3, 16, 3))
+    results.write_uvd_labels(tmp_path / 'icvl.txt', uvd)
+    joints, layout, flags = results.load_joints_file(tmp_path / 'icvl.txt', 'icvl')
+    assert layout is ICVL16 and flags is None
+    np.testing.assert_allclose(joints, ICVL_INTRINSICS.unproject(uvd), atol=1e-4)
+    with pytest.raises(DatasetFormatError, match='does not exist'):
+        results.load_joints_file(tmp_path / 'nope.txt', 'icvl')
+
+
+@pytest.mark.skipif(not PUBLISHED.is_dir(), reason=f'{PUBLISHED} (shared real data) is absent')
+def test_published_icvl_label_file_with_and_without_names_agree():
+    gt_dir = PUBLISHED / 'groundtruth' / 'icvl'
+    plain = results.read_uvd_labels(gt_dir / 'icvl_test_groundtruth_label.txt', 16)
+    names, seq1 = results.read_uvd_labels_with_names(gt_dir / 'test_seq_1.txt', 16)
+    assert plain.shape == (1596, 16, 3) and seq1.shape == (702, 16, 3)
+    assert names[0] == 'test_seq_1/image_0000.png'
+    np.testing.assert_allclose(plain[:702], seq1, atol=1e-3)

@@ -1,0 +1,31 @@
+# Copyright 2026 The ihpe_ros authors. Licensed under the Apache License, Version 2.0.
+"""The baseline-versus-refined experiment and its detection scores."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ihpe_ros.experiment import detection_scores, run_experiment
+from ihpe_ros.tracker import HandTracker
+
+
+def test_detection_scores_are_identity_aware():
+    truth = np.array([[1, 1, 0, 0, 0], [1, 0, 0, 0, 1]], bool)
+    detected = np.array([[1, 0, 1, 0, 0], [1, 0, 0, 0, 1]], bool)
+    scores = detection_scores(truth, detected)
+    assert (scores['tp'], scores['fp'], scores['fn']) == (3, 1, 1)
+    assert scores['precision'] == 0.75 and scores['recall'] == 0.75
+    assert scores['per_finger']['middle']['recall'] == 0.0
+    assert np.isnan(scores['per_finger']['little']['precision'])
+
+
+def test_experiment_reports_baseline_and_refined(tiny_models_dir, test_frames):
+    result = run_experiment(test_frames[:6], HandTracker(tiny_models_dir))
+    report = result.report()
+    assert report['frames'] == 6
+    assert 0 < report['hand_found'] <= 6
+    for key in ('baseline', 'refined'):
+        assert report[key]['frames'] == report['hand_found']
+        assert len(report[key]['per_joint_mm']) == 21
+        assert report[key]['mean_mm'] > 0
+    assert 0.0 <= report['detection']['recall'] <= 1.0 or np.isnan(report['detection']['recall'])

@@ -1,0 +1,122 @@
+# Copyright 2026 The ihpe_ros authors. Licensed under the Apache License, Version 2.0.
+"""Tests of the depth-difference features."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from ihpe_ros.camera import Intrinsics
+from ihpe_ros.features import (
+    BACKGROUND_MM,
+    pixel_features,
+    pose_indexed_features,
+    prepare_feature_image,
+    random_offset_pairs,
+    random_pose_features,
+)
+
+
+def _ramp(h: int = 40, w: int = 50) -> np.ndarray:
+    """Depth that encodes the pixel: 1000 + 10 * u + 1000 * v... kept in a plane-like ramp."""
+    v, u = np.mgrid[0:h, 0:w]
+    return (300.0 + u + 100.0 * v).astype(np.float32)
+
+
+def test_prepare_feature_image_background_and_mask():
+    depth = np.array([[0, 500], [600, 700]], dtype=np.uint16)
+    mask = np.array([[True, True], [False, True]])
+    image = prepare_feature_image(depth, mask)
+    assert image.dtype == np.float32
+    assert_allclose(image, [[BACKGROUND_MM, 500], [BACKGROUND_MM, 700]])
+    assert_allclose(prepare_feature_image(depth), [[BACKGROUND_MM, 500], [600, 700]])
+
+
+def test_prepare_feature_image_rejects_bad_shapes():
+    with pytest.raises(ValueError, match='mask shape'):
+        prepare_feature_image(np.ones((3, 3)), np.ones((2, 3), bool))
+    with pytest.raises(ValueError, match=r'\(H, W\)'):
+        prepare_feature_image(np.ones(3))
+
+
+def test_random_offset_pairs_in_disc_and_seeded():
+    a = random_offset_pairs(1000, 50.0, np.random.default_rng(3), p_zero=0.5)
+    b = random_offset_pairs(1000, 50.0, np.random.default_rng(3), p_zero=0.5)
+    assert a.shape == (1000, 2, 2) and a.dtype == np.float32
+    assert_allclose(a, b)
+    assert np.linalg.norm(a, axis=-1).max() <= 50.0 + 1e-4
+    zero = np.all(a[:, 1] == 0, axis=1).mean()
+    assert 0.4 < zero < 0.6
+
+
+def test_pixel_features_value_and_depth_scaling():
+    image = _ramp()
+    pixels = np.array([[10, 10], [20, 5]])
+    depth = np.array([500.0, 1000.0])
+    # Offsets in pixel*mm: 1000 pixel*mm = 2 px at 500 mm, 1 px at 1000 mm.
+    offsets = np.array([[[1000.0, 0.0], [0.0, 0.0]], [[0.0, 1000.0], [0.0, -1000.0]]])
+    f = pixel_features(image, pixels, depth, offsets)
+    assert f.shape == (2, 2) and f.dtype == np.float32
+    assert_allclose(f[:, 0], [2.0, 1.0])
+    assert_allclose(f[:, 1], [400.0, 200.0])
+
+
+def test_pixel_features_out_of_image_and_focal_scaling():
+    image = _ramp()
+    pixels = np.array([[0, 0]])
+    offsets = np.array([[[-10.0, 0.0], [0.0, 0.0]], [[10.0, 0.0], [0.0, 0.0]]])
+    f = pixel_features(image, pixels, np.array([500.0]), offsets, focal_px=500.0)
+    assert_allclose(f[0, 0], BACKGROUND_MM - 300.0)     # 10 px to the left: outside
+    assert_allclose(f[0, 1], 10.0)                       # 10 mm * 500 px / 500 mm = 10 px
+
+
+def test_pixel_features_rejects_bad_shapes():
+    with pytest.raises(ValueError, match='offsets'):
+        pixel_features(_ramp(), np.zeros((3, 2), int), np.ones(3), np.zeros((4, 2)))
+    with pytest.raises(ValueError, match='depth_at_pixels'):
+        pixel_features(_ramp(), np.zeros((3, 2), int), np.ones(2), np.zeros((4, 2, 2)))
+
+
+def test_pose_indexed_features_metric_rotation_and_lazy():
+    intr = Intrinsics(200.0, 200.0, 25.0, 20.0, 50, 40)
+    image = _ramp()
+    # A joint at 400 mm straight at pixel (25, 20); 10 mm = 5 px there.
+    joints = np.array([[[0.0, 0.0, 400.0]], [[0.0, 0.0, 400.0]]])
+    angles = np.array([0.0, np.pi / 2])
+    joint = np.array([0, 0, 0])
+    offsets = np.array([[[10.0, 0.0], [0.0, 0.0]],
+                        [[0.0, 0.0], [0.0, 0.0]],
+                        [[0.0, 0.0], [0.0, 0.0]]], dtype=np.float32)
+    use_ref = np.array([False, True, False])
+    f = pose_indexed_features(image, intr, joints, angles, joint, offsets, use_ref)
+    assert f.shape == (2, 3)
+    assert_allclose(f[0, 0], 5.0)                       # +5 px in u
+    assert_allclose(f[1, 0], 500.0)                     # rotated by 90 deg: +5 px in v
+    centre = image[20, 25]
+    assert_allclose(f[:, 1], centre - 400.0)            # reference-depth feature
+    assert_allclose(f[:, 2], 0.0)
+    lazy = pose_indexed_features(image, intr, joints, angles, joint, offsets, use_ref,
+                                 sample_idx=np.array([1, 0, 1]))
+    assert_allclose(lazy, [f[1, 0], f[0, 1], f[1, 2]])
+
+
+def test_pose_indexed_features_same_metric_probe_on_other_camera():
+    """The same 3D surface seen by two cameras gives the same features (metric offsets)."""
+    def render(intr: Intrinsics) -> np.ndarray:
+        # A tilted plane z = 400 + 0.5 x (mm) seen through ``intr``.
+        v, u = np.mgrid[0:intr.height, 0:intr.width].astype(np.float64)
+        a = (u - intr.cx) / intr.fx
+        return (400.0 / (1.0 - 0.5 * a)).astype(np.float32)
+
+    rng = np.random.default_rng(0)
+    bank = random_pose_features(200, 1, 40.0, rng)
+    joints = np.array([[[0.0, 0.0, 400.0]]])
+    values = []
+    for intr in (Intrinsics(241.42, 241.42, 160, 120, 320, 240),
+                 Intrinsics(600.0, 600.0, 320, 240, 640, 480)):
+        values.append(pose_indexed_features(render(intr), intr, joints, np.zeros(1),
+                                            bank['joint'], bank['offsets'],
+                                            bank['use_ref_depth']))
+    # Rounding to the pixel grid differs; on a smooth plane the error stays ~1 px * slope.
+    assert np.abs(values[0] - values[1]).max() < 2.0

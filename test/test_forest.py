@@ -1,0 +1,120 @@
+# Copyright 2026 The ihpe_ros authors. Licensed under the Apache License, Version 2.0.
+"""Tests of the compact forest: equality with scikit-learn, lazy traversal, stacking."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from ihpe_ros.forest import CompactForest, train_forest
+
+
+def _data(n: int = 600, f: int = 40, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    X = rng.normal(size=(n, f)).astype(np.float32) * 50.0
+    y = np.stack([X[:, 0] + 0.5 * X[:, 3], np.abs(X[:, 7]), X[:, 1] * (X[:, 2] > 0)], axis=1)
+    return X, y
+
+
+@pytest.mark.parametrize('kind', ['extra', 'random'])
+@pytest.mark.parametrize('max_depth', [3, 20])
+def test_compact_equals_sklearn(kind, max_depth):
+    X, y = _data()
+    model = train_forest(X, y, kind=kind, n_trees=4, max_depth=max_depth, max_features=10,
+                         random_state=1)
+    forest, used = CompactForest.from_sklearn(model)
+    Xt, _ = _data(300, seed=5)
+    expected = model.predict(Xt)
+    assert_allclose(forest.predict(Xt[:, used]), expected, rtol=1e-5, atol=1e-4)
+    assert forest.predict(Xt[:, used]).dtype == np.float32
+    assert forest.n_trees == 4 and forest.n_outputs == 3
+    assert forest.max_depth <= max_depth
+
+
+def test_thresholds_exact_at_float32_boundaries():
+    """Samples exactly on a threshold go the same way as in scikit-learn."""
+    X, y = _data(200, 8)
+    model = train_forest(X, y, n_trees=2, max_depth=6, max_features=8)
+    forest, used = CompactForest.from_sklearn(model)
+    thresholds = np.concatenate([e.tree_.threshold[e.tree_.children_left >= 0]
+                                 for e in model.estimators_])
+    feats = np.concatenate([e.tree_.feature[e.tree_.children_left >= 0]
+                            for e in model.estimators_])
+    Xb = np.repeat(X[:1], thresholds.size, axis=0)
+    Xb[np.arange(thresholds.size), feats] = thresholds.astype(np.float32)
+    Xb = np.concatenate([Xb, np.nextafter(Xb, np.float32(np.inf))])
+    assert_allclose(forest.predict(Xb[:, used]), model.predict(Xb), rtol=1e-5,
+                    atol=1e-4)
+
+
+def test_feature_ids_keep_only_used_columns():
+    X, y = _data(300, 30)
+    model = train_forest(X, y, n_trees=2, max_depth=2, max_features=30)
+    ids = np.arange(100, 130)
+    forest, used = CompactForest.from_sklearn(model, feature_ids=ids)
+    assert forest.n_features == used.size < 30
+    assert np.all(np.isin(used, ids))
+    assert_allclose(forest.predict(X[:, used - 100]), model.predict(X), rtol=1e-5, atol=1e-4)
+    with pytest.raises(ValueError, match='feature_ids'):
+        CompactForest.from_sklearn(model, feature_ids=np.arange(3))
+
+
+def test_predict_lazy_equals_predict_and_reads_few_features():
+    X, y = _data()
+    model = train_forest(X, y, n_trees=8, max_depth=20, max_features=10)
+    forest, used = CompactForest.from_sklearn(model)
+    Xu = X[:50, used]
+    reads = []
+
+    def feature_fn(sample_idx, feature_idx):
+        reads.append(sample_idx.size)
+        return Xu[sample_idx, feature_idx]
+
+    assert_allclose(forest.predict_lazy(feature_fn, 50), forest.predict(Xu), rtol=1e-6)
+    assert sum(reads) <= 50 * 8 * forest.max_depth
+
+
+def test_float16_values_close_and_smaller():
+    X, y = _data()
+    model = train_forest(X, y, n_trees=4)
+    f32, used = CompactForest.from_sklearn(model)
+    f16, _ = CompactForest.from_sklearn(model, values_dtype=np.float16)
+    assert f16.values.dtype == np.float16 and f16.nbytes < f32.nbytes
+    assert_allclose(f16.predict(X[:, used]), f32.predict(X[:, used]), rtol=2e-3, atol=0.05)
+
+
+def test_stack_evaluates_forests_in_one_traversal():
+    X, y = _data()
+    forests, cols = [], []
+    for seed in range(3):
+        model = train_forest(X, y + seed, n_trees=3, max_features=10, random_state=seed)
+        forest, used = CompactForest.from_sklearn(model)
+        forests.append(forest)
+        cols.append(used)
+    stacked = CompactForest.stack(forests)
+    assert stacked.n_groups == 3 and stacked.n_trees == 9
+    Xs = np.concatenate([X[:, c] for c in cols], axis=1)
+    expected = np.concatenate([f.predict(X[:, c]) for f, c in zip(forests, cols)], axis=1)
+    assert_allclose(stacked.predict(Xs), expected, rtol=1e-6, atol=1e-5)
+    assert_allclose(stacked.predict_lazy(lambda s, k: Xs[s, k], X.shape[0]), expected,
+                    rtol=1e-6, atol=1e-5)
+
+
+def test_arrays_roundtrip_and_validation():
+    X, y = _data()
+    forest, used = CompactForest.from_sklearn(train_forest(X, y, n_trees=2))
+    again = CompactForest.from_arrays(forest.to_arrays('p_'), 'p_')
+    assert_allclose(again.predict(X[:, used]), forest.predict(X[:, used]))
+    arrays = forest.to_arrays()
+    arrays['threshold'] = arrays['threshold'][:-1]
+    with pytest.raises(ValueError, match='threshold'):
+        CompactForest.from_arrays(arrays)
+    with pytest.raises(ValueError, match=r'expected X of shape'):
+        forest.predict(X)
+
+
+def test_train_forest_rejects_unknown_kind():
+    X, y = _data(50)
+    with pytest.raises(ValueError, match='forest kind'):
+        train_forest(X, y, kind='boosted')

@@ -1,0 +1,118 @@
+# Copyright 2026 The ihpe_ros authors. Licensed under the Apache License, Version 2.0.
+"""Click (pinch with hysteresis and minimum hold) and zoom logic, and the gestures node wiring."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent / 'fake_rclpy'))
+
+from ihpe_ros.result import TrackResult  # noqa: E402
+from ihpe_ros.ros import gestures_node  # noqa: E402
+from ihpe_ros.ros.gestures import (  # noqa: E402
+    ClickEvent,
+    Fingertips,
+    GestureConfig,
+    GestureDetector,
+    ZoomEvent,
+    decode_fingertips,
+)
+from ihpe_ros.ros.messages import RosbagsFactory, Stamp, fingertip_markers  # noqa: E402
+
+F = RosbagsFactory()
+MS = 1_000_000
+ALL = np.ones(5, bool)
+
+
+def tips(t_ms, pinch_mm=80.0, stretched=ALL, spread_mm=None, pair=(4, 0)):
+    p = np.tile([0.0, 0.0, 500.0], (5, 1)) + np.arange(5)[:, None] * [30.0, 0, 0]
+    p[4] = p[0] + [0.0, pinch_mm, 0.0]
+    if spread_mm is not None:
+        p[pair[0]] = p[pair[1]] + [spread_mm, 0.0, 0.0]
+    return Fingertips(int(t_ms * MS), 'cam', p, np.asarray(stretched, bool))
+
+
+def run(frames):
+    det = GestureDetector()
+    return [(f.stamp_ns // MS if f else None, e) for f in frames for e in det.update(f)]
+
+
+def test_click_needs_hold_and_hysteresis():
+    dists = [80, 20, 20, 20, 20, 35, 20, 50, 20, 20, 20, 20]
+    events = run([tips(33 * k, d) for k, d in enumerate(dists)])
+    clicks = [t for t, e in events if isinstance(e, ClickEvent)]
+    # pinch starts at 33 ms; 2 frames and >= 60 ms -> confirmed at 99 ms; 35 mm does not release;
+    # 50 mm releases; the next pinch starts at 264 ms and is confirmed at 330 ms.
+    assert clicks == [99, 330]
+
+
+def test_no_click_on_a_short_pinch_or_when_hand_lost():
+    assert run([tips(0, 80), tips(33, 10), tips(66, 80)]) == []
+    assert run([tips(0, 10), tips(33, 10), None, tips(99, 10)]) == []
+
+
+def test_click_position_is_midpoint():
+    det = GestureDetector(GestureConfig(min_hold_frames=1, min_hold_ms=0))
+    (event,) = det.update(tips(0, 10))
+    np.testing.assert_allclose(event.position_mm, [0, 5, 500])
+
+
+def test_zoom_scale_relative_to_start():
+    two = np.array([True, False, False, False, True])
+    frames = [tips(33 * k, stretched=two, spread_mm=s) for k, s in
+              enumerate([60, 60, 60, 90, 120])]
+    zooms = [e for _, e in run(frames)]
+    assert all(isinstance(e, ZoomEvent) for e in zooms)
+    assert [round(e.scale, 3) for e in zooms] == [1.0, 1.5, 2.0]
+    assert zooms[0].fingers == (4, 0)
+
+
+def test_zoom_index_middle_and_not_for_open_hand():
+    pair = np.array([True, True, False, False, False])
+    frames = [tips(33 * k, stretched=pair, spread_mm=s, pair=(1, 0)) for k, s in
+              enumerate([40, 40, 20])]
+    assert [round(e.scale, 2) for _, e in run(frames)] == [0.5]
+    assert run([tips(33 * k, spread_mm=40 + k) for k in range(6)]) == []
+
+
+def test_config_validation():
+    with pytest.raises(ValueError, match='press_mm < release_mm'):
+        GestureConfig(press_mm=50, release_mm=40)
+
+
+def test_decode_fingertips_roundtrip():
+    joints = np.zeros((21, 3), np.float32)
+    joints[[4, 8, 12, 16, 20]] = [[1, 2, 300], [4, 5, 600], [7, 8, 900], [1, 1, 100],
+                                  [2, 2, 200]]
+    stretched = np.array([1, 0, 1, 0, 1], bool)
+    msg = fingertip_markers(F, Stamp(4, 5, 'cam'),
+                            TrackResult(hand=True, joints_mm=joints, stretched=stretched))
+    decoded = decode_fingertips(msg)
+    np.testing.assert_allclose(decoded.tips_mm, joints[[4, 8, 12, 16, 20]], atol=1e-3)
+    np.testing.assert_array_equal(decoded.stretched, stretched)
+    assert decoded.stamp_ns == 4_000_000_005 and decoded.frame_id == 'cam'
+    assert decode_fingertips(fingertip_markers(F, Stamp(4, 5, 'cam'),
+                                               TrackResult.no_hand('x'))) is None
+
+
+def test_gestures_node_wiring():
+    node = gestures_node.GesturesNode(factory=F)
+    assert node.fingertips_sub.topic == 'hand/fingertips'
+    assert set(node.pubs) == {'gestures/click', 'gestures/zoom'}
+    assert all(d.description for d in node.descriptors.values())
+    joints = np.zeros((21, 3), np.float32)
+    joints[:, 2] = 500
+    joints[20, 1] = 10  # thumb tip 10 mm from the index tip
+    result = TrackResult(hand=True, joints_mm=joints, stretched=np.ones(5, bool))
+    for k in range(4):
+        node.fingertips_callback(fingertip_markers(F, Stamp(0, k * 40 * MS, 'cam'), result))
+    clicks = node.pubs['gestures/click'].published
+    assert len(clicks) == 1 and clicks[0].header.stamp.nanosec == 80 * MS
+    assert clicks[0].point.z == pytest.approx(0.5)
+    node.fingertips_callback(object())  # garbage is contained
+    assert node.set_parameters([type(node.get_parameter('press_mm'))('press_mm', value=60.0)]
+                               )[0].successful is False

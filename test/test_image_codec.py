@@ -1,0 +1,183 @@
+# Copyright 2026 The ihpe_ros authors. Licensed under the Apache License, Version 2.0.
+"""Decoding of depth images and CameraInfo: every encoding, both byte orders, padded rows."""
+
+from __future__ import annotations
+
+import array
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from ihpe_ros.errors import ImageDecodeError, IntrinsicsError
+from ihpe_ros.ros.image_codec import (
+    DEPTH_ENCODINGS,
+    decode_depth,
+    encode_depth,
+    image_fields,
+    intrinsics_from_camera_info,
+)
+from ihpe_ros.ros.messages import RosbagsFactory
+
+RNG = np.random.default_rng(7)
+DEPTH = np.round(RNG.uniform(200, 3000, size=(7, 5)))
+DEPTH[0, 0] = 0
+
+
+def _msg(**fields):
+    return SimpleNamespace(**fields)
+
+
+@pytest.mark.parametrize('encoding', ['16UC1', 'mono16', '32FC1'])
+@pytest.mark.parametrize('bigendian', [False, True])
+@pytest.mark.parametrize('padding', [0, 6])
+def test_roundtrip_every_depth_encoding(encoding, bigendian, padding):
+    fields = encode_depth(DEPTH, encoding, bigendian=bigendian, row_padding=padding)
+    assert fields['step'] == 5 * (2 if encoding != '32FC1' else 4) + padding
+    depth = decode_depth(_msg(**fields))
+    assert depth.dtype == np.float32 and depth.shape == (7, 5)
+    np.testing.assert_allclose(depth, DEPTH, rtol=1e-6)
+    assert depth[0, 0] == 0
+
+
+@pytest.mark.parametrize('container', [bytes, bytearray, memoryview,
+                                       lambda b: array.array('B', b),
+                                       lambda b: np.frombuffer(b, np.uint8), list])
+def test_data_containers(container):
+    fields = encode_depth(DEPTH, '16UC1')
+    fields['data'] = container(fields['data'])
+    np.testing.assert_array_equal(decode_depth(_msg(**fields)), DEPTH)
+
+
+def test_rosbags_message_class():
+    f = RosbagsFactory()
+    fields = encode_depth(DEPTH, '32FC1', bigendian=True)
+    fields['data'] = f.uint8_array(fields['data'])
+    msg = f.new('sensor_msgs/msg/Image', **fields)
+    np.testing.assert_allclose(decode_depth(msg), DEPTH, rtol=1e-6)
+
+
+def test_float_invalid_values_become_zero():
+    metres = np.array([[np.nan, np.inf, -np.inf, -0.5, 0.0, 0.75, 1e38]], np.float32)
+    raw = {'height': 1, 'width': 7, 'encoding': '32FC1', 'is_bigendian': 0, 'step': 28,
+           'data': metres.tobytes()}
+    depth = decode_depth(_msg(**raw))
+    np.testing.assert_array_equal(depth, [[0, 0, 0, 0, 0, 750, 0]])
+    assert np.isfinite(depth).all()
+
+
+def test_decode_returns_a_copy():
+    fields = encode_depth(DEPTH, '16UC1')
+    buf = bytearray(fields['data'])
+    fields['data'] = buf
+    depth = decode_depth(_msg(**fields))
+    buf[:] = bytes(len(buf))
+    assert depth.max() > 0
+
+
+@pytest.mark.parametrize('change, reason', [
+    ({'encoding': 'rgb8'}, 'encoding'),
+    ({'encoding': 'bogus'}, 'encoding'),
+    ({'encoding': None}, 'data'),
+    ({'height': 0}, 'empty'),
+    ({'width': 0, 'step': 0}, 'empty'),
+    ({'step': 9}, 'step'),
+    ({'step': 11}, 'size'),
+    ({'data': b'\x00' * 69}, 'size'),
+    ({'data': b'\x00' * 71}, 'size'),
+    ({'data': b''}, 'size'),
+    ({'data': 'not bytes'}, 'data'),
+    ({'data': np.zeros(70, np.float32)}, 'data'),
+    ({'data': array.array('H', [0] * 35)}, 'data'),
+    ({'height': -1}, 'data'),
+    ({'height': 2.5}, 'data'),
+    ({'height': 100000, 'width': 100000, 'step': 200000}, 'size'),
+])
+def test_bad_images_raise_with_reason(change, reason):
+    fields = encode_depth(DEPTH, '16UC1')
+    fields.update(change)
+    with pytest.raises(ImageDecodeError) as info:
+        decode_depth(_msg(**fields))
+    assert info.value.reason == reason
+
+
+def test_missing_field():
+    with pytest.raises(ImageDecodeError, match='no field') as info:
+        decode_depth(_msg(height=1, width=1))
+    assert info.value.reason == 'data'
+
+
+def test_depth_encodings_listed():
+    assert set(DEPTH_ENCODINGS) == {'16UC1', 'mono16', '32FC1'}
+
+
+def test_image_fields_bgr8():
+    img = RNG.integers(0, 255, size=(4, 3, 3), dtype=np.uint8)
+    fields = image_fields(img)
+    assert fields['step'] == 9 and fields['data'] == img.tobytes()
+    with pytest.raises(ValueError, match='channels'):
+        image_fields(img[:, :, 0], 'bgr8')
+
+
+def _info(k=None, p=None, width=640, height=480):
+    return SimpleNamespace(k=np.zeros(9) if k is None else np.asarray(k, float),
+                           p=np.zeros(12) if p is None else np.asarray(p, float),
+                           width=width, height=height)
+
+
+def test_camera_info_k():
+    intr = intrinsics_from_camera_info(_info([380, 0, 320, 0, 381, 240, 0, 0, 1]))
+    assert (intr.fx, intr.fy, intr.cx, intr.cy, intr.width) == (380, 381, 320, 240, 640)
+
+
+def test_camera_info_falls_back_to_p():
+    intr = intrinsics_from_camera_info(_info(p=[390, 0, 321, 0, 0, 391, 241, 0, 0, 0, 1, 0]))
+    assert (intr.fx, intr.fy, intr.cx, intr.cy) == (390, 391, 321, 241)
+
+
+@pytest.mark.parametrize('k', [np.zeros(9), [np.nan, 0, 320, 0, 380, 240, 0, 0, 1],
+                               [-1, 0, 320, 0, 380, 240, 0, 0, 1], [1, 2, 3]])
+def test_camera_info_bad_k(k):
+    with pytest.raises(IntrinsicsError, match='no usable camera matrix'):
+        intrinsics_from_camera_info(_info(k))
+
+
+def test_camera_info_size():
+    with pytest.raises(IntrinsicsError, match='no image size'):
+        intrinsics_from_camera_info(_info([1, 0, 1, 0, 1, 1, 0, 0, 1], width=0, height=0))
+    intr = intrinsics_from_camera_info(_info([1, 0, 1, 0, 1, 1, 0, 0, 1], width=0, height=0),
+                                       image_size=(8, 6))
+    assert (intr.width, intr.height) == (8, 6)
+
+
+# -- property-based (issue 8): any field combination decodes or raises ImageDecodeError ------
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from ihpe_ros.ros.image_codec import DECODE_REASONS, ENCODINGS  # noqa: E402
+
+ENCODING_NAMES = sorted(ENCODINGS) + ['', '16uc1', 'depth', '32FC9', 'z' * 300]
+
+
+@settings(max_examples=300, deadline=None)
+@given(height=st.integers(0, 12), width=st.integers(0, 12),
+       encoding=st.sampled_from(ENCODING_NAMES), big=st.booleans(), pad=st.integers(-3, 5),
+       extra=st.integers(-4, 4), seed=st.integers(0, 2**16))
+def test_property_decode_never_misbehaves(height, width, encoding, big, pad, extra, seed):
+    rng = np.random.default_rng(seed)
+    step = max(0, width * 4 + pad) if encoding == '32FC1' else max(0, width * 2 + pad)
+    size = max(0, step * height + extra)
+    data = rng.integers(0, 256, size, dtype=np.uint8)
+    if encoding == '32FC1' and size:  # sprinkle NaN/inf/negative floats
+        special = np.array([np.nan, np.inf, -np.inf, -1.0], '>f4' if big else '<f4')
+        data[:min(size, 16) // 4 * 4] = np.resize(special.view(np.uint8), min(size, 16) // 4 * 4)
+    msg = _msg(height=height, width=width, encoding=encoding, is_bigendian=int(big), step=step,
+               data=data)
+    try:
+        depth = decode_depth(msg)
+    except ImageDecodeError as err:
+        assert err.reason in DECODE_REASONS
+        return
+    assert encoding in DEPTH_ENCODINGS
+    assert depth.shape == (height, width) and depth.dtype == np.float32
+    assert np.isfinite(depth).all() and (depth >= 0).all()

@@ -1,0 +1,174 @@
+# Copyright 2026 The ihpe_ros authors. Licensed under the Apache License, Version 2.0.
+"""TrackerCore: newest frame wins, camera_info cache, rejections per reason, diagnostics."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent / 'fake_rclpy'))
+
+from ihpe_test_doubles import BlobTracker, K, disk, image, info  # noqa: E402
+
+from ihpe_ros.ros.gestures import decode_fingertips  # noqa: E402
+from ihpe_ros.ros.messages import RosbagsFactory  # noqa: E402
+from ihpe_ros.ros.node_core import TrackerConfig, TrackerCore  # noqa: E402
+
+F = RosbagsFactory()
+
+
+def core(**config):
+    return TrackerCore(F, tracker=BlobTracker(), config=TrackerConfig(**config))
+
+
+def test_no_camera_info_then_hand():
+    c = core()
+    assert c.process(image(disk())) is None
+    assert c.stats.rejected['no_camera_info'] == 1
+    c.on_camera_info(info())
+    out = c.process(image(disk(), sec=3, nanosec=9))
+    assert out.result.hand
+    assert len(out.joints.poses) == 21
+    assert (out.joints.header.stamp.sec, out.joints.header.stamp.nanosec) == (3, 9)
+    assert out.joints.header.frame_id == 'cam_depth'
+    for m in out.fingertips.markers + out.skeleton.markers:
+        assert m.header.frame_id == 'cam_depth' and m.header.stamp.sec == 3
+    z = out.joints.poses[0].position.z
+    assert z == pytest.approx(0.5, abs=1e-3)  # metres
+    assert [m.id for m in out.fingertips.markers] == [0, 1, 2, 3, 4]
+    assert out.fingertips.markers[0].text == 'index:stretched'
+    assert out.debug_image is None
+    tips = decode_fingertips(out.fingertips)
+    assert tips.stretched.all() and tips.tips_mm[0, 2] == pytest.approx(500, abs=1)
+
+
+def test_no_hand_messages():
+    c = core()
+    c.on_camera_info(info())
+    out = c.process(image(np.zeros((60, 80))))
+    assert not out.result.hand
+    assert out.joints.poses == []
+    assert all(m.action == 2 and m.text.endswith(':none') for m in out.fingertips.markers)
+    assert decode_fingertips(out.fingertips) is None
+    assert all(m.action == 2 for m in out.skeleton.markers)
+
+
+def test_folded_encoding_and_debug_image():
+    c = TrackerCore(F, tracker=BlobTracker(stretched=(True, False, False, False, True)),
+                    config=TrackerConfig(publish_debug_image=True))
+    c.on_camera_info(info())
+    out = c.process(image(disk()))
+    texts = [m.text for m in out.fingertips.markers]
+    assert texts == ['index:stretched', 'middle:folded', 'ring:folded', 'little:folded',
+                     'thumb:stretched']
+    assert out.fingertips.markers[0].scale.x > out.fingertips.markers[1].scale.x
+    assert out.debug_image.encoding == 'bgr8' and out.debug_image.height == 60
+    assert out.debug_image.header.frame_id == 'cam_depth'
+    F.typestore.serialize_cdr(out.debug_image, 'sensor_msgs/msg/Image')
+
+
+@pytest.mark.parametrize('change, reason', [
+    ({'encoding': 'rgb8'}, 'encoding'), ({'step': 3}, 'step'), ({'height': 0}, 'empty'),
+    ({'data': np.zeros(5, np.uint8)}, 'size'),
+])
+def test_rejections_counted_by_reason(change, reason):
+    logged = []
+    c = TrackerCore(F, tracker=BlobTracker(), log=lambda r, t: logged.append(r))
+    c.on_camera_info(info())
+    assert c.process(image(disk(), **change)) is None
+    assert c.stats.rejected == {reason: 1}
+    assert logged == [reason]
+    diag = c.diagnostics(2_000_000_000, 'cam')
+    values = {kv.key: kv.value for kv in diag.status[0].values}
+    assert values[f'rejected.{reason}'] == '1' and values['frames_rejected'] == '1'
+    assert diag.status[0].level == 1
+
+
+def test_bad_camera_info_ignored_and_mismatch():
+    c = core()
+    c.on_camera_info(info(k=np.zeros(9)))
+    c.on_camera_info(object())
+    assert c.stats.rejected['camera_info'] == 2 and c.camera_info is None
+    c.on_camera_info(info(width=160, height=120, k=K * [2, 1, 2, 1, 2, 2, 1, 1, 1]))
+    out = c.process(image(disk()))  # binned stream: intrinsics scaled by 0.5
+    assert out is not None and out.intrinsics.width == 80
+    c.on_camera_info(info(width=100, height=60))
+    assert c.process(image(disk())) is None
+    assert c.stats.rejected['camera_info_mismatch'] == 1
+
+
+def test_tracker_errors_and_bad_output_are_contained():
+    class Broken:
+        def track(self, depth, intrinsics):
+            raise RuntimeError('boom')
+
+    class NaNs(BlobTracker):
+        def track(self, depth, intrinsics):
+            result = super().track(depth, intrinsics)
+            result.joints_mm[3] = np.nan
+            return result
+
+    c = TrackerCore(F, tracker=Broken())
+    c.on_camera_info(info())
+    assert c.process(image(disk())) is None
+    assert c.stats.rejected['tracker_error'] == 1
+    assert c.diagnostics(1).status[0].level == 2
+    c = TrackerCore(F, tracker=NaNs())
+    c.on_camera_info(info())
+    out = c.process(image(disk()))
+    assert not out.result.hand and out.joints.poses == []
+
+
+def test_header_missing():
+    c = core()
+    c.on_camera_info(info())
+    assert c.process(object()) is None
+    assert c.stats.rejected['header'] == 1
+
+
+def test_newest_frame_wins_under_a_fast_camera():
+    """Frames offered at 90 Hz to a tracker that takes 3 frame times: only the newest is done."""
+    c = core()
+    c.on_camera_info(info())
+    processed = []
+    period_ns = 1_000_000_000 // 90
+    for k in range(90):
+        c.offer(image(disk(), sec=0, nanosec=k * period_ns), now_ns=k * period_ns)
+        if k % 3 == 2:  # the worker becomes free every third frame
+            out = c.process_pending(now_ns=k * period_ns)
+            processed.append(out.stamp.nanosec // period_ns)
+    assert processed == list(range(2, 90, 3))  # always the newest, never a stale frame
+    assert c.stats.dropped == 60 and c.stats.processed == 30 and c.stats.received == 90
+    assert c.process_pending() is None
+    diag = c.diagnostics(1_000_000_000)
+    values = {kv.key: kv.value for kv in diag.status[0].values}
+    assert values['frames_dropped'] == '60'
+    assert float(values['latency_ms_max']) < 1000.0 / 90 * 1 + 50  # ~ one frame + processing
+
+
+def test_diagnostics_rate_and_stamp():
+    c = core()
+    c.on_camera_info(info())
+    c.start_window(0)
+    for k in range(30):
+        c.process(image(disk(), sec=0, nanosec=k * 33_000_000), now_ns=k * 33_000_000)
+    diag = c.diagnostics(1_000_000_000, 'cam_depth')
+    values = {kv.key: kv.value for kv in diag.status[0].values}
+    assert float(values['rate_hz']) == pytest.approx(30.0)
+    assert diag.header.stamp.sec == 1 and diag.status[0].hardware_id == 'cam_depth'
+    assert diag.status[0].level == 0
+    F.typestore.serialize_cdr(diag, 'diagnostic_msgs/msg/DiagnosticArray')
+
+
+def test_smoothing_reduces_jitter():
+    c = core(smoothing=True, smoothing_min_cutoff=0.5, smoothing_beta=0.0)
+    c.on_camera_info(info())
+    zs = []
+    for k in range(40):
+        out = c.process(image(disk(500.0 + (8 if k % 2 else -8)), sec=0,
+                              nanosec=k * 33_000_000))
+        zs.append(out.result.joints_mm[0, 2])
+    assert np.ptp(zs[20:]) < 8.0

@@ -1,0 +1,228 @@
+# Copyright 2026 The ihpe_ros authors. Licensed under the Apache License, Version 2.0.
+"""Tests of ihpe_ros.segmentation: constructed depth scenes, the synthetic engine, real frames."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from ihpe_ros.camera import MSRA_INTRINSICS, Intrinsics
+from ihpe_ros.errors import ImageDecodeError
+from ihpe_ros.segmentation import HandSegment, SegmentationParams, segment_hand
+
+REAL = Path(__file__).resolve().parents[1].parent / 'shared' / 'real'
+
+
+def synthetic_hand_mask(intr: Intrinsics, z_mm: float, centre_uv=(160.0, 100.0),
+                        fingers: int = 4, forearm: bool = True, angle_deg: float = 0.0):
+    """A palm disk, finger rectangles pointing up, a forearm down to the bottom border.
+
+    Returns (hand_mask, forearm_mask, tip_uvs), sizes in mm converted through the focal length.
+    """
+    h, w = intr.height, intr.width
+    ppm = intr.fx / z_mm
+    hand = np.zeros((h, w), np.uint8)
+    arm = np.zeros((h, w), np.uint8)
+    cu, cv_ = centre_uv
+    cv2.circle(hand, (int(cu), int(cv_)), int(round(40 * ppm)), 1, -1)
+    tips = []
+    a = np.deg2rad(angle_deg)
+    for k in range(fingers):
+        off = (k - (fingers - 1) / 2) * 22 * ppm
+        phi = a + np.deg2rad((k - (fingers - 1) / 2) * 12)
+        base = np.array([cu + off, cv_ - 25 * ppm])
+        d = np.array([np.sin(phi), -np.cos(phi)])
+        tip = base + d * 80 * ppm
+        cv2.line(hand, tuple(int(x) for x in base), tuple(int(x) for x in tip), 1,
+                 max(2, int(round(16 * ppm))))
+        tips.append(tip - d * 8 * ppm)
+    if forearm:
+        top = (int(cu), int(cv_ + 45 * ppm))
+        cv2.line(arm, top, (int(cu), h + 50), 1, int(round(60 * ppm)))
+        # the wrist: a narrower neck between palm and forearm
+        cv2.line(hand, (int(cu), int(cv_)), top, 1, int(round(55 * ppm)))
+        arm[hand.astype(bool)] = 0
+    return hand.astype(bool), arm.astype(bool), np.array(tips)
+
+
+def scene_depth(intr: Intrinsics, hand: np.ndarray, arm: np.ndarray, z_hand: float,
+                body_mm: float | None = 900.0, rng=None, noise_mm: float = 0.0) -> np.ndarray:
+    h, w = intr.height, intr.width
+    d = np.zeros((h, w), np.float32)
+    if body_mm is not None:
+        d[:, :] = 0.0
+        d[int(0.15 * h):, int(0.1 * w):int(0.9 * w)] = body_mm
+    vv = np.arange(h, dtype=np.float32)[:, None]
+    v_top = float(np.nonzero(arm.any(axis=1))[0].min()) if arm.any() else 0.0
+    # the forearm recedes smoothly from the wrist (0.4 mm per mm down the image)
+    arm_depth = z_hand + np.maximum(vv - v_top, 0) * (0.4 * z_hand / intr.fy) * \
+        np.ones((1, w), np.float32)
+    d = np.where(arm, arm_depth, d)
+    d = np.where(hand, np.float32(z_hand), d)
+    if rng is not None and noise_mm > 0:
+        d = np.where(d > 0, d + rng.normal(0, noise_mm, d.shape).astype(np.float32), 0)
+    return d.astype(np.float32)
+
+
+def iou(a: np.ndarray, b: np.ndarray) -> float:
+    return float((a & b).sum()) / max(float((a | b).sum()), 1.0)
+
+
+def test_hand_in_front_of_body_is_segmented_without_body():
+    intr = MSRA_INTRINSICS
+    hand, arm, _ = synthetic_hand_mask(intr, 500.0)
+    d = scene_depth(intr, hand, arm, 500.0)
+    seg = segment_hand(d, intr)
+    assert seg.found, seg.reason
+    assert iou(seg.mask, hand) > 0.85
+    body = (d > 850)
+    assert not (seg.mask & body).any()
+    assert seg.forearm_dir_uv is not None
+    assert seg.forearm_dir_uv[1] > 0.9  # the forearm goes down
+    assert seg.wrist_uv is not None and seg.wrist_uv[1] > seg.palm_center_uv[1]
+    assert abs(seg.depth_ref_mm - 500.0) < 1.0
+    assert seg.center_mm.dtype == np.float32 and seg.center_mm.shape == (3,)
+    assert abs(seg.center_mm[2] - 500.0) < 1.0
+    x0, y0, x1, y1 = seg.bbox
+    ys, xs = np.nonzero(seg.mask)
+    assert (x0, y0, x1, y1) == (xs.min(), ys.min(), xs.max() + 1, ys.max() + 1)
+
+
+@pytest.mark.parametrize('scale, z', [(1.0, 450.0), (2.0, 700.0), (2.0, 400.0)])
+def test_resolution_and_distance_invariance(scale, z):
+    intr = MSRA_INTRINSICS.scaled(scale)
+    hand, arm, _ = synthetic_hand_mask(intr, z, centre_uv=(intr.width / 2, intr.height * 0.4))
+    d = scene_depth(intr, hand, arm, z, rng=np.random.default_rng(0), noise_mm=2.0)
+    seg = segment_hand(d, intr)
+    assert seg.found, seg.reason
+    assert iou(seg.mask, hand) > 0.85
+
+
+def test_fingers_kept_when_pointing_to_the_image_border():
+    intr = MSRA_INTRINSICS
+    hand, arm, tips = synthetic_hand_mask(intr, 450.0, centre_uv=(160.0, 70.0))
+    assert tips[:, 1].min() < 20  # fingers reach near the top border
+    d = scene_depth(intr, hand, arm, 450.0)
+    seg = segment_hand(d, intr)
+    assert seg.found
+    for t in tips:
+        assert seg.mask[int(t[1]), int(t[0])]
+
+
+def test_holes_nan_and_noise_are_tolerated():
+    intr = MSRA_INTRINSICS
+    rng = np.random.default_rng(1)
+    hand, arm, _ = synthetic_hand_mask(intr, 500.0)
+    d = scene_depth(intr, hand, arm, 500.0, rng=rng, noise_mm=3.0)
+    holes = rng.random(d.shape) < 0.05
+    d[holes] = 0.0
+    d[rng.random(d.shape) < 0.02] = np.nan
+    d[rng.random(d.shape) < 0.001] = np.inf
+    speckle = rng.random(d.shape) < 0.002
+    d[speckle] = 200.0  # isolated flying pixels nearer than the hand
+    seg = segment_hand(d, intr)
+    assert seg.found, seg.reason
+    assert iou(seg.mask, hand) > 0.75
+
+
+@pytest.mark.parametrize('depth, reason', [
+    (np.zeros((240, 320), np.float32), 'no valid depth'),
+    (np.full((240, 320), np.nan, np.float32), 'no valid depth'),
+    (np.full((240, 320), 5000.0, np.float32), 'no valid depth'),
+])
+def test_no_hand_is_a_result_not_an_error(depth, reason):
+    seg = segment_hand(depth, MSRA_INTRINSICS)
+    assert isinstance(seg, HandSegment)
+    assert not seg.found
+    assert reason in seg.reason
+    assert seg.mask is None
+
+
+def test_too_small_blob_is_no_hand():
+    d = np.zeros((240, 320), np.float32)
+    d[100:104, 100:104] = 500.0
+    seg = segment_hand(d, MSRA_INTRINSICS)
+    assert not seg.found
+    assert 'mm^2' in seg.reason
+
+
+def test_wall_only_is_no_hand():
+    d = np.full((240, 320), 800.0, np.float32)
+    seg = segment_hand(d, MSRA_INTRINSICS)
+    assert not seg.found
+
+
+def test_integer_depth_accepted_and_params_used():
+    intr = MSRA_INTRINSICS
+    hand, arm, _ = synthetic_hand_mask(intr, 500.0)
+    d = scene_depth(intr, hand, arm, 500.0).astype(np.uint16)
+    assert segment_hand(d, intr).found
+    seg = segment_hand(d, intr, SegmentationParams(max_depth_mm=400.0))
+    assert not seg.found
+
+
+@pytest.mark.parametrize('bad, match', [
+    (np.zeros((4, 4, 3), np.float32), '2-D'),
+    (np.zeros((240, 320), bool), 'dtype'),
+    (np.zeros((240, 320), np.complex64), 'dtype'),
+    ([[1.0, 2.0]], 'numpy array'),
+])
+def test_wrong_array_raises(bad, match):
+    with pytest.raises(ImageDecodeError, match=match):
+        segment_hand(bad, MSRA_INTRINSICS)
+
+
+def test_speed_320x240():
+    intr = MSRA_INTRINSICS
+    hand, arm, _ = synthetic_hand_mask(intr, 500.0)
+    d = scene_depth(intr, hand, arm, 500.0)
+    segment_hand(d, intr)
+    times = []
+    for _ in range(20):
+        t = time.perf_counter()
+        segment_hand(d, intr)
+        times.append(time.perf_counter() - t)
+    assert np.median(times) < 0.01  # generous for CI; typically ~1-2 ms
+
+
+def test_synthetic_scene_iou():
+    synth = pytest.importorskip('ihpe_ros.synth')
+    frames = list(synth.generate_frames([8], 1, seed=3, scene=True,
+                                        gestures=['1', '2', '5', 'L', 'Y', 'T']))
+    ious = []
+    for fr in frames:
+        seg = segment_hand(fr.depth_mm.astype(np.float32), fr.intrinsics)
+        ious.append(iou(seg.mask, fr.mask) if seg.found else 0.0)
+    # Measured mean ~0.6 on held-out subject 8 (failures: forearm nearer than the hand).
+    assert np.median(ious) > 0.5
+
+
+def _real_frames():
+    if not REAL.is_dir():
+        pytest.skip(f'real frames not found at {REAL}')
+    out = []
+    sr = Intrinsics(476.007, 476.007, 313.683, 242.755, 640, 480)
+    for p in sorted((REAL / 'sr305_realsense').glob('*/*.png')):
+        out.append((p, cv2.imread(str(p), cv2.IMREAD_UNCHANGED).astype(np.float32) / 8.0, sr))
+    bh = REAL / 'bighand_sr300' / 'image_D00000030.png'
+    if bh.exists():
+        out.append((bh, cv2.imread(str(bh), cv2.IMREAD_UNCHANGED).astype(np.float32),
+                    Intrinsics(475.07, 475.07, 315.94, 245.29, 640, 480)))
+    if not out:
+        pytest.skip(f'no real frames in {REAL}')
+    return out
+
+
+def test_real_frames_hand_without_body():
+    for path, d, intr in _real_frames():
+        seg = segment_hand(d, intr)
+        assert seg.found, (path, seg.reason)
+        # hand + cut forearm: small (< 25000 mm^2), never the body
+        z = d[seg.mask]
+        area = float(np.sum(z.astype(np.float64) ** 2)) / (intr.fx * intr.fy)
+        assert 4000 < area < 25000, (path, area)
+        assert seg.wrist_uv is not None, path

@@ -1,0 +1,93 @@
+# Copyright 2026 The ihpe_ros authors. Licensed under the Apache License, Version 2.0.
+"""The whole tracker on synthetic frames, with tiny models trained by the session fixture."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ihpe_ros.camera import Intrinsics
+from ihpe_ros.errors import ModelFileError
+from ihpe_ros.tracker import HandTracker, clamp_to_frustum, depth_to_mm
+
+
+@pytest.fixture(scope='module')
+def tracker(tiny_models_dir):
+    return HandTracker(tiny_models_dir)
+
+
+def test_depth_to_mm_follows_rep_118():
+    mm = depth_to_mm(np.array([[0, 500]], np.uint16))
+    np.testing.assert_array_equal(mm, [[0.0, 500.0]])
+    metres = depth_to_mm(np.array([[np.nan, 0.5, -1.0, np.inf]], np.float32))
+    np.testing.assert_allclose(metres, [[0.0, 500.0, 0.0, 0.0]])
+    with pytest.raises(ValueError, match='dtype'):
+        depth_to_mm(np.zeros((2, 2), np.int32))
+
+
+def test_clamp_to_frustum_keeps_joints_in_view():
+    camera = Intrinsics(200.0, 200.0, 80.0, 60.0, 160, 120)
+    joints = np.array([[0.0, 0.0, 300.0], [5000.0, 0.0, 300.0], [0.0, 0.0, -10.0]])
+    out = clamp_to_frustum(joints, camera, 50.0, 2000.0)
+    uvz = camera.project(out)
+    assert np.all(uvz[:, 0] >= -0.5) and np.all(uvz[:, 0] <= 159.5)
+    assert np.all(uvz[:, 2] >= 50.0)
+    np.testing.assert_allclose(out[0], joints[0], atol=1e-4)
+
+
+def test_tracks_a_synthetic_hand(tracker, test_frames):
+    frame = test_frames[0]
+    result = tracker.track(frame.depth_mm, frame.intrinsics)
+    assert result.hand, result.reason
+    assert result.joints_mm.shape == (21, 3) and result.joints_mm.dtype == np.float32
+    assert np.all(np.isfinite(result.joints_mm))
+    # The estimate is on the hand: the mean error is far below the hand's size.
+    error = np.linalg.norm(result.joints_mm - frame.joints_mm, axis=1).mean()
+    assert error < 60.0
+    assert result.baseline_joints_mm.shape == (21, 3)
+    assert set(result.timings_ms) >= {'segmentation', 'cascade', 'total'}
+    assert np.all((result.confidence >= 0) & (result.confidence <= 1))
+
+
+def test_metres_and_millimetres_give_the_same_result(tracker, test_frames):
+    frame = test_frames[1]
+    in_mm = tracker.track(frame.depth_mm, frame.intrinsics)
+    in_m = tracker.track(frame.depth_mm.astype(np.float32) / 1000.0, frame.intrinsics)
+    np.testing.assert_allclose(in_mm.joints_mm, in_m.joints_mm, atol=0.5)
+
+
+def test_refinement_touches_only_detected_stretched_fingers(tracker, test_frames):
+    from ihpe_ros.joints import FINGER_JOINTS
+
+    for frame in test_frames:
+        result = tracker.track(frame.depth_mm, frame.intrinsics)
+        if not result.hand:
+            continue
+        allowed = np.zeros(21, bool)
+        for finger in np.flatnonzero(result.stretched):
+            allowed[FINGER_JOINTS[finger, 1:]] = True
+        assert not (result.refined & ~allowed).any()
+        unchanged = ~allowed
+        np.testing.assert_array_equal(result.joints_mm[unchanged],
+                                      result.baseline_joints_mm[unchanged])
+
+
+@pytest.mark.parametrize('depth, reason', [
+    (np.zeros((240, 320), np.uint16), 'depth'),
+    (np.full((240, 320), np.nan, np.float32), 'depth'),
+    (np.zeros((0, 0), np.uint16), 'shape'),
+    (np.zeros((10, 10), np.uint16), 'camera info'),
+    (np.zeros((240, 320, 3), np.uint16), 'depth image'),
+])
+def test_bad_frames_give_no_hand_with_a_reason(tracker, depth, reason):
+    from ihpe_ros.camera import MSRA_INTRINSICS
+
+    result = tracker.track(depth, MSRA_INTRINSICS)
+    assert not result.hand
+    assert reason in result.reason
+    assert np.all(result.joints_mm == 0)
+
+
+def test_missing_model_folder_is_a_clear_error(tmp_path):
+    with pytest.raises(ModelFileError, match='cascade'):
+        HandTracker(tmp_path)
