@@ -12,6 +12,10 @@ hand_tracker:
     smoothing_d_cutoff: 1.0      # Hz, 0.01..30
     diagnostics_period: 1.0      # read-only; s, 0.1..60
     log_throttle: 5.0            # s, 0..3600
+    min_depth_m: 0.15            # read-only; m, 0.05..5
+    max_depth_m: 1.2             # read-only; m, 0.1..10
+    refine: true                 # read-only; false = cascade baseline only
+    vote_radius_mm: 10.0         # read-only; mm, 2..50
     model_dir: ''                # read-only; '' = models shipped with the package
 hand_gestures:
   ros__parameters:

@@ -3,8 +3,9 @@
 
 This is what many ROS hobby packages do with OpenCV: take the hand contour, its convex hull and
 the convexity defects (the valleys between fingers); hull points that sit between deep defects,
-or far enough from the palm, are reported as fingertips. It names no fingers and estimates no other joint.
-It is here only so that ``ihpe-ros bench`` can put the tracker next to it on the same frames.
+or far enough from the palm, are reported as fingertips. It names no fingers and estimates no
+other joint. It is here only so that ``ihpe-ros bench`` can put the tracker next to it on the
+same frames.
 """
 
 from __future__ import annotations

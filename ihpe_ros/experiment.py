@@ -15,8 +15,14 @@ import numpy as np
 
 from ihpe_ros.evaluation import summarize
 from ihpe_ros.frames import LabelledFrame
-from ihpe_ros.joints import (FINGER_NAMES, MSRA21, NUM_FINGERS, NUM_JOINTS, JointLayout,
-                             convert_joints)
+from ihpe_ros.joints import (
+    FINGER_NAMES,
+    MSRA21,
+    NUM_FINGERS,
+    NUM_JOINTS,
+    JointLayout,
+    convert_joints,
+)
 from ihpe_ros.tracker import HandTracker
 
 __all__ = ['ExperimentResult', 'detection_scores', 'run_experiment']

@@ -29,6 +29,7 @@ from ihpe_ros.camera import Intrinsics
 
 __all__ = [
     'BACKGROUND_MM',
+    'pad_feature_image',
     'pixel_features',
     'pose_indexed_features',
     'prepare_feature_image',
@@ -97,30 +98,64 @@ def random_offset_pairs(n: int, max_offset: float, rng: np.random.Generator,
     return offsets.astype(np.float32)
 
 
-def read_feature_image(feature_image: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Read the feature image at (rounded) pixel positions, background outside the image.
+def pad_feature_image(feature_image: np.ndarray) -> np.ndarray:
+    """Surround a feature image with a one-pixel background border.
+
+    Reads from a padded image (``padded=True`` in the feature functions) need no bounds test:
+    coordinates are clipped into the border, which holds :data:`BACKGROUND_MM`.
 
     Parameters
     ----------
     feature_image : ndarray of shape (H, W), float32
+
+    Returns
+    -------
+    ndarray of shape (H + 2, W + 2), float32
+    """
+    h, w = feature_image.shape
+    padded = np.full((h + 2, w + 2), BACKGROUND_MM, dtype=np.float32)
+    padded[1:-1, 1:-1] = feature_image
+    return padded
+
+
+def read_feature_image(feature_image: np.ndarray, u: np.ndarray, v: np.ndarray,
+                       padded: bool = False) -> np.ndarray:
+    """Read the feature image at the nearest pixel, background outside the image.
+
+    Parameters
+    ----------
+    feature_image : ndarray of shape (H, W), float32
+        Or, with ``padded``, the (H + 2, W + 2) output of :func:`pad_feature_image`.
     u, v : ndarray, float or int, same shape
-        Pixel column and row.
+        Pixel column and row of the unpadded image (pixel centres at integers; ``x.5`` rounds
+        up).
+    padded : bool
 
     Returns
     -------
     ndarray, float32, same shape as ``u``
     """
-    h, w = feature_image.shape
-    ui = np.floor(np.asarray(u, dtype=np.float32) + 0.5)
-    vi = np.floor(np.asarray(v, dtype=np.float32) + 0.5)
-    inside = (ui >= 0) & (ui < w) & (vi >= 0) & (vi < h)
-    flat = np.where(inside, vi * w + ui, 0).astype(np.intp)
-    values = feature_image.reshape(-1)[flat]
-    return np.where(inside, values, np.float32(BACKGROUND_MM)).astype(np.float32, copy=False)
+    if not padded:
+        # Bounds-checked reads (no copy of the image): same values as the padded path.
+        h, w = feature_image.shape
+        ui = np.floor(np.asarray(u, dtype=np.float32) + np.float32(0.5))
+        vi = np.floor(np.asarray(v, dtype=np.float32) + np.float32(0.5))
+        inside = (ui >= 0) & (ui < w) & (vi >= 0) & (vi < h)
+        flat = np.where(inside, vi * w + ui, 0).astype(np.intp)
+        values = feature_image.reshape(-1)[flat]
+        return np.where(inside, values, np.float32(BACKGROUND_MM)).astype(np.float32, copy=False)
+    hp, wp = feature_image.shape
+    # floor(x + 0.5) + 1 for the border, clipped into the border: truncation is floor there.
+    ui = np.clip(np.asarray(u, dtype=np.float32) + np.float32(1.5), 0, wp - 1).astype(np.intp)
+    vi = np.clip(np.asarray(v, dtype=np.float32) + np.float32(1.5), 0, hp - 1).astype(np.intp)
+    vi *= wp
+    vi += ui
+    return feature_image.reshape(-1)[vi]
 
 
 def pixel_features(feature_image: np.ndarray, pixels_uv: np.ndarray, depth_at_pixels: np.ndarray,
-                   offsets: np.ndarray, focal_px: float = 1.0) -> np.ndarray:
+                   offsets: np.ndarray, focal_px: float = 1.0, padded: bool = False
+                   ) -> np.ndarray:
     """Depth-difference features with each given pixel as the reference (Eq. 2).
 
     Parameters
@@ -136,6 +171,8 @@ def pixel_features(feature_image: np.ndarray, pixels_uv: np.ndarray, depth_at_pi
     focal_px : float
         Multiplier of the offsets: 1 for pixel·mm offsets (the paper's convention); the focal
         length in pixels for metric offsets in mm, which transfer between cameras.
+    padded : bool
+        ``feature_image`` comes from :func:`pad_feature_image` (saves a copy per call).
 
     Returns
     -------
@@ -152,13 +189,15 @@ def pixel_features(feature_image: np.ndarray, pixels_uv: np.ndarray, depth_at_pi
                          f'got {depth.shape}')
     if offsets.ndim != 3 or offsets.shape[1:] != (2, 2):
         raise ValueError(f'offsets must have shape (F, 2, 2), got {offsets.shape}')
+    if not padded:
+        feature_image = pad_feature_image(feature_image)
     scale = (np.float32(focal_px) / np.maximum(depth, np.float32(1.0)))[:, None]  # (N, 1)
     u = pixels[:, 0].astype(np.float32)[:, None]
     v = pixels[:, 1].astype(np.float32)[:, None]
     first = read_feature_image(feature_image, u + offsets[None, :, 0, 0] * scale,
-                               v + offsets[None, :, 0, 1] * scale)
+                               v + offsets[None, :, 0, 1] * scale, padded=True)
     second = read_feature_image(feature_image, u + offsets[None, :, 1, 0] * scale,
-                                v + offsets[None, :, 1, 1] * scale)
+                                v + offsets[None, :, 1, 1] * scale, padded=True)
     return first - second
 
 
@@ -195,7 +234,8 @@ def random_pose_features(n: int, n_joints: int, max_offset_mm: float, rng: np.ra
 def pose_indexed_features(feature_image: np.ndarray, intrinsics: Intrinsics,
                           joints_mm: np.ndarray, angles: np.ndarray, joint: np.ndarray,
                           offsets: np.ndarray, use_ref_depth: np.ndarray,
-                          sample_idx: np.ndarray | None = None) -> np.ndarray:
+                          sample_idx: np.ndarray | None = None, padded: bool = False
+                          ) -> np.ndarray:
     """Pose-indexed, rotation-normalised depth-difference features of one image.
 
     Feature ``k`` of sample ``s`` probes at the current estimate of joint ``joint[k]`` plus its
@@ -219,33 +259,47 @@ def pose_indexed_features(feature_image: np.ndarray, intrinsics: Intrinsics,
     sample_idx : ndarray of shape (F,), int, optional
         When given, compute one value per feature for sample ``sample_idx[k]`` (lazy evaluation:
         ``(sample, feature)`` pairs) instead of the full (S, F) matrix.
+    padded : bool
+        ``feature_image`` comes from :func:`pad_feature_image`.
 
     Returns
     -------
     ndarray of shape (S, F) (or (F,) with ``sample_idx``), float32, mm
     """
+    if not padded:
+        feature_image = pad_feature_image(feature_image)
     joints = np.asarray(joints_mm, dtype=np.float32)
-    cos = np.cos(angles).astype(np.float32)
-    sin = np.sin(angles).astype(np.float32)
+    fx, fy = np.float32(intrinsics.fx), np.float32(intrinsics.fy)
+    # Per joint first (J is small), then gathered per feature.
+    z_j = np.maximum(joints[..., 2], np.float32(1.0))                # (S, J)
+    kx_j = fx / z_j
+    ky_j = fy / z_j
+    u0_j = kx_j * joints[..., 0] + np.float32(intrinsics.cx)
+    v0_j = ky_j * joints[..., 1] + np.float32(intrinsics.cy)
+    angles = np.asarray(angles, dtype=np.float64).reshape(-1)
+    if sample_idx is None and joints.shape[0] == 1:
+        # One sample (inference): scalar rotation, per-feature gathers of per-joint values.
+        c, s = np.float32(np.cos(angles[0])), np.float32(np.sin(angles[0]))
+        ox = offsets[..., 0]
+        oy = offsets[..., 1]
+        u = (ox * c - oy * s) * kx_j[0][joint][:, None] + u0_j[0][joint][:, None]
+        v = (ox * s + oy * c) * ky_j[0][joint][:, None] + v0_j[0][joint][:, None]
+        reads = read_feature_image(feature_image, u, v, padded=True)
+        second = np.where(use_ref_depth, z_j[0][joint], reads[:, 1])
+        return (reads[:, 0] - second)[None].astype(np.float32, copy=False)
     if sample_idx is None:
-        ref = joints[:, joint, :]                        # (S, F, 3)
-        c = cos[:, None, None]
-        s = sin[:, None, None]
-        off = offsets[None]                              # (1, F, 2, 2)
+        c = np.cos(angles).astype(np.float32)[:, None, None]
+        s = np.sin(angles).astype(np.float32)[:, None, None]
+        pick = (slice(None), joint)
     else:
-        ref = joints[sample_idx, joint, :]               # (F, 3)
-        c = cos[sample_idx, None]
-        s = sin[sample_idx, None]
-        off = offsets
-    z = np.maximum(ref[..., 2], np.float32(1.0))
-    u0 = np.float32(intrinsics.fx) * ref[..., 0] / z + np.float32(intrinsics.cx)
-    v0 = np.float32(intrinsics.fy) * ref[..., 1] / z + np.float32(intrinsics.cy)
-    du = off[..., 0] * c - off[..., 1] * s               # rotated offsets, mm
-    dv = off[..., 0] * s + off[..., 1] * c
-    kx = (np.float32(intrinsics.fx) / z)[..., None]
-    ky = (np.float32(intrinsics.fy) / z)[..., None]
-    u = u0[..., None] + du * kx
-    v = v0[..., None] + dv * ky
-    reads = read_feature_image(feature_image, u, v)       # (..., F, 2)
+        c = np.cos(angles).astype(np.float32)[sample_idx, None]
+        s = np.sin(angles).astype(np.float32)[sample_idx, None]
+        pick = (sample_idx, joint)
+    du = offsets[..., 0] * c - offsets[..., 1] * s                   # rotated offsets, mm
+    dv = offsets[..., 0] * s + offsets[..., 1] * c
+    z = z_j[pick]                                                    # (S, F) or (F,)
+    u = u0_j[pick][..., None] + du * kx_j[pick][..., None]
+    v = v0_j[pick][..., None] + dv * ky_j[pick][..., None]
+    reads = read_feature_image(feature_image, u, v, padded=True)     # (..., F, 2)
     second = np.where(use_ref_depth, z, reads[..., 1])
     return (reads[..., 0] - second).astype(np.float32, copy=False)

@@ -54,7 +54,8 @@ class FingerParams:
         Shortest visible finger (base midpoint to contour tip), mm.
     min_finger_width_mm, max_finger_width_mm : float
         Accepted finger widths, mm (measured half-way between base and tip); wider is two
-        fingers together or a knuckle, narrower a sliver of noise.
+        fingers together or a knuckle. The lower bound only drops degenerate slivers: sensor
+        noise thins the fingers of a far hand to 1-3 px, and these are still fingers.
     root_radius_r : float
         The root (MCP) is where the finger axis enters the circle of this many palm radii
         around the palm centre ...
@@ -75,12 +76,12 @@ class FingerParams:
 
     tip_min_dist_r: float = 1.7
     tip_min_dist_mm: float = 55.0
-    curvature_step_mm: float = 25.0
+    curvature_step_mm: float = 20.0
     max_tip_angle_deg: float = 70.0
     nms_arc_mm: float = 20.0
     max_finger_arc_mm: float = 110.0
     min_finger_length_mm: float = 40.0
-    min_finger_width_mm: float = 5.0
+    min_finger_width_mm: float = 1.0
     max_finger_width_mm: float = 26.0
     root_extension: float = 0.3
     root_radius_r: float = 1.1
@@ -208,8 +209,17 @@ def detect_stretched_fingers(mask: np.ndarray, depth_mm: np.ndarray, intrinsics:
     m = np.ascontiguousarray(mask, dtype=bool)
     if m.ndim != 2 or not m.any():
         return []
+    # Work on the mask's bounding box (plus a margin): local pixel coordinates until the end.
+    ys, xs = np.nonzero(m.any(axis=1))[0], np.nonzero(m.any(axis=0))[0]
+    bx0, by0 = max(0, int(xs[0]) - 1), max(0, int(ys[0]) - 1)
+    box = (slice(by0, int(ys[-1]) + 2), slice(bx0, int(xs[-1]) + 2))
+    boff = np.array([bx0, by0], np.float64)
+    m = np.ascontiguousarray(m[box])
     m8 = m.view(np.uint8)
-    d = np.asarray(depth_mm, dtype=np.float32)
+    depth = np.asarray(depth_mm)
+    if depth.shape[:2] != mask.shape[:2]:
+        return []
+    d = np.asarray(depth[box], dtype=np.float32)
     with np.errstate(invalid='ignore'):
         valid = m & (d > 0) & np.isfinite(d)
     if not valid.any():
@@ -221,7 +231,7 @@ def detect_stretched_fingers(mask: np.ndarray, depth_mm: np.ndarray, intrinsics:
     if palm_center_uv is None:
         c = c_dt.astype(np.float64)
     else:
-        c = np.asarray(palm_center_uv, np.float64).reshape(2)
+        c = np.asarray(palm_center_uv, np.float64).reshape(2) - boff
     if not np.all(np.isfinite(c)) or r_px <= 0:
         return []
 
@@ -308,14 +318,16 @@ def detect_stretched_fingers(mask: np.ndarray, depth_mm: np.ndarray, intrinsics:
             zs = np.where(np.isfinite(zs), zs, z_ref)
         width_mm = width_px * float(np.median(zs)) / f_mean
         zs = zs + 0.5 * width_mm
+        length_mm = float(np.hypot(*(uv[3] - uv[0]))) * float(np.median(zs)) / f_mean
+        uv = uv + boff
         xyz = np.stack([(uv[:, 0] - intrinsics.cx) * zs / intrinsics.fx,
                         (uv[:, 1] - intrinsics.cy) * zs / intrinsics.fy, zs], axis=1)
-        length_mm = float(np.hypot(*(uv[3] - uv[0]))) * float(np.median(zs)) / f_mean
         fingers.append(DetectedFinger(
             tip_uv=uv[3].astype(np.float32), root_uv=uv[0].astype(np.float32),
             joints_uv=uv.astype(np.float32), joints_mm=xyz.astype(np.float32),
             width_mm=float(width_mm), length_mm=length_mm,
-            contour_tip_uv=tip_c.astype(np.float32), base_uv=base.astype(np.float32)))
+            contour_tip_uv=(tip_c + boff).astype(np.float32),
+            base_uv=(base + boff).astype(np.float32)))
         if len(fingers) >= params.max_fingers:
             break
     return fingers

@@ -76,6 +76,13 @@ class CompactForest:
         if self.roots.shape != self.tree_group.shape:
             raise ValueError('forest roots and tree_group must have the same shape')
         leaf = self.children_left < 0
+        for name in ('children_left', 'children_right'):
+            child = getattr(self, name)
+            if np.any(child < -1) or np.any(child >= n) or np.any((child < 0) != leaf):
+                raise ValueError(f'forest {name} must hold node ids below {n}, -1 exactly at '
+                                 'the leaves')
+        if np.any(self.roots < 0) or np.any(self.roots >= max(n, 1)):
+            raise ValueError(f'forest roots must be node ids below {n}')
         if np.any(self.leaf_index[leaf] < 0) or np.any(self.leaf_index[~leaf] >= 0):
             raise ValueError('forest leaf_index must be >= 0 exactly at the leaves')
         if leaf.any() and self.leaf_index[leaf].max() >= self.values.shape[0]:
@@ -89,6 +96,7 @@ class CompactForest:
         self._is_split = ~leaf
         # child[2 * node + (x > threshold)]: one gather per level instead of two and a select.
         self._child = np.stack([self._left, self._right], axis=1).reshape(-1)
+        self._roots = self.roots.astype(np.intp)
         counts = np.bincount(self.tree_group, minlength=self.n_groups)
         self._tree_weight = (1.0 / counts[self.tree_group]).astype(np.float32)
         # Trees sorted by group, equal counts: average by a reshape.
@@ -219,9 +227,15 @@ class CompactForest:
 
     # ------------------------------------------------------------------ (de)serialisation
     def to_arrays(self, prefix: str = '') -> dict[str, np.ndarray]:
-        """Arrays to save (names prefixed with ``prefix``), including ``meta`` (n_features,
-        max_depth) as int64."""
-        arrays = {prefix + name: getattr(self, name) for name in FOREST_ARRAYS}
+        """Arrays to save (names prefixed with ``prefix``).
+
+        ``leaf_index`` is left out (leaves are numbered in node order, so it is rebuilt on
+        load), ``feature`` is int16 when it fits, and ``meta`` holds (n_features, max_depth).
+        """
+        arrays = {prefix + name: getattr(self, name) for name in FOREST_ARRAYS
+                  if name != 'leaf_index'}
+        if self.n_features < np.iinfo(np.int16).max:
+            arrays[prefix + 'feature'] = self.feature.astype(np.int16)
         arrays[prefix + 'meta'] = np.array([self.n_features, self.max_depth], dtype=np.int64)
         return arrays
 
@@ -229,8 +243,15 @@ class CompactForest:
     def from_arrays(cls, arrays: dict[str, np.ndarray], prefix: str = '') -> CompactForest:
         """Inverse of :meth:`to_arrays`; raises ValueError (or KeyError) on inconsistent arrays."""
         meta = arrays[prefix + 'meta']
-        return cls(**{name: arrays[prefix + name] for name in FOREST_ARRAYS},
-                   n_features=int(meta[0]), max_depth=int(meta[1]))
+        fields = {name: arrays[prefix + name] for name in FOREST_ARRAYS
+                  if prefix + name in arrays or name != 'leaf_index'}
+        if 'leaf_index' not in fields:
+            leaf = np.asarray(fields['children_left']) < 0
+            fields['leaf_index'] = np.where(leaf, np.cumsum(leaf) - 1, -1).astype(np.int32)
+        fields['feature'] = np.asarray(fields['feature']).astype(np.int32)
+        if np.any(fields['feature'] < 0) or np.any(fields['feature'] >= max(int(meta[0]), 1)):
+            raise ValueError(f'forest {prefix}feature indexes outside 0..{int(meta[0]) - 1}')
+        return cls(**fields, n_features=int(meta[0]), max_depth=int(meta[1]))
 
     @property
     def nbytes(self) -> int:
@@ -269,9 +290,14 @@ class CompactForest:
             raise ValueError(f'expected X of shape (N, {self.n_features}), got {X.shape}')
         n = X.shape[0]
         flat = X.reshape(-1)
-        base = np.repeat(np.arange(n, dtype=np.intp) * self.n_features, self.n_trees)
-        node = np.tile(self.roots.astype(np.intp), n)
         feature, threshold, child = self._feature, self._threshold, self._child
+        if n == 1:
+            node = self._roots
+            for _ in range(self.max_depth):
+                node = child[2 * node + (flat[feature[node]] > threshold[node])]
+            return self._finish(node, 1)
+        base = np.repeat(np.arange(n, dtype=np.intp) * self.n_features, self.n_trees)
+        node = np.tile(self._roots, n)
         for _ in range(self.max_depth):
             go_right = flat[base + feature[node]] > threshold[node]
             node = child[2 * node + go_right]
@@ -318,7 +344,10 @@ def train_forest(X: np.ndarray, y: np.ndarray, *, kind: str = 'extra', n_trees: 
     y : ndarray of shape (N, O), float
         Targets.
     kind : {'extra', 'random'}
-        ExtraTreesRegressor (random thresholds, fast) or RandomForestRegressor (best threshold).
+        ExtraTreesRegressor (random thresholds, fast) or RandomForestRegressor (best threshold,
+        bootstrap). Measured on cascade data (1360 synthetic frames x 3 initialisations):
+        RandomForest trains ~5x slower for ~15 % lower held-out error; at equal training time
+        ExtraTrees on 3x the frames is more accurate (26 vs 30 mm), hence the default.
     n_trees, max_depth, max_features, min_samples_leaf, min_impurity_decrease : see sklearn.
         ``max_features`` is clipped to ``F``.
     random_state : int or None

@@ -1,5 +1,5 @@
 # Copyright 2026 The ihpe_ros authors. Licensed under the Apache License, Version 2.0.
-"""Pictures of a tracking result: the hand mask, skeleton and stretched fingertips over the depth."""
+"""Pictures of a tracking result: mask, skeleton and stretched fingertips over the depth."""
 
 from __future__ import annotations
 
@@ -9,13 +9,16 @@ from ihpe_ros.camera import Intrinsics
 from ihpe_ros.joints import FINGER_JOINTS, FINGERTIPS, NUM_FINGERS, WRIST
 from ihpe_ros.result import TrackResult
 
-__all__ = ['BONES', 'FINGER_BGR', 'depth_to_gray', 'render_overlay']
+__all__ = ['BONES', 'FINGER_BGR', 'FINGER_RGB', 'depth_to_gray', 'render_overlay']
 
 #: (20, 2) int: the skeleton's bones as joint index pairs, finger by finger (4 bones each).
 BONES = np.array([(WRIST if k == 0 else FINGER_JOINTS[f, k - 1], FINGER_JOINTS[f, k])
                   for f in range(NUM_FINGERS) for k in range(4)], dtype=np.intp)
-#: One BGR colour per finger: index, middle, ring, little, thumb.
-FINGER_BGR = ((60, 60, 255), (60, 200, 60), (255, 120, 40), (200, 60, 200), (0, 200, 255))
+#: One colour per finger (index, middle, ring, little, thumb), RGB 0..1 (RViz markers).
+FINGER_RGB = ((0.95, 0.3, 0.2), (0.95, 0.8, 0.2), (0.3, 0.85, 0.3), (0.2, 0.6, 0.95),
+              (0.8, 0.35, 0.9))
+#: The same colours as OpenCV BGR 0..255 (pictures).
+FINGER_BGR = tuple(tuple(int(round(255 * c)) for c in rgb[::-1]) for rgb in FINGER_RGB)
 
 
 def depth_to_gray(depth_mm: np.ndarray, near_mm: float | None = None,

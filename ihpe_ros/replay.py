@@ -177,13 +177,14 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
     -------
     ReplaySummary
     """
+    from ihpe_ros.overlay import render_overlay
     from ihpe_ros.ros.gestures import (
         GESTURE_TOPICS,
         GestureDetector,
         decode_fingertips,
         event_message,
     )
-    from ihpe_ros.ros.messages import RosbagsFactory, render_overlay
+    from ihpe_ros.ros.messages import RosbagsFactory
     from ihpe_ros.ros.node_core import TrackerCore
 
     bag, output = Path(bag), Path(output)

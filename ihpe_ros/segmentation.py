@@ -3,17 +3,26 @@
 
 The pipeline (all OpenCV / numpy, no per-pixel Python loop):
 
-1. Keep the pixels in ``[min_depth_mm, max_depth_mm]`` (0, NaN and inf are invalid).
+1. Keep the pixels in ``[min_depth_mm, max_depth_mm]`` (0, NaN and inf are invalid); fill
+   one-pixel dropouts with the nearest neighbouring depth, so that sensor holes do not break a
+   hand into pieces.
 2. Break the image at depth steps: a pixel with a neighbour nearer by more than
    ``depth_edge_mm`` is dropped, so a hand in front of the body is a blob of its own even where
    the two touch in the image (only the far side of a step is dropped; the hand keeps its outline).
-3. Connected components; the area of each in mm^2 (pixel area ``z^2 / (fx fy)``) so that the size
-   test does not depend on resolution or distance. Of the sizeable components, take the one whose
-   near end (a low percentile of its depth) is nearest, and keep its pixels within
-   ``hand_depth_band_mm`` behind that near end (tightened when that region is body-sized). When
-   the band holds only a bare forearm pointing at the camera and the blob's fingers (its thin
-   parts, found by a morphological opening) lie farther along it, the band moves to them.
-4. Where the blob leaves the image border, or continues beyond the depth band, is the forearm.
+3. Remove the structures wider than a palm (torso, head, table, wall): a morphological opening
+   with a disk of metric radius ``structure_radius_mm`` within each blob. A hand whose forearm
+   rests on or runs into a table is thereby cut free of it (the contact counts as a forearm exit).
+4. Connected components; the area of each in mm^2 (pixel area ``z^2 / (fx fy)``) so that the size
+   test does not depend on resolution or distance. Nearest blob first (near end = a low
+   percentile of its depth), keep its pixels within ``hand_depth_band_mm`` behind that near end
+   (tightened when that region is body-sized) and take the nearest hand-sized piece of that band
+   away from the image border and not a rim left over from step 3. A blob a little behind
+   (``prefer_fingers_mm``) with far more finger-like area (thin parts found by a morphological
+   opening, not cut by the image border) wins over a fingerless nearer one (an arm hanging beside
+   the body, a ball). When the band holds only a bare forearm pointing at the camera and the
+   blob's fingers lie farther along it, the band moves to them.
+5. Where the blob leaves the image border, continues beyond the depth band, or met a removed
+   structure is a forearm exit; with fingers in view the exit farthest from them is the forearm.
    The palm centre is the maximum of the distance transform of the distal part of the blob (its
    radius ``r`` is the palm radius); the blob is cut perpendicular to the forearm direction at the
    narrowest slice between ``~1.0 r`` and ``~1.7 r`` (with floors in mm for hands seen edge-on).
@@ -27,7 +36,7 @@ reason, never an exception (only an array of the wrong ndim or dtype raises
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -97,12 +106,32 @@ class SegmentationParams:
         centre, along the forearm direction ...
     cut_min_mm, cut_max_mm : float
         ... but never nearer than these floors, mm (an edge-on palm has a small radius).
+    reanchor_ratio : float
+        The band moves to the fingers beyond it when their area there is at least this many
+        times the finger area inside it.
+    max_band_pieces : int
+        At most this many pieces of a blob's depth band (nearest first) are tried.
+    fill_holes_px : int
+        Invalid pixels up to this many (working-resolution) pixels from a valid one take the
+        nearest neighbouring depth before the blob search.
+    structure_radius_mm : float
+        Parts of a blob holding a disk of this radius (mm) are a torso, head, table or wall, and
+        are removed (0 turns the step off).
+    min_cut_hand_area_mm2 : float
+        Smallest hand area left after the wrist cut, mm^2.
+    fringe_px, max_fringe_fraction : int, float
+        A piece with more than this fraction of its pixels within ``fringe_px`` pixels of a
+        removed structure is that structure's rim, not a hand.
+    prefer_fingers_mm, prefer_fingers_ratio, prefer_min_finger_mm2 : float
+        A hand-sized blob at most ``prefer_fingers_mm`` behind the nearest one, with at least
+        ``prefer_min_finger_mm2`` of finger-like area and ``prefer_fingers_ratio`` times the
+        nearest one's, is taken instead.
     """
 
     min_depth_mm: float = 150.0
     max_depth_mm: float = 1200.0
     hand_depth_band_mm: float = 150.0
-    min_hand_area_mm2: float = 3500.0
+    min_hand_area_mm2: float = 2500.0
     depth_edge_mm: float = 30.0
     max_hand_area_mm2: float = 40000.0
     band_tightening: float = 0.8
@@ -114,6 +143,7 @@ class SegmentationParams:
     finger_max_width_mm: float = 26.0
     min_finger_area_mm2: float = 400.0
     min_finger_piece_mm2: float = 120.0
+    reanchor_ratio: float = 1.2
     elongated_min_mm: float = 230.0
     forearm_depth_step_mm: float = 25.0
     max_candidates: int = 8
@@ -123,6 +153,15 @@ class SegmentationParams:
     cut_max_r: float = 1.7
     cut_min_mm: float = 35.0
     cut_max_mm: float = 70.0
+    max_band_pieces: int = 6
+    fill_holes_px: int = 1
+    structure_radius_mm: float = 50.0
+    min_cut_hand_area_mm2: float = 800.0
+    fringe_px: int = 3
+    prefer_fingers_mm: float = 100.0
+    prefer_fingers_ratio: float = 2.0
+    prefer_min_finger_mm2: float = 100.0
+    max_fringe_fraction: float = 0.5
 
 
 @dataclass
@@ -169,7 +208,6 @@ class HandSegment:
     palm_center_uv: np.ndarray | None = None
     palm_radius_px: float = math.nan
     palm_radius_mm: float = math.nan
-    timings_ms: dict = field(default_factory=dict)
 
     @classmethod
     def not_found(cls, reason: str) -> HandSegment:
@@ -185,8 +223,6 @@ def _as_depth(depth_mm: np.ndarray) -> np.ndarray:
     if depth_mm.dtype.kind not in 'fui' or depth_mm.dtype.itemsize > 8:
         raise ImageDecodeError(f'depth image must be float32 mm (or an integer mm type), got '
                                f'dtype {depth_mm.dtype}')
-    if depth_mm.shape[0] < 2 or depth_mm.shape[1] < 2:
-        raise ImageDecodeError(f'depth image is too small: shape {depth_mm.shape!r}')
     if depth_mm.dtype == np.float32:
         return depth_mm
     return depth_mm.astype(np.float32)
@@ -248,8 +284,46 @@ def _border_contact(region: np.ndarray, sl: tuple[slice, slice], shape: tuple[in
     return n
 
 
+def _drop_big_structures(fg: np.ndarray, d0: np.ndarray, f: float,
+                         params: SegmentationParams) -> tuple[np.ndarray, np.ndarray]:
+    """Remove the parts of ``fg`` wider than a palm (torso, head, table, wall).
+
+    A morphological opening whose disk has a metric radius (``structure_radius_mm`` at each
+    pixel's depth), done with two distance transforms: the disk centres are the pixels at least
+    that far inside ``fg``; the structure is every pixel within its nearest centre's radius.
+
+    Returns ``(fg_without_structures, touch, structures)``, ``touch`` marking the kept pixels
+    next to a removed structure.
+    """
+    if params.structure_radius_mm <= 0:
+        return fg, np.zeros_like(fg), np.zeros_like(fg)
+    fg8 = fg.view(np.uint8)
+    dt = cv2.distanceTransform(fg8, cv2.DIST_L2, 3)
+    with np.errstate(divide='ignore'):
+        r_px = np.where(fg, (params.structure_radius_mm * f) / np.maximum(d0, 1.0), np.inf)
+    r_px = r_px.astype(np.float32)
+    centres = dt >= r_px
+    if not centres.any():
+        return fg, np.zeros_like(fg), np.zeros_like(fg)
+    # Only within the centre's own blob (a hand in front of a torso is a blob of its own).
+    _, blob = cv2.connectedComponents(fg8, connectivity=8, ltype=cv2.CV_32S)
+    dc, near_lab = cv2.distanceTransformWithLabels((~centres).view(np.uint8), cv2.DIST_L2, 3,
+                                                   labelType=cv2.DIST_LABEL_PIXEL)
+    cy, cx = np.nonzero(centres)
+    lab_blob = np.zeros(cy.size + 1, np.int32)
+    lab_r = np.zeros(cy.size + 1, np.float32)
+    lab_blob[near_lab[cy, cx]] = blob[cy, cx]
+    lab_r[near_lab[cy, cx]] = r_px[cy, cx]
+    # Each pixel within its nearest centre's radius (+1 px: chamfer distances leave a rim).
+    big = fg & (dc <= lab_r[near_lab] + 1.0) & (lab_blob[near_lab] == blob)
+    kept = fg & ~big
+    touch = cv2.dilate(big.view(np.uint8), np.ones((3, 3), np.uint8)).astype(bool) & kept
+    return kept, touch, big
+
+
 def _hand_region(comp: np.ndarray, dc: np.ndarray, near: float, sl: tuple[slice, slice],
-                 shape: tuple[int, int], fx: float, fy: float, params: SegmentationParams):
+                 shape: tuple[int, int], fx: float, fy: float, params: SegmentationParams,
+                 fringe: np.ndarray | None = None):
     """The hand part of one blob (cropped to its box), or None when it is not hand-like.
 
     Returns ``(near_mm, sl, comp, band, hand, band_mm)``: the band is tightened until the piece
@@ -261,23 +335,58 @@ def _hand_region(comp: np.ndarray, dc: np.ndarray, near: float, sl: tuple[slice,
         n, lab, st, _ = cv2.connectedComponentsWithStats(band.view(np.uint8), connectivity=8)
         if n <= 1:
             return None
-        # The piece that holds the nearest pixels of the band.
+        # The pieces of the band, nearest first: the first hand-sized one away from the border.
         near_px = band & (dc <= near + 0.1 * band_mm)
         counts = np.bincount(lab[near_px], minlength=n)
         counts[0] = 0
-        piece = lab == int(np.argmax(counts))
-        z = dc[piece].astype(np.float64)
-        area = float(np.sum(z * z)) / (fx * fy)
-        if area < params.min_hand_area_mm2:
-            return None
-        if area <= params.max_hand_area_mm2:
+        lb, zb = lab[band], dc[band]
+        by_depth = np.argsort(zb, kind='stable')
+        labs, first = np.unique(lb[by_depth], return_index=True)
+        order = labs[np.argsort(first)]
+        z_min = np.zeros(n)
+        z_min[labs] = zb[by_depth[first]]
+        order = [int(i) for i in order if i > 0][:params.max_band_pieces]
+        too_big = False
+        for k in order:
+            piece = lab == k
+            z = dc[piece].astype(np.float64)
+            area = float(np.sum(z * z)) / (fx * fy)
+            if area < params.min_hand_area_mm2:
+                continue
+            if area > params.max_hand_area_mm2:
+                too_big = too_big or counts[k] > 0
+                continue
             z_ref = float(np.median(z))
             contact_mm = _border_contact(piece, sl, shape) * z_ref / (0.5 * (fx + fy))
             if contact_mm > params.max_border_contact_mm:
-                return None
-            return near, sl, comp, band, piece, band_mm
+                continue
+            if fringe is not None and np.count_nonzero(piece & fringe) > \
+                    params.max_fringe_fraction * piece.sum():
+                # The rim left over from a removed large structure (a torso's edge).
+                continue
+            return float(z_min[k]), sl, comp, band, piece, band_mm + near - float(z_min[k])
+        if not too_big:
+            return None
         band_mm *= params.band_tightening
     return None
+
+
+def _finger_area(region: np.ndarray, dc: np.ndarray, edge: np.ndarray, fx: float, fy: float,
+                 params: SegmentationParams) -> float:
+    """Area (mm^2) of the finger-like parts of a region (cropped, with its depths ``dc``).
+
+    Thin pieces touching the image border (``edge``) do not count: an arm cut by the border
+    looks thin there.
+    """
+    z_ref = float(np.median(dc[region]))
+    fing = _finger_pieces(region, z_ref, fx, fy, params)
+    if (fing & edge).any():
+        n, lab = cv2.connectedComponents(fing.view(np.uint8), connectivity=8)
+        at_edge = np.zeros(n, bool)
+        at_edge[lab[fing & edge]] = True
+        at_edge[0] = True
+        fing = ~at_edge[lab]
+    return np.count_nonzero(fing) * (z_ref * z_ref) / (fx * fy)
 
 
 def _thin_parts(region: np.ndarray, radius_px: float) -> np.ndarray:
@@ -316,7 +425,7 @@ def _reanchor_on_fingers(comp, dc, band, hand, near, fx, fy, params):
     thin_in = float(np.count_nonzero(thin & hand)) * mm2
     thin_out = float(np.count_nonzero(thin & ~band)) * mm2
     outside = thin & ~band
-    if thin_out < params.min_finger_area_mm2 or thin_out < 2.0 * thin_in:
+    if thin_out < params.min_finger_area_mm2 or thin_out < params.reanchor_ratio * thin_in:
         return None
     z_f = float(np.median(dc[outside]))
     lo = z_f - 0.5 * params.hand_depth_band_mm
@@ -335,12 +444,20 @@ def _reanchor_on_fingers(comp, dc, band, hand, near, fx, fy, params):
 
 
 def _exit_point(hand: np.ndarray, comp: np.ndarray, band: np.ndarray, sl: tuple[slice, slice],
-                shape: tuple[int, int], px_per_mm: float, params: SegmentationParams):
-    """Where the forearm leaves the hand region (crop coordinates), or None."""
+                shape: tuple[int, int], px_per_mm: float, params: SegmentationParams,
+                touch: np.ndarray | None = None, fingers_uv: np.ndarray | None = None):
+    """Where the forearm leaves the hand region (crop coordinates), or None.
+
+    ``touch`` marks pixels next to a removed large structure (a table the arm lies on), also
+    taken as exits. With ``fingers_uv`` (centroid of the finger-like parts) the exit farthest
+    from it is the forearm, else the widest.
+    """
     h, w = shape
     kernel = np.ones((3, 3), np.uint8)
     beyond = (comp & ~band).view(np.uint8)
     exits = cv2.dilate(beyond, kernel).astype(bool) & hand
+    if touch is not None:
+        exits |= touch & hand
     if sl[0].start == 0:
         exits[0, :] |= hand[0, :]
     if sl[1].start == 0:
@@ -355,15 +472,23 @@ def _exit_point(hand: np.ndarray, comp: np.ndarray, band: np.ndarray, sl: tuple[
     ne, elab = cv2.connectedComponents(grown, connectivity=8)
     counts = np.bincount(elab[exits], minlength=ne)
     counts[0] = 0
-    g = int(np.argmax(counts))
-    if counts[g] / px_per_mm < params.forearm_min_width_mm:
+    ok = np.flatnonzero(counts / px_per_mm >= params.forearm_min_width_mm)
+    if ok.size == 0:
         return None
-    ev, eu = np.nonzero(exits & (elab == g))
-    return np.array([eu.mean(), ev.mean()], np.float64)
+    ev, eu = np.nonzero(exits)
+    el = elab[ev, eu]
+    cu = np.bincount(el, weights=eu, minlength=ne)[ok] / counts[ok]
+    cv_ = np.bincount(el, weights=ev, minlength=ne)[ok] / counts[ok]
+    if fingers_uv is None:
+        g = int(np.argmax(counts[ok]))
+    else:
+        # The forearm leaves on the side away from the fingers.
+        g = int(np.argmax(np.hypot(cu - fingers_uv[0], cv_ - fingers_uv[1])))
+    return np.array([cu[g], cv_[g]], np.float64)
 
 
 def _elongated_end(uu: np.ndarray, vv: np.ndarray, zz: np.ndarray, px_per_mm: float,
-                   params: SegmentationParams):
+                   params: SegmentationParams, fingers_uv: np.ndarray | None = None):
     """For a long blob without a visible exit, the end of its major axis holding the forearm."""
     cu, cv_ = uu.mean(), vv.mean()
     du, dv = uu - cu, vv - cv_
@@ -377,7 +502,10 @@ def _elongated_end(uu: np.ndarray, vv: np.ndarray, zz: np.ndarray, px_per_mm: fl
     end_len = 0.2 * (hi - lo)
     z_lo = float(np.median(zz[t <= lo + end_len]))
     z_hi = float(np.median(zz[t >= hi - end_len]))
-    if abs(z_hi - z_lo) > params.forearm_depth_step_mm:
+    if fingers_uv is not None:
+        tf = (fingers_uv[0] - cu) * axis[0] + (fingers_uv[1] - cv_) * axis[1]
+        sign = -1.0 if tf > 0 else 1.0
+    elif abs(z_hi - z_lo) > params.forearm_depth_step_mm:
         sign = 1.0 if z_hi > z_lo else -1.0
     else:
         # Arms enter from below (then from the sides) in a camera facing the user.
@@ -461,6 +589,8 @@ def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
     """
     d_full = _as_depth(depth_mm)
     hf, wf = d_full.shape
+    if hf < 3 or wf < 3:
+        return HandSegment.not_found(f'depth image too small ({hf}x{wf})')
     step = max(1, int(round(wf / float(params.work_width))))
     d = d_full[::step, ::step]
     h, w = d.shape
@@ -469,11 +599,19 @@ def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
         valid = (d >= params.min_depth_mm) & (d <= params.max_depth_mm)
     if not valid.any():
         return HandSegment.not_found('no valid depth in range')
-    d0 = np.where(valid, d, np.float32(0.0))
-    dbig = np.where(valid, d, _BIG_DEPTH)
     kernel = np.ones((3, 3), np.uint8)
+    dbig = np.where(valid, d, _BIG_DEPTH)
+    for _ in range(params.fill_holes_px):
+        # Sensor dropouts inside the hand would break it into pieces: fill them with the nearest
+        # valid neighbour (the outline grows by as many pixels, trimmed at full resolution).
+        dbig = np.minimum(dbig, cv2.erode(dbig, kernel))
+    valid = dbig < _BIG_DEPTH
+    d0 = np.where(valid, dbig, np.float32(0.0))
     dmin = cv2.erode(dbig, kernel)
     fg = valid & ((d0 - dmin) <= params.depth_edge_mm)
+    fg, touch_big, big = _drop_big_structures(fg, d0, 0.5 * (fx + fy), params)
+    k_fr = 2 * params.fringe_px + 1
+    fringe = cv2.dilate(big.view(np.uint8), np.ones((k_fr, k_fr), np.uint8)).view(bool)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(fg.view(np.uint8), connectivity=8,
                                                            ltype=cv2.CV_32S)
     if n <= 1:
@@ -492,14 +630,30 @@ def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
         x0, y0, bw, bh = (int(v) for v in stats[lab, :4])
         sl = (slice(y0, y0 + bh), slice(x0, x0 + bw))
         comp = labels[sl] == lab
-        near = float(np.percentile(d0[sl][comp], params.near_percentile))
+        zc = d0[sl][comp]
+        kth = min(zc.size - 1, int(zc.size * params.near_percentile / 100.0))
+        near = float(np.partition(zc, kth)[kth])
         crops.append((near, sl, comp))
     best = None
     # Nearest first; the first hand-like region wins.
-    for near, sl, comp in sorted(crops, key=lambda c: c[0]):
-        best = _hand_region(comp, d0[sl], near, sl, (h, w), fx, fy, params)
-        if best is not None:
+    crops.sort(key=lambda c: c[0])
+    # Nearest first; the first hand-like region wins unless one a little behind it has far more
+    # fingers (the nearest is a bare arm hanging beside the body, a ball).
+    found = []
+    for near, sl, comp in crops:
+        if found and near > found[0][0] + params.prefer_fingers_mm:
             break
+        r = _hand_region(comp, d0[sl], near, sl, (h, w), fx, fy, params, fringe[sl])
+        if r is not None:
+            found.append(r)
+    best = found[0] if found else None
+    if len(found) > 1:
+        edge = np.ones((h, w), bool)
+        edge[2:-2, 2:-2] = False
+        fa = [_finger_area(r[4], d0[r[1]], edge[r[1]], fx, fy, params) for r in found]
+        k = int(np.argmax(fa))
+        if fa[k] >= params.prefer_min_finger_mm2 and fa[k] >= params.prefer_fingers_ratio * fa[0]:
+            best = found[k]
     if best is None:
         return HandSegment.not_found(f'no hand-sized blob ({params.min_hand_area_mm2:.0f} to '
                                      f'{params.max_hand_area_mm2:.0f} mm^2 within '
@@ -515,9 +669,15 @@ def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
     zz = dc[vv, uu]
     z_ref = float(np.median(zz))
     px_per_mm = 0.5 * (fx + fy) / z_ref
-    exit_uv = _exit_point(hand, comp, band, sl, (h, w), px_per_mm, params)
+    fing = _finger_pieces(hand, z_ref, fx, fy, params)
+    fv, fu = np.nonzero(fing)
+    fingers_uv = None
+    if fu.size * (z_ref * z_ref) / (fx * fy) >= params.min_finger_area_mm2:
+        fingers_uv = np.array([fu.mean(), fv.mean()])
+    exit_uv = _exit_point(hand, comp, band, sl, (h, w), px_per_mm, params, touch_big[sl],
+                          fingers_uv)
     if exit_uv is None:
-        exit_uv = _elongated_end(uu, vv, zz, px_per_mm, params)
+        exit_uv = _elongated_end(uu, vv, zz, px_per_mm, params, fingers_uv)
     palm_uv, r_px, fdir, t_cut = _wrist_cut(hand, exit_uv, px_per_mm, params)
 
     # Full resolution: the band test inside the (grown) low-resolution hand region.
@@ -569,7 +729,7 @@ def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
     zf = dcf[yy, xx].astype(np.float64)
     fxf, fyf = float(intrinsics.fx), float(intrinsics.fy)
     hand_area = float(np.sum(zf * zf)) / (fxf * fyf)
-    if hand_area < 0.5 * params.min_hand_area_mm2:
+    if hand_area < params.min_cut_hand_area_mm2:
         return HandSegment.not_found(f'hand after the wrist cut is too small ({hand_area:.0f} '
                                      f'mm^2)')
     gu, gv = xx + gx0, yy + gy0

@@ -32,8 +32,13 @@ from typing import Iterable
 import numpy as np
 
 from ihpe_ros.camera import Intrinsics
-from ihpe_ros.features import (pixel_features, prepare_feature_image, random_offset_pairs,
-                               read_feature_image)
+from ihpe_ros.errors import ModelFileError
+from ihpe_ros.features import (
+    pixel_features,
+    prepare_feature_image,
+    random_offset_pairs,
+    read_feature_image,
+)
 from ihpe_ros.forest import CompactForest, train_forest
 from ihpe_ros.frames import LabelledFrame
 from ihpe_ros.joints import FINGER_JOINTS, NUM_JOINTS
@@ -301,14 +306,24 @@ class VotingForest:
 
     @classmethod
     def load(cls, directory: str | Path) -> VotingForest:
-        """Load ``voting.npz``/``voting.json`` from ``directory`` (validated, no pickle)."""
+        """Load ``voting.npz`` and ``voting.json`` from ``directory``; ModelFileError if bad."""
         arrays, manifest = load_model(directory, kind=MODEL_KIND, name=MODEL_NAME)
-        params = {k: v for k, v in manifest.get('params', {}).items() if k in cls._PARAMS}
-        model = cls(**params)
-        model.forest_ = CompactForest.from_arrays(arrays, 'forest_')
-        model.offsets_ = arrays['offsets'].astype(np.float32)
-        model.n_training_samples_ = manifest.get('training', {}).get('samples', 0)
-        model.n_training_frames_ = manifest.get('training', {}).get('frames', 0)
+        try:
+            params = {k: v for k, v in manifest['params'].items() if k in cls._PARAMS}
+            model = cls(**params)
+            model.forest_ = CompactForest.from_arrays(arrays, 'forest_')
+            model.offsets_ = arrays['offsets'].astype(np.float32)
+            if model.offsets_.shape != (model.forest_.n_features, 2, 2):
+                raise ValueError(f'offsets have shape {model.offsets_.shape}, the forest reads '
+                                 f'{model.forest_.n_features} features')
+            if model.forest_.n_outputs != 3:
+                raise ValueError(f'the forest has {model.forest_.n_outputs} outputs, expected 3')
+        except (KeyError, TypeError, ValueError) as err:
+            raise ModelFileError(f'voting model in {str(directory)!r} is inconsistent: '
+                                 f'{err}') from err
+        training = manifest.get('training', {})
+        model.n_training_samples_ = training.get('samples', 0)
+        model.n_training_frames_ = training.get('frames', 0)
         model.manifest_ = manifest
         return model
 

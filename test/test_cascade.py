@@ -17,7 +17,8 @@ from ihpe_ros.joints import ICVL16, MSRA21, convert_joints
 synth = pytest.importorskip('ihpe_ros.synth')
 
 GESTURES = ('1', '5', 'Y', 'I', 'MP', 'TIP')
-SMALL = dict(n_trees=3, max_depth=10, n_candidates=150, max_features=40, n_init=2,
+SMALL = dict(n_trees=3, max_depth=10, n_candidates=150, finger_candidates=100,
+             max_features=40, n_init=2,
              segmentation='mask', update_folds=0, random_state=0)
 
 
@@ -117,3 +118,68 @@ def test_no_hand_gives_nan_and_unfitted_raises(trained):
 def test_fit_rejects_too_few_frames():
     with pytest.raises(ValueError, match='at least 2'):
         CascadedHandRegressor(**SMALL).fit(_frames(subjects=('0',), n=1)[:1])
+
+
+def test_train_command_synthetic(tmp_path, capsys):
+    import argparse
+    import json
+
+    from ihpe_ros.commands import train
+
+    assert train.parse_subjects('0-2,5') == ['0', '1', '2', '5']
+    parser = argparse.ArgumentParser()
+    train.add_arguments(parser)
+    args = parser.parse_args(['baseline', '--format', 'synthetic', '--subjects', '0',
+                              '--test-subject', '8', '--frames-per-gesture', '1',
+                              '--test-frames-per-gesture', '1', '--trees', '2',
+                              '--candidates', '60', '--finger-candidates', '40',
+                              '--max-features', '20', '--n-init', '1',
+                              '--max-depth', '6', '--out', str(tmp_path / 'model')])
+    assert train.run(args) == 0
+    manifest = json.loads((tmp_path / 'model' / 'cascade.json').read_text())
+    assert manifest['kind'] == 'cascade' and manifest['layout'] == 'msra'
+    assert manifest['training_data']['subjects'] == ['0']
+    assert manifest['held_out']['subject'] == '8'
+    assert manifest['held_out']['metrics']['gt_mask']['mean_mm'] > 0
+    assert 'held-out subject 8' in capsys.readouterr().out
+    model = CascadedHandRegressor.load(tmp_path / 'model')
+    assert model.n_trees == 2
+
+
+def test_train_command_needs_data_for_real_formats(tmp_path):
+    import argparse
+
+    from ihpe_ros.commands import train
+    from ihpe_ros.errors import IhpeError
+
+    parser = argparse.ArgumentParser()
+    train.add_arguments(parser)
+    args = parser.parse_args(['baseline', '--format', 'msra', '--out', str(tmp_path)])
+    with pytest.raises(IhpeError, match='--data DIR is required'):
+        train.run(args)
+
+
+def test_train_command_msra_leave_one_subject_out(tmp_path):
+    import argparse
+    import json
+
+    from ihpe_ros.commands import train
+    from ihpe_ros.datasets.msra import MsraWriter
+
+    with MsraWriter(tmp_path / 'msra') as writer:
+        for frame in synth.generate_frames(['0', '1', '2'], 1, 0, gestures=GESTURES):
+            writer.write(frame)
+    parser = argparse.ArgumentParser()
+    train.add_arguments(parser)
+    args = parser.parse_args(['baseline', '--format', 'msra', '--data', str(tmp_path / 'msra'),
+                              '--subjects', '0-2', '--test-subject', '2', '--trees', '2',
+                              '--candidates', '60', '--finger-candidates', '40',
+                              '--max-features', '20', '--n-init', '1',
+                              '--max-depth', '6', '--update-folds', '0',
+                              '--out', str(tmp_path / 'model')])
+    assert train.run(args) == 0
+    manifest = json.loads((tmp_path / 'model' / 'cascade.json').read_text())
+    assert manifest['training_data']['subjects'] == ['0', '1']
+    assert manifest['training_data']['n_frames'] == 2 * len(GESTURES)
+    held = manifest['held_out']['metrics']
+    assert held['n_frames'] == len(GESTURES) and held['segmenter']['mean_mm'] > 0

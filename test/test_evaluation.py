@@ -210,7 +210,7 @@ def test_evaluate_cli_errors(tmp_path):
     with pytest.raises(IhpeError, match='3 frames'):
         evaluate.run(args)
     args = _parse(evaluate, ['--format', 'msra', '--data', str(tmp_path)])
-    with pytest.raises(IhpeError, match='not available yet'):
+    with pytest.raises(IhpeError, match='no subject folders'):
         evaluate.run(args)
 
 

@@ -10,11 +10,13 @@ from numpy.testing import assert_allclose
 from ihpe_ros.camera import Intrinsics
 from ihpe_ros.features import (
     BACKGROUND_MM,
+    pad_feature_image,
     pixel_features,
     pose_indexed_features,
     prepare_feature_image,
     random_offset_pairs,
     random_pose_features,
+    read_feature_image,
 )
 
 
@@ -120,3 +122,34 @@ def test_pose_indexed_features_same_metric_probe_on_other_camera():
                                             bank['use_ref_depth']))
     # Rounding to the pixel grid differs; on a smooth plane the error stays ~1 px * slope.
     assert np.abs(values[0] - values[1]).max() < 2.0
+
+
+def test_single_sample_fast_path_equals_general_path():
+    rng = np.random.default_rng(4)
+    intr = Intrinsics(241.42, 241.42, 160.0, 120.0, 320, 240)
+    image = pad_feature_image(_ramp(240, 320) / 10.0)
+    bank = random_pose_features(300, 4, 60.0, rng)
+    joints = np.array([[[-20.0, 10.0, 420.0], [5.0, -30.0, 400.0], [30.0, 0.0, 410.0],
+                        [0.0, 40.0, 390.0]]])
+    angle = np.array([0.7])
+    one = pose_indexed_features(image, intr, joints, angle, bank['joint'], bank['offsets'],
+                                bank['use_ref_depth'], padded=True)
+    two = pose_indexed_features(image, intr, np.repeat(joints, 2, axis=0), np.repeat(angle, 2),
+                                bank['joint'], bank['offsets'], bank['use_ref_depth'],
+                                padded=True)
+    assert one.shape == (1, 300)
+    assert_allclose(two, np.repeat(one, 2, axis=0), atol=1e-3)
+
+
+def test_padded_reads_equal_bounds_checked_reads():
+    image = _ramp()
+    u = np.array([-3.0, -0.6, -0.5, 0.0, 49.4, 49.5, 80.0, 10.2])
+    v = np.array([0.0, 5.0, 5.0, 39.5, 39.0, 2.0, 2.0, -0.51])
+    got = read_feature_image(pad_feature_image(image), u, v, padded=True)
+    expected = []
+    for uu, vv in zip(u, v):
+        ui, vi = int(np.floor(uu + 0.5)), int(np.floor(vv + 0.5))
+        inside = 0 <= ui < 50 and 0 <= vi < 40
+        expected.append(image[vi, ui] if inside else BACKGROUND_MM)
+    assert_allclose(got, expected)
+    assert_allclose(read_feature_image(image, u, v), expected)

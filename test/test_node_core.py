@@ -102,12 +102,12 @@ def test_bad_camera_info_ignored_and_mismatch():
 
 def test_tracker_errors_and_bad_output_are_contained():
     class Broken:
-        def track(self, depth, intrinsics):
+        def track_mm(self, depth, intrinsics):
             raise RuntimeError('boom')
 
     class NaNs(BlobTracker):
-        def track(self, depth, intrinsics):
-            result = super().track(depth, intrinsics)
+        def track_mm(self, depth, intrinsics):
+            result = super().track_mm(depth, intrinsics)
             result.joints_mm[3] = np.nan
             return result
 

@@ -21,10 +21,12 @@ import ihpe_ros
 ROOT = Path(__file__).resolve().parents[1]
 
 EXEC_DEPENDS = {
-    'rclpy', 'sensor_msgs', 'geometry_msgs', 'visualization_msgs', 'std_msgs', 'diagnostic_msgs',
+    'rclpy', 'rcl_interfaces', 'builtin_interfaces', 'sensor_msgs', 'geometry_msgs',
+    'visualization_msgs', 'std_msgs', 'diagnostic_msgs',
     'python3-numpy', 'python3-opencv', 'python3-sklearn',
 }
-TEST_DEPENDS = {'ament_copyright', 'ament_flake8', 'ament_pep257', 'python3-pytest'}
+# Only pytest: ruff is the linter (ament_copyright would reject the one-line licence header).
+TEST_DEPENDS = {'python3-pytest'}
 SCRIPTS = {
     'tracker': 'ihpe_ros.ros.tracker_node:main',
     'gestures': 'ihpe_ros.ros.gestures_node:main',

@@ -185,7 +185,7 @@ def test_overlay_and_cli(tmp_path, monkeypatch, capsys):
     import ihpe_ros.ros.node_core as node_core
     from ihpe_ros.commands import replay as command
 
-    monkeypatch.setattr(node_core, 'default_tracker_factory', lambda model_dir='': BlobTracker())
+    monkeypatch.setattr(node_core, 'default_tracker_factory', lambda config: BlobTracker())
     parser = argparse.ArgumentParser()
     command.add_arguments(parser)
     args = parser.parse_args([str(bag), '--output', str(tmp_path / 'o2'), '--no-progress',
@@ -238,10 +238,10 @@ def test_realsense_recorded_bag_with_qos_metadata(tmp_path):
 
 def test_replay_interrupted_keeps_a_valid_bag(tmp_path):
     class Interrupting(BlobTracker):
-        def track(self, depth, intrinsics):
+        def track_mm(self, depth, intrinsics):
             if len(self.calls) == 3:
                 raise KeyboardInterrupt
-            return super().track(depth, intrinsics)
+            return super().track_mm(depth, intrinsics)
 
     bag = write_bag(tmp_path / 'in', n=8)
     summary = replay_bag(bag, tmp_path / 'out', tracker=Interrupting(), progress=False)

@@ -169,13 +169,15 @@ def run_on_dataset(args: argparse.Namespace) -> int:
 
         subjects = args.subjects
         total = len(read_msra_labels(root, subjects)[0])
+        if total == 0:
+            raise IhpeError(f'no MSRA15 frames found in {args.data!r} (subjects {subjects})')
         frames = iter_msra(root, subjects)
     elif args.format == 'icvl':
         from ihpe_ros.datasets.icvl import iter_icvl
 
         label_file = args.labels or root / 'labels.txt'
         frames = iter_icvl(root, label_file)
-        total = None
+        total = 0     # unknown: streamed
     else:
         raise IhpeError('evaluate --data supports --format msra and icvl')
     tracker = HandTracker(args.models)

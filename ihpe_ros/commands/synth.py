@@ -74,7 +74,8 @@ def _subjects(text: str) -> list[int]:
     try:
         ids = [int(s) for s in text.split(',') if s.strip()]
     except ValueError:
-        raise IhpeError(f'--subjects must be comma-separated integers 0..8, got {text!r}') from None
+        raise IhpeError(f'--subjects must be comma-separated integers 0..8, '
+                        f'got {text!r}') from None
     bad = [s for s in ids if not 0 <= s <= 8]
     if bad or not ids:
         raise IhpeError(f'--subjects must list ids 0..8, got {text!r}')
@@ -94,7 +95,7 @@ def to_icvl_frame(frame):
     return dataclasses.replace(frame, joints_mm=j.astype(np.float32), layout=ICVL16, name=name)
 
 
-def bench(seconds: float = 3.0) -> dict:
+def bench() -> dict:
     """Frames/s at 320x240 (MSRA camera) and 640x480 (RealSense-like) on this process's core,
     and the estimated on-disk size of a 10k-frame MSRA-format dataset."""
     import tempfile
@@ -107,14 +108,15 @@ def bench(seconds: float = 3.0) -> dict:
     cams = {'320x240': MSRA_INTRINSICS, '640x480': Intrinsics(480.0, 480.0, 319.5, 239.5, 640,
                                                               480)}
     for label, intr in cams.items():
-        list(generate_frames([0], 1, seed=99, intrinsics=intr))   # warm up (templates)
-        n, t0 = 0, time.perf_counter()
-        seed = 0
-        while time.perf_counter() - t0 < seconds:
-            for _ in generate_frames([seed % 9], 1, seed=seed, intrinsics=intr):
-                n += 1
-            seed += 1
-        out[f'fps_{label}'] = n / (time.perf_counter() - t0)
+        list(generate_frames(range(9), 1, seed=99, intrinsics=intr))   # warm up (templates)
+        best = 0.0
+        # Best of three runs of all 9 subjects x 17 gestures x k frames: robust to other load.
+        k = 1 if intr.width > 320 else 2
+        for rep in range(3):
+            t0 = time.perf_counter()
+            n = sum(1 for _ in generate_frames(range(9), k, seed=rep, intrinsics=intr))
+            best = max(best, n / (time.perf_counter() - t0))
+        out[f'fps_{label}'] = best
     sample = list(generate_frames(range(9), 2, seed=7))
     try:
         from ihpe_ros.datasets.msra import MsraWriter

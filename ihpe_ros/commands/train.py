@@ -4,10 +4,12 @@
 from __future__ import annotations
 
 import argparse
+import itertools
 import sys
 import time
 
-HELP = 'Train a model: "baseline" (cascaded hierarchical regression) on synthetic, MSRA15 or ICVL.'
+HELP = ('Train a model: "baseline" (cascaded hierarchical regression) or "voting" '
+        '(neighbour-pixel voting forest), on synthetic, MSRA15 or ICVL data.')
 
 _EPILOG = """\
 examples:
@@ -17,6 +19,7 @@ examples:
       --out msra_p8/                    # one fold of the leave-one-subject-out protocol
   ihpe-ros train baseline --format icvl --data /data/icvl/Training/Depth \\
       --label-file labels.txt --out icvl_model/
+  ihpe-ros train voting --format synthetic --subjects 0-7 --frames-per-gesture 20 --out models/
 """
 
 
@@ -51,6 +54,11 @@ def add_data_arguments(parser: argparse.ArgumentParser) -> None:
                         help='synthetic held-out frames per gesture (default 5)')
     parser.add_argument('--random-poses', type=float, default=0.0,
                         help='fraction of synthetic frames with free random poses')
+    parser.add_argument('--scene', action='store_true',
+                        help='synthetic: render a body, table and objects behind the hand')
+    parser.add_argument('--cameras', default='msra', choices=('msra', 'realsense', 'both'),
+                        help='synthetic: the 320x240 MSRA camera, random 640x480 RealSense-like '
+                             'cameras, or half of the frames each (default msra)')
     parser.add_argument('--stride', type=int, default=1,
                         help='use every STRIDE-th real frame (msra, icvl)')
     parser.add_argument('--label-file', default='labels.txt', help='ICVL label file')
@@ -71,6 +79,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help='candidate features tried per split (default 200)')
     base.add_argument('--candidates', type=int, default=600,
                       help='random feature bank per forest (default 600)')
+    base.add_argument('--finger-candidates', type=int, default=300,
+                      help='feature bank per finger forest (default 300)')
+    base.add_argument('--update-folds', type=int, default=2,
+                      help='out-of-fold training updates between stages (default 2; 0 = off)')
     base.add_argument('--min-samples-leaf', type=int, default=5, help='(default 5)')
     base.add_argument('--n-init', type=int, default=3,
                       help='initialisations per training image (default 3)')
@@ -79,40 +91,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     base.add_argument('--segmentation', default='auto', choices=('auto', 'segmenter', 'mask'),
                       help='how training frames are segmented (default auto)')
     base.set_defaults(train=_train_baseline)
-
-
-class _Lines:
-    """Fallback progress reporter: a line every 10 %."""
-
-    def __init__(self, total: int, desc: str) -> None:
-        self.total, self.desc, self.n, self.last = max(total, 1), desc, 0, -1
-        self.t0 = time.perf_counter()
-
-    def __enter__(self) -> _Lines:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        print(f'{self.desc}: {self.n}/{self.total} in {time.perf_counter() - self.t0:.1f} s',
-              file=sys.stderr)
-
-    def update(self, n: int = 1) -> None:
-        self.n += n
-        tenth = 10 * self.n // self.total
-        if tenth != self.last and self.n < self.total:
-            self.last = tenth
-            print(f'{self.desc}: {self.n}/{self.total}', file=sys.stderr)
-
-
-def _progress(total: int, desc: str):
-    try:
-        from ihpe_ros.progress import Progress
-    except ImportError:
-        return _Lines(total, desc)
-    return Progress(total, desc)
+    vote = kinds.add_parser('voting', help='neighbour-pixel voting forest (paper Sec. 3.2)',
+                            description='Train the per-pixel offset forest of neighbour-pixel '
+                                        'voting (Algorithm 2).',
+                            epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_data_arguments(vote)
+    vote.add_argument('--trees', type=int, default=8, help='trees (default 8)')
+    vote.add_argument('--max-depth', type=int, default=20, help='tree depth (default 20)')
+    vote.add_argument('--max-features', type=int, default=200,
+                      help='candidate features tried per split (default 200)')
+    vote.add_argument('--candidates', type=int, default=400,
+                      help='random offset-pair bank (default 400)')
+    vote.add_argument('--pixels-per-image', type=int, default=100,
+                      help='training pixels sampled per image (default 100)')
+    vote.add_argument('--min-samples-leaf', type=int, default=10, help='(default 10)')
+    vote.add_argument('--forest', default='extra', choices=('extra', 'random'),
+                      help='ExtraTrees (default) or RandomForest')
+    vote.set_defaults(train=_train_voting)
 
 
 def _counted(frames, total: int, desc: str):
-    with _progress(total, desc) as bar:
+    from ihpe_ros.progress import Progress
+
+    with Progress(total, desc) as bar:
         for frame in frames:
             yield frame
             bar.update(1)
@@ -125,18 +126,26 @@ def _frames(args, subjects: list[str], per_gesture: int, seed: int):
     if args.format == 'synthetic':
         from ihpe_ros import synth
         from ihpe_ros.synth.poses import GESTURES
-        frames = synth.generate_frames(subjects, per_gesture, seed,
-                                       random_poses=args.random_poses, jobs=args.jobs)
-        return frames, len(subjects) * len(GESTURES) * per_gesture
+
+        cameras = ('msra', 'realsense') if args.cameras == 'both' else (args.cameras,)
+        per_camera = max(1, per_gesture // len(cameras))
+        parts = [synth.generate_frames(
+            subjects, per_camera, seed + 7919 * k, random_poses=args.random_poses,
+            jobs=args.jobs, scene=args.scene,
+            intrinsics='realsense' if camera == 'realsense' else synth.MSRA_INTRINSICS)
+            for k, camera in enumerate(cameras)]
+        return (itertools.chain(*parts),
+                len(cameras) * len(subjects) * len(GESTURES) * per_camera)
     if not args.data:
         raise IhpeError(f'--data DIR is required with --format {args.format}')
+    # Real datasets are streamed (only the cascade's hand crops are kept): count unknown.
     if args.format == 'msra':
         from ihpe_ros.datasets.msra import iter_msra
-        frames = list(iter_msra(args.data, subjects=subjects))[::args.stride]
+        frames = iter_msra(args.data, subjects=subjects)
     else:
         from ihpe_ros.datasets.icvl import iter_icvl
-        frames = list(iter_icvl(args.data, args.label_file))[::args.stride]
-    return iter(frames), len(frames)
+        frames = iter_icvl(args.data, args.label_file)
+    return itertools.islice(frames, 0, None, max(1, args.stride)), 0
 
 
 def _evaluate(model, frames) -> dict:
@@ -175,7 +184,8 @@ def _train_baseline(args) -> int:
     frames, total = _frames(args, subjects, args.frames_per_gesture, args.seed)
     model = CascadedHandRegressor(
         n_trees=args.trees, max_depth=args.max_depth, max_features=args.max_features,
-        n_candidates=args.candidates, min_samples_leaf=args.min_samples_leaf,
+        n_candidates=args.candidates, finger_candidates=args.finger_candidates,
+        update_folds=args.update_folds, min_samples_leaf=args.min_samples_leaf,
         n_init=args.n_init, forest_kind=args.forest, segmentation=args.segmentation,
         random_state=args.seed, n_jobs=args.jobs)
     t0 = time.perf_counter()
@@ -205,6 +215,43 @@ def _train_baseline(args) -> int:
     }
     npz, _ = model.save(args.out, extra_manifest=manifest)
     print(f'wrote {npz} ({npz.stat().st_size / 1e6:.1f} MB) after {train_s:.0f} s of training')
+    return 0
+
+
+def _train_voting(args) -> int:
+    from ihpe_ros.errors import IhpeError
+    from ihpe_ros.voting import VotingForest
+
+    subjects = parse_subjects(args.subjects)
+    if args.test_subject is not None:
+        subjects = [s for s in subjects if s != args.test_subject]
+    frames, total = _frames(args, subjects, args.frames_per_gesture, args.seed)
+    model = VotingForest(n_trees=args.trees, max_depth=args.max_depth,
+                         max_features=args.max_features, min_samples_leaf=args.min_samples_leaf,
+                         forest_kind=args.forest, n_candidates=args.candidates,
+                         pixels_per_image=args.pixels_per_image, random_state=args.seed,
+                         n_jobs=args.jobs)
+    t0 = time.perf_counter()
+    labelled = (f for f in _counted(frames, total, 'frames') if f.mask is not None
+                and f.joints_mm is not None and f.layout.name == 'msra')
+    try:
+        model.fit(labelled)
+    except ValueError as err:
+        raise IhpeError(f'cannot train the voting forest: {err}') from err
+    train_s = time.perf_counter() - t0
+    manifest = {
+        'command': 'ihpe-ros train ' + ' '.join(sys.argv[2:]) if len(sys.argv) > 2 else '',
+        'training_data': {'format': args.format, 'data': args.data, 'subjects': subjects,
+                          'frames_per_gesture': args.frames_per_gesture
+                          if args.format == 'synthetic' else None, 'scene': args.scene,
+                          'cameras': args.cameras, 'seed': args.seed,
+                          'n_frames': model.n_training_frames_,
+                          'n_samples': model.n_training_samples_},
+        'training_wall_s': train_s,
+    }
+    npz, _ = model.save(args.out, extra_manifest=manifest)
+    print(f'wrote {npz} ({npz.stat().st_size / 1e6:.1f} MB) from {model.n_training_samples_} '
+          f'pixels of {model.n_training_frames_} frames after {train_s:.0f} s')
     return 0
 
 

@@ -136,9 +136,14 @@ def _byte_buffer(data: object) -> np.ndarray:
         return np.frombuffer(data, dtype=np.uint8)
     if isinstance(data, (list, tuple)):
         try:
-            return np.asarray(data, dtype=np.uint8).reshape(-1)
-        except (ValueError, OverflowError, TypeError) as err:
+            values = np.asarray(data).reshape(-1)
+        except (ValueError, TypeError) as err:
             raise reject('data', f'image data list is not bytes: {err}') from None
+        if values.size and (values.dtype.kind not in 'iu' or values.min() < 0
+                            or values.max() > 255):
+            raise reject('data', 'image data list must hold integers 0..255, got '
+                                 f'{values.dtype} values')
+        return values.astype(np.uint8)
     raise reject('data', f'image data must be bytes, array.array or numpy uint8, got '
                          f'{type(data).__name__}')
 

@@ -41,7 +41,7 @@ id 0 ``LINE_LIST`` of the 20 bones (40 points, a colour per finger), id 1 ``SPHE
 21 joints; both ``DELETE`` when no hand.
 
 ``hand/debug_image`` — ``sensor_msgs/Image`` ``bgr8``: the depth in grey, the hand mask tinted,
-the skeleton drawn (:func:`render_overlay`).
+the skeleton drawn (:func:`ihpe_ros.overlay.render_overlay`).
 """
 
 from __future__ import annotations
@@ -52,13 +52,12 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from ihpe_ros.camera import Intrinsics
-from ihpe_ros.joints import FINGER_JOINTS, FINGER_NAMES, FINGERTIPS, NUM_JOINTS, WRIST
+from ihpe_ros.joints import FINGER_NAMES, FINGERTIPS, NUM_JOINTS
+from ihpe_ros.overlay import BONES, FINGER_RGB
 from ihpe_ros.result import TrackResult
 from ihpe_ros.ros.image_codec import image_fields
 
 __all__ = [
-    'BONES',
     'FINGERTIP_NS',
     'ImportlibFactory',
     'MessageFactory',
@@ -68,7 +67,6 @@ __all__ = [
     'header',
     'joints_pose_array',
     'overlay_image_msg',
-    'render_overlay',
     'skeleton_markers',
 ]
 
@@ -79,21 +77,6 @@ ADD, DELETE = 0, 2
 STRETCHED_SCALE_M, FOLDED_SCALE_M = 0.025, 0.015
 STRETCHED_RGBA = (0.1, 0.9, 0.2, 1.0)
 FOLDED_RGBA = (0.6, 0.6, 0.6, 0.8)
-#: Per-finger colours for the skeleton (index, middle, ring, little, thumb), RGB 0..1.
-FINGER_RGB = ((0.95, 0.3, 0.2), (0.95, 0.8, 0.2), (0.3, 0.85, 0.3), (0.2, 0.6, 0.95),
-              (0.8, 0.35, 0.9))
-
-
-def _bones() -> np.ndarray:
-    pairs = []
-    for finger in FINGER_JOINTS:
-        chain = [WRIST, *finger.tolist()]
-        pairs += [(chain[k], chain[k + 1]) for k in range(len(chain) - 1)]
-    return np.array(pairs, dtype=np.intp)
-
-
-#: (20, 2) int: bones as joint index pairs, finger by finger, wrist -> MCP -> PIP -> DIP -> TIP.
-BONES = _bones()
 
 
 class MessageFactory(Protocol):
@@ -311,51 +294,6 @@ def skeleton_markers(factory: MessageFactory, stamp: Stamp, result: TrackResult)
         scale=_vector(factory, 0.01, 0.01, 0.01), color=_color(factory, (1.0, 1.0, 1.0, 1.0)),
         points=joint_points, text='joints')
     return factory.new('visualization_msgs/msg/MarkerArray', markers=[bones, spheres])
-
-
-def render_overlay(depth_mm: np.ndarray, result: TrackResult | None,
-                   intrinsics: Intrinsics | None, *, near_mm: float = 200.0,
-                   far_mm: float = 1500.0) -> np.ndarray:
-    """Draw the mask and skeleton over the depth.
-
-    Parameters
-    ----------
-    depth_mm : ndarray of shape (H, W), float32, mm (0 = invalid)
-    result : TrackResult or None
-    intrinsics : Intrinsics or None
-        To project the joints; without it only the mask is drawn.
-    near_mm, far_mm : float
-        Depth range mapped to white .. dark grey.
-
-    Returns
-    -------
-    ndarray of shape (H, W, 3), uint8, BGR
-    """
-    import cv2
-
-    depth = np.asarray(depth_mm, dtype=np.float32)
-    valid = depth > 0
-    scaled = np.clip((far_mm - depth) / max(far_mm - near_mm, 1.0), 0.0, 1.0) * 205 + 50
-    gray = np.where(valid, scaled, 0).astype(np.uint8)
-    image = np.repeat(gray[:, :, None], 3, axis=2)
-    if result is None:
-        return image
-    if result.mask is not None and result.mask.shape == depth.shape:
-        tint = np.array([0, 160, 255], np.float32)
-        image[result.mask] = (0.5 * image[result.mask] + 0.5 * tint).astype(np.uint8)
-    if result.hand and intrinsics is not None:
-        uvz = intrinsics.project(np.asarray(result.joints_mm, np.float64))
-        ok = np.isfinite(uvz).all(axis=1) & (uvz[:, 2] > 0)
-        uv = np.where(ok[:, None], uvz[:, :2], 0).round().astype(np.int32)
-        for k, (a, b) in enumerate(BONES):
-            if ok[a] and ok[b]:
-                r, g, bl = FINGER_RGB[k // 4]
-                cv2.line(image, (int(uv[a, 0]), int(uv[a, 1])), (int(uv[b, 0]), int(uv[b, 1])),
-                         (int(bl * 255), int(g * 255), int(r * 255)), 1, cv2.LINE_AA)
-        for j in range(NUM_JOINTS):
-            if ok[j]:
-                cv2.circle(image, (int(uv[j, 0]), int(uv[j, 1])), 2, (255, 255, 255), -1)
-    return image
 
 
 def overlay_image_msg(factory: MessageFactory, stamp: Stamp, overlay_bgr: np.ndarray) -> Any:

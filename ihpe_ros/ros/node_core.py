@@ -31,6 +31,7 @@ import numpy as np
 from ihpe_ros.camera import Intrinsics
 from ihpe_ros.errors import IhpeError, ImageDecodeError, IntrinsicsError
 from ihpe_ros.joints import NUM_FINGERS, NUM_JOINTS
+from ihpe_ros.overlay import render_overlay
 from ihpe_ros.result import TrackResult
 from ihpe_ros.ros import messages as msgs
 from ihpe_ros.ros.image_codec import DECODE_REASONS, decode_depth, intrinsics_from_camera_info
@@ -63,6 +64,10 @@ class TrackerConfig:
     smoothing_beta: float = 0.01
     smoothing_d_cutoff: float = 1.0
     model_dir: str = ''
+    min_depth_m: float = 0.15
+    max_depth_m: float = 1.2
+    refine: bool = True
+    vote_radius_mm: float = 10.0
 
 
 @dataclass
@@ -96,13 +101,19 @@ class FrameOutput:
     processing_ms: float = 0.0
 
 
-def default_tracker_factory(model_dir: str = '') -> Any:
-    """Create the real tracker (imported lazily: ``ihpe_ros.tracker.HandTracker``)."""
+def default_tracker_factory(config: TrackerConfig) -> Any:
+    """Create the real tracker with the node's settings (``ihpe_ros.tracker`` imported lazily)."""
     try:
-        from ihpe_ros.tracker import HandTracker
+        from ihpe_ros import tracker as tracking
+        from ihpe_ros.segmentation import SegmentationParams
+        from ihpe_ros.voting import VotingParams
     except ImportError as err:
         raise IhpeError(f'the hand tracker (ihpe_ros.tracker) cannot be imported: {err}') from err
-    return HandTracker(model_dir=model_dir or None)
+    settings = tracking.TrackerConfig(
+        segmentation=SegmentationParams(min_depth_mm=1000.0 * config.min_depth_m,
+                                        max_depth_mm=1000.0 * config.max_depth_m),
+        voting=VotingParams(radius_mm=config.vote_radius_mm), refine=config.refine)
+    return tracking.HandTracker(model_dir=config.model_dir or None, config=settings)
 
 
 class _Window:
@@ -124,20 +135,20 @@ class TrackerCore:
     ----------
     factory : MessageFactory
         Builds the output messages (rosbags' classes in replay/tests, rclpy's in the node).
-    tracker : object with ``track(depth_mm, intrinsics) -> TrackResult``, optional
-        Default: ``HandTracker(model_dir=config.model_dir)``, created on first use or by
+    tracker : object with ``track_mm(depth_mm, intrinsics) -> TrackResult``, optional
+        Default: :func:`default_tracker_factory` of ``config``, created on first use or by
         :meth:`ensure_tracker`. It receives depth as (H, W) float32 mm, 0 = invalid.
     config : TrackerConfig, optional
     log : callable(reason: str, text: str), optional
         Told about every rejection and error (the node logs it throttled).
-    tracker_factory : callable(model_dir) -> tracker, optional
+    tracker_factory : callable(TrackerConfig) -> tracker, optional
         Used instead of :func:`default_tracker_factory` when ``tracker`` is None.
     """
 
     def __init__(self, factory: MessageFactory, tracker: Any = None,
                  config: TrackerConfig | None = None,
                  log: Callable[[str, str], None] | None = None,
-                 tracker_factory: Callable[[str], Any] | None = None) -> None:
+                 tracker_factory: Callable[[TrackerConfig], Any] | None = None) -> None:
         self.factory = factory
         self.config = config or TrackerConfig()
         self._tracker = tracker
@@ -164,7 +175,7 @@ class TrackerCore:
     def ensure_tracker(self) -> Any:
         """Create the tracker now if needed (so model errors show at start-up) and return it."""
         if self._tracker is None:
-            self._tracker = self._tracker_factory(self.config.model_dir)
+            self._tracker = self._tracker_factory(self.config)
         return self._tracker
 
     # -- inputs ------------------------------------------------------------------------------
@@ -293,7 +304,7 @@ class TrackerCore:
             return None
         try:
             tracker = self.ensure_tracker()
-            result = self._sanitise(tracker.track(depth, intrinsics), intrinsics)
+            result = self._sanitise(tracker.track_mm(depth, intrinsics), intrinsics)
         except Exception as err:  # noqa: BLE001 - a tracker bug must not stop the node
             self._reject('tracker_error', f'tracker failed: {err!r}')
             return None
@@ -305,7 +316,7 @@ class TrackerCore:
                 fingertips=msgs.fingertip_markers(self.factory, stamp, result),
                 skeleton=msgs.skeleton_markers(self.factory, stamp, result))
             if self.config.publish_debug_image:
-                overlay = msgs.render_overlay(depth, result, intrinsics)
+                overlay = render_overlay(depth, result, intrinsics)
                 out.debug_image = msgs.overlay_image_msg(self.factory, stamp, overlay)
         except Exception as err:  # noqa: BLE001
             self._reject('output_error', f'building output messages failed: {err!r}')

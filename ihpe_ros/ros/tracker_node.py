@@ -69,6 +69,12 @@ PARAMETERS: dict[str, tuple[Any, str, tuple | None, bool]] = {
     'diagnostics_period': (1.0, 'Seconds between /diagnostics messages', (0.1, 60.0), True),
     'log_throttle': (5.0, 'Log each rejection reason at most once per this many seconds',
                      (0.0, 3600.0), False),
+    'min_depth_m': (0.15, 'Nearest depth where the hand is looked for, m', (0.05, 5.0), True),
+    'max_depth_m': (1.2, 'Farthest depth where the hand is looked for, m', (0.1, 10.0), True),
+    'refine': (True, 'Refine the stretched-out fingers by neighbour-pixel voting (IHPE); '
+               'false gives the cascade baseline only', None, True),
+    'vote_radius_mm': (10.0, 'Pixels closer than this to a joint of a stretched finger vote '
+                       'for it, mm', (2.0, 50.0), True),
     'model_dir': ('', 'Tracker model folder; empty: the models shipped with the package',
                   None, True),
 }
@@ -152,7 +158,9 @@ class TrackerNode(Node):
             smoothing_min_cutoff=float(values['smoothing_min_cutoff']),
             smoothing_beta=float(values['smoothing_beta']),
             smoothing_d_cutoff=float(values['smoothing_d_cutoff']),
-            model_dir=str(values['model_dir']))
+            model_dir=str(values['model_dir']),
+            min_depth_m=float(values['min_depth_m']), max_depth_m=float(values['max_depth_m']),
+            refine=bool(values['refine']), vote_radius_mm=float(values['vote_radius_mm']))
 
     def _log_rejection(self, reason: str, text: str) -> None:
         now = time.monotonic()

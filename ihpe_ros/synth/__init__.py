@@ -3,6 +3,7 @@
 sensor model, scenes, motion scripts and rosbag2 export."""
 
 from ihpe_ros.camera import MSRA_INTRINSICS
+from ihpe_ros.synth.bag_export import write_sequence_bag
 from ihpe_ros.synth.engine import (
     REALSENSE,
     generate_frames,
@@ -27,4 +28,5 @@ __all__ = [
     'sample_pose',
     'stretched_from_angles',
     'subject_shape',
+    'write_sequence_bag',
 ]

@@ -48,8 +48,14 @@ def groundtruth_header() -> list[str]:
 
 def sensor_data_qos() -> list:
     """The QoS a RealSense driver offers on its image topics (rclpy's sensor-data profile)."""
-    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, \
-        QosReliability, QosTime
+    from rosbags.interfaces import (
+        Qos,
+        QosDurability,
+        QosHistory,
+        QosLiveliness,
+        QosReliability,
+        QosTime,
+    )
     infinite = QosTime(sec=9223372036, nsec=854775807)
     return [Qos(history=QosHistory.KEEP_LAST, depth=5, reliability=QosReliability.BEST_EFFORT,
                 durability=QosDurability.VOLATILE, deadline=infinite, lifespan=infinite,
@@ -124,6 +130,9 @@ def write_sequence_bag(out_dir: Path, name: str, kind: str, seed: int, storage: 
     typestore = get_typestore(Stores.ROS2_JAZZY)
     sensor = SensorModel() if noise else SensorModel.off()
     period_ns = int(round(1e9 / fps))
+    first = frames[0].pose
+    anchor = first.rotation @ np.array([0.0, 0.5 * shape.mcp_mm[1, 1], 0.0]) \
+        + first.translation_mm
     rows = []
     writer = Writer(bag_dir, version=9, storage_plugin=plugins[storage])
     if compression:
@@ -138,8 +147,11 @@ def write_sequence_bag(out_dir: Path, name: str, kind: str, seed: int, storage: 
             for i, sf in enumerate(frames):
                 stamp = START_STAMP_NS + i * period_ns
                 frame_rng = np.random.default_rng(np.random.SeedSequence([int(seed), i, 0xF]))
-                frame = render_frame(shape, sf.pose, intrinsics, frame_rng, scene=scene,
-                                     sensor=sensor, gesture=kind, name=f'{name}/{i:06d}')
+                # One scene for the whole sequence, anchored where the hand starts.
+                frame = render_frame(shape, sf.pose, intrinsics, frame_rng,
+                                     scene=int(seed) if scene else False, sensor=sensor,
+                                     gesture=kind, name=f'{name}/{i:06d}',
+                                     scene_anchor_mm=anchor)
                 image, info = _messages(typestore, intrinsics, frame.depth_mm, stamp)
                 writer.write(c_img, stamp, typestore.serialize_cdr(image, image.__msgtype__))
                 writer.write(c_info, stamp, typestore.serialize_cdr(info, info.__msgtype__))

@@ -108,8 +108,9 @@ def _clip_forearm(prims: dict[str, np.ndarray], near_mm: float = 60.0) -> None:
 
 
 def render_frame(shape: HandShape, pose: HandPose, intr: Intrinsics, rng: np.random.Generator,
-                 scene: bool = False, sensor: SensorModel | None = None, gesture: str = '',
-                 name: str = '') -> LabelledFrame:
+                 scene: bool | int = False, sensor: SensorModel | None = None,
+                 gesture: str = '', name: str = '',
+                 scene_anchor_mm: np.ndarray | None = None) -> LabelledFrame:
     """Render one labelled frame of a posed hand.
 
     Parameters
@@ -119,12 +120,16 @@ def render_frame(shape: HandShape, pose: HandPose, intr: Intrinsics, rng: np.ran
     intr : Intrinsics
     rng : numpy Generator
         Stream for the scene and sensor randomness.
-    scene : bool
-        Add torso/table/ball/wall (:func:`ihpe_ros.synth.scene.render_scene`).
+    scene : bool or int
+        Add torso/table/ball/wall (:func:`ihpe_ros.synth.scene.render_scene`), drawn from
+        ``rng`` when True, or from its own stream seeded by the int (a scene that stays the
+        same over a sequence).
     sensor : SensorModel, optional
         Default: ``SensorModel()``; ``SensorModel.off()`` for clean depth.
     gesture, name : str
         Labels copied into the frame.
+    scene_anchor_mm : ndarray of shape (3,), optional
+        Point the scene is placed around (default: the palm centre).
 
     Returns
     -------
@@ -142,9 +147,13 @@ def render_frame(shape: HandShape, pose: HandPose, intr: Intrinsics, rng: np.ran
                         np.zeros((intr.height, intr.width), np.float32))
     render_primitives(intr, prims['pa'], prims['pb'], prims['ra'], prims['rb'], prims['part'],
                       buf)
-    if scene:
-        palm_centre = to_camera(pose, np.array([0.0, 0.5 * shape.mcp_mm[1, 1], 0.0]))
-        render_scene(intr, buf, palm_centre, rng)
+    if scene is not False and scene is not None:
+        anchor = scene_anchor_mm
+        if anchor is None:
+            anchor = to_camera(pose, np.array([0.0, 0.5 * shape.mcp_mm[1, 1], 0.0]))
+        scene_rng = rng if scene is True else np.random.default_rng(
+            np.random.SeedSequence([int(scene), 0x5CE]))
+        render_scene(intr, buf, anchor, scene_rng)
     noisy = apply_sensor(buf.depth, buf.cos_incidence, sensor, rng)
     depth = to_uint16_mm(noisy, sensor.quantise)
     clean = np.where(np.isfinite(buf.depth), buf.depth, 0.0)
@@ -238,5 +247,15 @@ def generate_frames(subjects: Iterable[int | str], frames_per_gesture: int, seed
             yield frame_task(task)
         return
     import multiprocessing
-    with multiprocessing.get_context('spawn').Pool(int(jobs)) as pool:
+    # 'forkserver' where the platform has it: plain 'fork' of a process that already runs
+    # threads (OpenCV's, BLAS's, a test runner's) can deadlock the children. Results come back
+    # in task order, each rendered from its own seed, so the output is the same as with one job.
+    methods = multiprocessing.get_all_start_methods()
+    ctx = multiprocessing.get_context('forkserver' if 'forkserver' in methods else 'spawn')
+    with ctx.Pool(int(jobs), initializer=_worker_init) as pool:
         yield from pool.imap(frame_task, tasks, chunksize=8)
+
+
+def _worker_init() -> None:
+    import cv2
+    cv2.setNumThreads(1)

@@ -146,7 +146,7 @@ def subject_shape(subject: int | str) -> HandShape:
     finger_ratio = 1.0 + rng.uniform(-0.06, 0.06)          # long- vs short-fingered
     per_finger = 1.0 + rng.uniform(-0.04, 0.04, size=(5, 1))
     width = 1.0 + rng.uniform(-0.10, 0.10)                  # palm width
-    thick = 1.0 + rng.uniform(-0.10, 0.10)                  # finger/palm thickness
+    thick = 1.0 + rng.uniform(-0.06, 0.06)                  # finger/palm thickness
     mcp = _BASE_MCP.copy()
     mcp[:, 0] *= width
     mcp[:, 1] /= finger_ratio ** 0.5
@@ -154,7 +154,7 @@ def subject_shape(subject: int | str) -> HandShape:
     bones = _BASE_BONES * scale * finger_ratio * per_finger
     # Keep the middle finger the reference for the hand length range.
     bones[1] = _BASE_BONES[1] * scale * finger_ratio
-    radii = _BASE_RADII * np.clip(scale, 0.93, 1.05) * thick
+    radii = _BASE_RADII * np.clip(scale, 0.96, 1.05) * thick
     splay = _BASE_SPLAY + rng.uniform(-2.0, 2.0, size=4)
     return HandShape(name=str(s), mcp_mm=mcp, bones_mm=bones, radii_mm=radii, splay_deg=splay,
                      palm_radius_mm=float(12.5 * scale * thick),
@@ -300,15 +300,15 @@ def hand_primitives(shape: HandShape, pose: HandPose,
     add(carpus[0], carpus[3], pr * 1.15, pr * 1.1)
     # Wrist: flattened by two capsules along x, and the thenar eminence / web.
     fr = shape.forearm_radius_mm
-    add(np.array([fr * 0.55, 2.0, 0.0]), carpus[0], fr * 0.95, pr)
-    add(np.array([-fr * 0.55, 2.0, 0.0]), carpus[3], fr * 0.95, pr)
+    add(np.array([fr * 0.4, 4.0, 0.0]), carpus[0], fr * 0.78, pr)
+    add(np.array([-fr * 0.4, 4.0, 0.0]), carpus[3], fr * 0.78, pr)
     add(j[17] + np.array([-4.0, -6.0, -2.0]), j[18], shape.radii_mm[4, 0] * 1.05,
         shape.radii_mm[4, 1])
     add(0.5 * (j[17] + j[18]), mcp[0] + np.array([-4.0, -14.0, 0.0]), pr * 0.75, pr * 0.75)
     # Forearm: one round cone widening towards the elbow, cut into three pieces so that each
     # piece's screen bounding box stays tight.
     d = forearm_direction(pose.wrist_deg)
-    start = np.array([0.0, 2.0, 0.0]) + d * 12.0
+    start = np.array([0.0, 2.0, 0.0]) + d * 2.0
     cuts = np.array([0.0, 0.2, 0.5, 1.0])
     radius = fr * (0.98 + 0.4 * cuts)
     for k in range(3):

@@ -156,7 +156,7 @@ def pinch_angles(shape: HandShape, angles_deg: np.ndarray, finger: int,
 
 
 def stretched_from_angles(angles_deg: np.ndarray) -> np.ndarray:
-    """Stretched-out flags (5,) bool from joint angles (5, 4) by the rule of the module docstring."""
+    """Stretched-out flags (5,) bool from joint angles (5, 4), by the module docstring's rule."""
     a = np.asarray(angles_deg, dtype=np.float64)
     flex = np.abs(a[:4, 0]) + np.abs(a[:4, 2]) + np.abs(a[:4, 3])
     out = np.zeros(5, dtype=bool)
@@ -222,12 +222,17 @@ def sample_view(rng: np.random.Generator) -> tuple[float, float, float]:
     """Draw (yaw, pitch, roll) degrees like MSRA15's and a live camera's viewpoints.
 
     Palm-facing (60 %) or back-facing (40 %) with yaw ~ N(0, 35°) clipped to ±90° (so side
-    views occur but are rarer), pitch ~ N(0, 25°) clipped to ±55°, image-plane roll within ±95°
-    of fingers-up (the forearm comes from the bottom or the sides).
+    views occur but are rarer), pitch ~ N(25°, 18°) clipped to [-10°, 70°], image-plane roll
+    within ±95° of fingers-up (the forearm comes from the bottom or the sides).
+
+    The pitch leans towards the camera: a person in front of a camera (MSRA15's capture, a desk
+    or a robot's HMI) holds the hand out towards it, so the forearm recedes behind the hand; a
+    forearm much nearer to the camera than the hand is rare in such use. MSRA15's own viewpoint
+    statistics (Sun et al., CVPR 2015) span pitch -10° to 90° the same way.
     """
     yaw = float(np.clip(rng.normal(0.0, 35.0), -90.0, 90.0))
     yaw += 180.0 if rng.random() < 0.4 else 0.0
-    pitch = float(np.clip(rng.normal(0.0, 25.0), -55.0, 55.0))
+    pitch = float(np.clip(rng.normal(25.0, 18.0), -10.0, 70.0))
     roll = rng.uniform(-95.0, 95.0) if rng.random() < 0.8 else rng.normal(0.0, 20.0)
     return float(yaw), pitch, float(roll)
 

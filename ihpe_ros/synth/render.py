@@ -50,6 +50,16 @@ def pixel_rays(intr: Intrinsics) -> np.ndarray:
     return rays
 
 
+@lru_cache(maxsize=8)
+def pixel_rays32(intr: Intrinsics) -> np.ndarray:
+    """Unit viewing rays as three contiguous float32 planes, shape (3, H, W) (read-only)."""
+    rays = np.ascontiguousarray(
+        pixel_rays(intr).reshape(intr.height, intr.width, 3).transpose(2, 0, 1),
+        dtype=np.float32)
+    rays.setflags(write=False)
+    return rays
+
+
 def _bboxes(intr: Intrinsics, pa: np.ndarray, pb: np.ndarray, ra: np.ndarray,
             rb: np.ndarray) -> np.ndarray:
     """Pixel bounding boxes (N, 4) int ``u0, v0, u1, v1`` (exclusive ends) of the primitives."""
@@ -94,6 +104,9 @@ def _round_cone_slab(rx: np.ndarray, ry: np.ndarray, rz: np.ndarray, pa: np.ndar
     m1 = -float(ba @ pa)
     m5 = float(pa @ pa)
     m7 = float(pb @ pb)
+    ba = ba.astype(rx.dtype)
+    pa = pa.astype(rx.dtype)
+    pb = pb.astype(rx.dtype)
     d2 = m0 - rr * rr
     k0 = d2 * m5 - m1 * m1 + m1 * rr * ra * 2.0 - m0 * ra * ra
     m2 = rx * ba[0] + ry * ba[1] + rz * ba[2]
@@ -103,7 +116,7 @@ def _round_cone_slab(rx: np.ndarray, ry: np.ndarray, rz: np.ndarray, pa: np.ndar
     k1 = d2 * m3 + m2 * (rr * ra - m1)
     h = k1 * k1 - k0 * k2
     hit = h >= 0.0
-    t = np.full(h.shape, np.inf)
+    t = np.full(h.shape, np.inf, dtype=h.dtype)
     body = np.zeros(h.shape, dtype=bool)
     if not hit.any():
         return t, body
@@ -167,7 +180,9 @@ def render_primitives(intr: Intrinsics, pa: np.ndarray, pb: np.ndarray, ra: np.n
                                 np.zeros((h, w), np.float32))
     boxes = _bboxes(intr, pa, pb, ra, rb)
     rays = pixel_rays(intr).reshape(h, w, 3)
-    rx, ry, rz = rays[..., 0], rays[..., 1], rays[..., 2]
+    # float32 rays: the ray/cone terms lose < 0.01 mm at hand distances, and halve the cost.
+    rays32 = pixel_rays32(intr)
+    rx, ry, rz = rays32[0], rays32[1], rays32[2]
     prim_buf = np.full((h, w), -1, dtype=np.intp)
     body_buf = np.zeros((h, w), dtype=bool)
     for i in range(len(pa)):
@@ -177,7 +192,7 @@ def render_primitives(intr: Intrinsics, pa: np.ndarray, pb: np.ndarray, ra: np.n
         sl = (slice(v0, v1), slice(u0, u1))
         t, body = _round_cone_slab(rx[sl], ry[sl], rz[sl], pa[i], pb[i], float(ra[i]),
                                    float(rb[i]))
-        z = t * rz[sl]
+        z = (t * rz[sl]).astype(np.float64)
         sub = buffers.depth[sl]
         closer = z < sub
         sub[closer] = z[closer]

@@ -1,5 +1,6 @@
 # Copyright 2026 The ihpe_ros authors. Licensed under the Apache License, Version 2.0.
-"""What a live camera sees besides the hand: the torso behind it, a table below, a ball, a wall."""
+"""What a live camera sees besides the hand: the torso and head behind it (150-600 mm behind, as
+in the SR305 frames of ``../shared/real``), a table below, a ball, a far wall."""
 
 from __future__ import annotations
 
@@ -30,15 +31,15 @@ def render_scene(intr: Intrinsics, buffers: RenderBuffers, hand_centre_mm: np.nd
         Palm centre, camera frame, mm.
     rng : numpy Generator
     body, table, ball, wall : bool or None
-        None = random (table 50 %, ball 35 %, wall 50 %).
+        None = random (table 50 %, ball 35 %, wall 15 %).
     """
     c = np.asarray(hand_centre_mm, dtype=np.float64)
     table = rng.random() < 0.5 if table is None else table
     ball = rng.random() < 0.35 if ball is None else ball
-    wall = rng.random() < 0.5 if wall is None else wall
+    wall = rng.random() < 0.15 if wall is None else wall
     if body:
         # Torso: a wide vertical round cone (chest), shoulders and a head above it.
-        behind = rng.uniform(300.0, 600.0)
+        behind = rng.uniform(150.0, 600.0)
         zc = c[2] + behind
         xc = c[0] + rng.uniform(-150.0, 150.0)
         top = c[1] - rng.uniform(50.0, 250.0)
@@ -62,12 +63,12 @@ def render_scene(intr: Intrinsics, buffers: RenderBuffers, hand_centre_mm: np.nd
         r = rng.uniform(30.0, 70.0)
         side = rng.choice([-1.0, 1.0])
         centre = c + np.array([side * rng.uniform(150.0, 300.0), rng.uniform(-60.0, 160.0),
-                               rng.uniform(-50.0, 250.0)])
+                               rng.uniform(0.0, 250.0)])
         p = centre[None]
         render_primitives(intr, p, p.copy(), np.array([r]), np.array([r]),
                           np.array([PART_OBJECT], np.int8), buffers)
     if wall:
-        d = c[2] + rng.uniform(900.0, 2500.0)
+        d = c[2] + rng.uniform(1200.0, 3000.0)
         yaw = np.radians(rng.normal(0.0, 15.0))
         n = np.array([np.sin(yaw), 0.0, np.cos(yaw)])
         render_plane(intr, buffers, n, float(d * n[2]), PART_WALL)

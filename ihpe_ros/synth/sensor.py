@@ -3,7 +3,8 @@
 
 * distance-dependent noise: Gaussian, ``sigma = a + b * (z / 1 m)^2`` mm, plus a low-frequency
   component (slightly wavy surfaces);
-* missing pixels at silhouette edges (depth discontinuities);
+* missing pixels at silhouette edges (depth discontinuities), in clumps of 1-3 pixels;
+* no depth beyond the camera's range (``max_range_mm``);
 * missing pixels at grazing incidence (surface nearly parallel to the ray);
 * flying pixels: just outside a silhouette, depths between the foreground and what is behind;
 * random holes: small elliptic blobs of invalid pixels;
@@ -44,6 +45,8 @@ class SensorModel:
         Mean number of random holes.
     quantise : bool
         Round to 1 mm (always done when converting to uint16; False keeps sub-mm as float).
+    max_range_mm : float
+        Depth beyond this is invalid (0), mm.
     """
 
     noise: bool = True
@@ -56,12 +59,13 @@ class SensorModel:
     flying_pixels: float = 0.25
     holes_per_frame: float = 1.5
     quantise: bool = True
+    max_range_mm: float = 2500.0
 
     @classmethod
     def off(cls) -> SensorModel:
         """A perfect sensor (only the conversion to uint16 mm)."""
         return cls(noise=False, lowfreq_mm=0.0, edge_dropout=0.0, grazing_dropout=False,
-                   flying_pixels=0.0, holes_per_frame=0.0)
+                   flying_pixels=0.0, holes_per_frame=0.0, max_range_mm=float('inf'))
 
 
 def _discontinuity(z: np.ndarray, jump_mm: float) -> np.ndarray:
@@ -90,7 +94,8 @@ def apply_sensor(depth: np.ndarray, cos_incidence: np.ndarray, model: SensorMode
         Noisy depth, 0 where invalid (not yet quantised).
     """
     z = depth.copy()
-    valid = np.isfinite(z)
+    valid = np.isfinite(z) & (z <= model.max_range_mm)
+    z[~valid] = np.inf
     h, w = z.shape
     drop = np.zeros((h, w), dtype=bool)
     # Random numbers are drawn only for the pixels an effect can touch (speed).
@@ -107,8 +112,13 @@ def apply_sensor(depth: np.ndarray, cos_incidence: np.ndarray, model: SensorMode
         z.reshape(-1)[cand] = nc + rng.uniform(0.1, 0.9, cand.size) * (behind - nc)
         valid.reshape(-1)[cand] = True
     if model.edge_dropout > 0:
+        # Seeds on the discontinuities, grown by one pixel into the edge band: clumps.
         idx = np.flatnonzero(edge & valid)
-        drop.reshape(-1)[idx[rng.random(idx.size) < model.edge_dropout]] = True
+        seeds = np.zeros((h, w), np.uint8)
+        seeds.reshape(-1)[idx[rng.random(idx.size) < 0.5 * model.edge_dropout]] = 1
+        band = cv2.dilate(edge.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+        grown = cv2.dilate(seeds, np.ones((3, 3), np.uint8)).astype(bool)
+        drop |= valid & band & grown
     if model.grazing_dropout:
         c = cos_incidence.reshape(-1)
         idx = np.flatnonzero(valid.reshape(-1) & (c > 0) & (c < model.grazing_cos))

@@ -64,35 +64,37 @@ def _click_keys(shape: HandShape, seconds: float, rng: np.random.Generator):
     open_a[1:4] = _RELAXED
     open_a[4] = [-5.0, 20.0, 5.0, 5.0]
     closed = pinch_angles(shape, open_a, 0)
+    # Ready-to-click: index and thumb ~50-60 mm apart, halfway between wide open and closed.
+    open_a = clip_angles(closed + 0.5 * (open_a - closed))
     n_clicks = max(2, int(seconds // 1.4))
     keys = [(0.0, open_a)]
     events = []
     period = seconds / (n_clicks + 0.5)
     for k in range(n_clicks):
         start = 0.35 * period + k * period + rng.uniform(-0.05, 0.05)
-        close_t = start + 0.22
+        close_t = start + 0.25
         open_t = close_t + 0.18 + rng.uniform(0.0, 0.1)
         keys += [(start, open_a), (close_t, closed), (open_t, closed),
-                 (open_t + 0.22, open_a)]
+                 (open_t + 0.25, open_a)]
         events += [{'event': 'pinch_start', 't_s': start},
                    {'event': 'pinch_closed', 't_s': close_t},
                    {'event': 'pinch_release', 't_s': open_t},
-                   {'event': 'pinch_open', 't_s': open_t + 0.22}]
+                   {'event': 'pinch_open', 't_s': open_t + 0.25}]
     keys.append((seconds, open_a))
     return keys, events
 
 
 def _zoom_keys(shape: HandShape, seconds: float, rng: np.random.Generator):
+    # Index and thumb stay stretched out (the stretched rule holds all along); only the spread
+    # between them changes.
     small = np.zeros((5, 4))
-    small[0] = [10.0, 0.0, 8.0, 5.0]
+    small[0] = [14.0, 18.0, 10.0, 6.0]
     small[1:4] = _RELAXED
-    small[4] = [20.0, -5.0, 5.0, 5.0]
-    small = pinch_angles(shape, small, 0, gap_mm=45.0)
+    small[4] = [24.0, -15.0, 16.0, 14.0]
     large = small.copy()
-    large[0, 0] = -5.0
-    large[0, 1] = 12.0
-    large[4] = [-15.0, 40.0, 0.0, 0.0]
-    large = clip_angles(large)
+    large[0] = [-5.0, -15.0, 0.0, 0.0]
+    large[4] = [-15.0, 35.0, 0.0, 0.0]
+    small, large = clip_angles(small), clip_angles(large)
     t0, t1, t2, t3 = 0.1 * seconds, 0.45 * seconds, 0.55 * seconds, 0.9 * seconds
     keys = [(0.0, small), (t0, small), (t1, large), (t2, large), (t3, small), (seconds, small)]
     events = [{'event': 'spread_start', 't_s': t0}, {'event': 'spread_end', 't_s': t1},

@@ -26,7 +26,7 @@ class BlobTracker:
         self.stretched = np.array(stretched, bool)
         self.calls = []
 
-    def track(self, depth, intrinsics):
+    def track_mm(self, depth, intrinsics):
         if depth.dtype != np.float32 or depth.ndim != 2:
             raise TypeError(f'expected (H, W) float32 mm, got {depth.dtype} {depth.shape}')
         self.calls.append((depth.shape, intrinsics))

@@ -1,0 +1,625 @@
+# Copyright 2026 The ihpe_ros authors. Licensed under the Apache License, Version 2.0.
+"""The speed benchmark behind ``ihpe-ros bench`` (issue 7).
+
+On synthetic frames (fixed seed) at 320x240 and 640x480 it times every stage of the node's path
+-- image decode, segmentation, cascade, finger detection, voting, message encode -- and end to
+end, and in the same run, on the same frames:
+
+* the same forests evaluated by scikit-learn's ``predict`` and by :class:`CompactForest`
+  (the scikit-learn forests are rebuilt node for node from the model files, and their outputs
+  are checked to agree);
+* the classical OpenCV convex-hull peer (:mod:`ihpe_ros.convex_hull_peer`): its speed and its
+  stretched-fingertip error next to the tracker's;
+* ``ihpe-ros replay`` throughput on a sample bag, run in a child process whose peak RSS is the
+  node-like memory figure.
+
+It is a benchmark, not a test: nothing here asserts a time. Figures depend on the machine's load.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ['RESOLUTIONS', 'STAGES', 'bench_replay', 'compare_peer', 'compare_sklearn',
+           'format_report', 'limit_threads', 'run_bench', 'set_thread_env', 'sklearn_forests',
+           'summarise', 'time_tracker', 'to_json']
+
+#: Stages reported per resolution, in pipeline order ('end_to_end' = decode + track + encode).
+STAGES = ('decode', 'segmentation', 'cascade', 'finger_detection', 'voting', 'encode',
+          'track_total', 'end_to_end')
+
+#: Resolution name -> camera passed to :func:`ihpe_ros.synth.generate_frames`.
+RESOLUTIONS = ('320x240', '640x480')
+
+_THREAD_VARS = ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS')
+
+
+# ---------------------------------------------------------------------------------- helpers
+def set_thread_env(threads: int) -> None:
+    """Set the BLAS/OpenMP thread variables (effective only before numpy is first imported)."""
+    for name in _THREAD_VARS:
+        os.environ[name] = str(int(threads))
+
+
+@contextlib.contextmanager
+def limit_threads(threads: int) -> Iterator[None]:
+    """Limit BLAS/OpenMP (threadpoolctl, when installed) and OpenCV to ``threads`` threads."""
+    import cv2
+
+    previous = cv2.getNumThreads()
+    cv2.setNumThreads(int(threads))
+    limiter: Any = contextlib.nullcontext()
+    try:
+        from threadpoolctl import threadpool_limits
+        limiter = threadpool_limits(limits=int(threads))
+    except ImportError:   # optional: the environment variables then do the job
+        pass
+    try:
+        with limiter:
+            yield
+    finally:
+        cv2.setNumThreads(previous)
+
+
+def summarise(values_ms: list[float] | np.ndarray) -> dict[str, float]:
+    """Median, p90, p99, mean (ms) and count of a list of durations; NaN figures when empty."""
+    v = np.asarray(values_ms, dtype=np.float64)
+    if v.size == 0:
+        return {'median_ms': math.nan, 'p90_ms': math.nan, 'p99_ms': math.nan,
+                'mean_ms': math.nan, 'n': 0}
+    p50, p90, p99 = np.percentile(v, [50, 90, 99])
+    return {'median_ms': float(p50), 'p90_ms': float(p90), 'p99_ms': float(p99),
+            'mean_ms': float(v.mean()), 'n': int(v.size)}
+
+
+def _peak_rss_mb(who: int = resource.RUSAGE_SELF) -> float:
+    """Peak resident set size, MB (``ru_maxrss`` is kB on Linux, bytes on macOS)."""
+    peak = resource.getrusage(who).ru_maxrss
+    return peak / (1024.0 * 1024.0) if sys.platform == 'darwin' else peak / 1024.0
+
+
+def _model_bytes(model_dir: Path) -> int:
+    return int(sum(p.stat().st_size for p in Path(model_dir).iterdir() if p.is_file()))
+
+
+def _frames(resolution: str, n: int, seed: int) -> list:
+    """``n`` synthetic frames of held-out subject 8 with a scene, cycling through the gestures."""
+    from ihpe_ros.camera import MSRA_INTRINSICS
+    from ihpe_ros.synth import GESTURES, REALSENSE, generate_frames
+
+    intrinsics = MSRA_INTRINSICS if resolution == '320x240' else REALSENSE
+    per_gesture = max(1, math.ceil(n / len(GESTURES)))
+    frames = list(generate_frames(['8'], per_gesture, seed, scene=True, intrinsics=intrinsics))
+    # generate_frames goes gesture by gesture: interleave so that a short run sees many gestures.
+    order = sorted(range(len(frames)), key=lambda i: (i % per_gesture, i // per_gesture))
+    return [frames[i] for i in order[:n]]
+
+
+def _image_message(factory: Any, frame: Any, index: int) -> Any:
+    """A 16UC1 ``sensor_msgs/Image`` (rosbags class) of a frame, as a camera driver sends it."""
+    from ihpe_ros.ros.image_codec import encode_depth
+
+    fields = encode_depth(frame.depth_mm, '16UC1')
+    stamp = factory.new('builtin_interfaces/msg/Time', sec=1_700_000_000 + index, nanosec=0)
+    header = factory.new('std_msgs/msg/Header', stamp=stamp, frame_id='camera_depth_optical_frame')
+    data = factory.uint8_array(fields.pop('data'))
+    return factory.new('sensor_msgs/msg/Image', header=header, data=data, **fields)
+
+
+# ---------------------------------------------------------------------------------- tracker
+def time_tracker(tracker: Any, frames: list, factory: Any, warmup: int = 3) -> dict:
+    """Time the node's path on every frame: decode -> ``track_mm`` -> the three output messages.
+
+    Returns
+    -------
+    dict
+        ``stages`` (stage -> :func:`summarise` dict), ``fps`` (1000 / median end to end),
+        ``throughput_fps`` (frames / summed end-to-end time), ``hands`` (frames with a hand),
+        ``results`` (list of TrackResult, frame order).
+    """
+    from ihpe_ros.ros import messages as msgs
+    from ihpe_ros.ros.image_codec import decode_depth
+    from ihpe_ros.ros.messages import Stamp
+
+    images = [_image_message(factory, f, i) for i, f in enumerate(frames)]
+    for k in range(min(warmup, len(frames))):
+        tracker.track_mm(decode_depth(images[k]), frames[k].intrinsics)
+    times: dict[str, list[float]] = {name: [] for name in STAGES}
+    results = []
+    for frame, image in zip(frames, images):
+        t0 = time.perf_counter()
+        depth = decode_depth(image)
+        t1 = time.perf_counter()
+        result = tracker.track_mm(depth, frame.intrinsics)
+        t2 = time.perf_counter()
+        stamp = Stamp.of(image)
+        msgs.joints_pose_array(factory, stamp, result)
+        msgs.fingertip_markers(factory, stamp, result)
+        msgs.skeleton_markers(factory, stamp, result)
+        t3 = time.perf_counter()
+        times['decode'].append((t1 - t0) * 1e3)
+        times['track_total'].append((t2 - t1) * 1e3)
+        times['encode'].append((t3 - t2) * 1e3)
+        times['end_to_end'].append((t3 - t0) * 1e3)
+        for name in ('segmentation', 'cascade', 'finger_detection', 'voting'):
+            if name in result.timings_ms:
+                times[name].append(float(result.timings_ms[name]))
+        results.append(result)
+    stages = {name: summarise(values) for name, values in times.items()}
+    median = stages['end_to_end']['median_ms']
+    total_s = float(np.sum(times['end_to_end'])) / 1e3
+    return {
+        'stages': stages,
+        'fps': 1000.0 / median if median > 0 else math.nan,
+        'throughput_fps': len(frames) / total_s if total_s > 0 else math.nan,
+        'hands': int(sum(r.hand for r in results)),
+        'results': results,
+    }
+
+
+# ---------------------------------------------------------------------------------- sklearn
+def sklearn_forests(forest: Any) -> list[tuple[Any, np.ndarray]]:
+    """Rebuild a :class:`~ihpe_ros.forest.CompactForest` as scikit-learn forests, node for node.
+
+    Parameters
+    ----------
+    forest : CompactForest
+        Trees stored contiguously (as ``from_sklearn`` and ``stack`` write them).
+
+    Returns
+    -------
+    list of (ExtraTreesRegressor, ndarray of int)
+        One scikit-learn forest per stacked group and the columns of ``X`` it reads: group ``g``
+        predicts ``model.predict(X[:, columns])``, the ``g``-th block of ``forest.predict(X)``.
+    """
+    from sklearn.ensemble import ExtraTreesRegressor
+    from sklearn.tree._tree import NODE_DTYPE, Tree
+
+    n_out = forest.n_outputs
+    starts = forest.roots.astype(np.int64)
+    order = np.argsort(starts)
+    bounds = np.r_[starts[order], forest.n_nodes]
+    ends = np.empty_like(starts)
+    ends[order] = bounds[1:]
+    out = []
+    for group in range(forest.n_groups):
+        trees = np.flatnonzero(forest.tree_group == group)
+        split_feats = [forest.feature[s:e][forest.children_left[s:e] >= 0]
+                       for s, e in zip(starts[trees], ends[trees])]
+        columns = np.unique(np.concatenate(split_feats)) if split_feats else np.zeros(0, int)
+        columns = columns if columns.size else np.zeros(1, dtype=np.int64)
+        remap = np.zeros(forest.n_features, dtype=np.int64)
+        remap[columns] = np.arange(columns.size)
+        rng = np.random.default_rng(0)
+        model = ExtraTreesRegressor(n_estimators=len(trees), max_depth=1, random_state=0)
+        model.fit(rng.random((8, columns.size)), rng.random((8, n_out)))
+        for est, t in zip(model.estimators_, trees):
+            s, e = int(starts[t]), int(ends[t])
+            left = forest.children_left[s:e].astype(np.int64)
+            leaf = left < 0
+            nodes = np.zeros(e - s, dtype=NODE_DTYPE)
+            nodes['left_child'] = np.where(leaf, -1, left - s)
+            nodes['right_child'] = np.where(leaf, -1, forest.children_right[s:e] - s)
+            nodes['feature'] = np.where(leaf, -2, remap[forest.feature[s:e]])
+            nodes['threshold'] = np.where(leaf, -2.0, forest.threshold[s:e].astype(np.float64))
+            nodes['n_node_samples'] = 1
+            nodes['weighted_n_node_samples'] = 1.0
+            values = np.zeros((e - s, n_out, 1), dtype=np.float64)
+            rows = forest.leaf_index[s:e][leaf]
+            values[leaf, :, 0] = forest.values[rows].astype(np.float64)
+            tree = Tree(columns.size, np.ones(n_out, dtype=np.intp), n_out)
+            depth = _tree_depth(nodes['left_child'], nodes['right_child'])
+            tree.__setstate__({'max_depth': depth, 'node_count': e - s, 'nodes': nodes,
+                               'values': values})
+            est.tree_ = tree
+        out.append((model, columns))
+    return out
+
+
+def _tree_depth(left: np.ndarray, right: np.ndarray) -> int:
+    """Number of splits on the longest root-to-leaf path of one tree (root = node 0)."""
+    level, depth = np.zeros(1, dtype=np.int64), -1
+    while level.size:
+        depth += 1
+        children = np.concatenate([left[level], right[level]])
+        level = children[children >= 0]
+    return max(depth, 0)
+
+
+class _Recorder:
+    """Stands in for a CompactForest and keeps a copy of every feature matrix it is given."""
+
+    def __init__(self, forest: Any, store: list) -> None:
+        self._forest, self._store = forest, store
+
+    def predict(self, X: np.ndarray) -> np.ndarray:
+        self._store.append(np.array(X, dtype=np.float32))
+        return self._forest.predict(X)
+
+    def predict_lazy(self, feature_fn: Callable, n_samples: int = 1) -> np.ndarray:
+        f = self._forest.n_features
+        sample = np.repeat(np.arange(n_samples, dtype=np.intp), f)
+        feature = np.tile(np.arange(f, dtype=np.intp), n_samples)
+        self._store.append(np.asarray(feature_fn(sample, feature), np.float32).reshape(-1, f))
+        return self._forest.predict_lazy(feature_fn, n_samples)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._forest, name)
+
+
+def _record_features(tracker: Any, frames: list) -> tuple[list[list[np.ndarray]], list]:
+    """The feature matrices the tracker's forests see on ``frames`` (cascade stages, voting)."""
+    stages = tracker.cascade.palm_stages_ + tracker.cascade.finger_stages_
+    stage_x: list[list[np.ndarray]] = [[] for _ in stages]
+    voting_x: list[np.ndarray] = []
+    originals = [s['forest'] for s in stages]
+    voting = tracker.voting.forest_
+    try:
+        for stage, store in zip(stages, stage_x):
+            stage['forest'] = _Recorder(stage['forest'], store)
+        tracker.voting.forest_ = _Recorder(voting, voting_x)
+        for frame in frames:
+            tracker.track_mm(frame.depth_mm, frame.intrinsics)
+    finally:
+        for stage, forest in zip(stages, originals):
+            stage['forest'] = forest
+        tracker.voting.forest_ = voting
+    return stage_x, voting_x
+
+
+def _best_of(fn: Callable[[], Any], repeat: int = 3, number: int = 1) -> float:
+    """Smallest mean time of ``number`` calls over ``repeat`` rounds, ms."""
+    best = math.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        for _ in range(number):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / number)
+    return best * 1e3
+
+
+def _sk_predict(models: list[tuple[Any, np.ndarray]], X: np.ndarray) -> np.ndarray:
+    return np.concatenate([m.predict(X[:, cols]).reshape(len(X), -1) for m, cols in models],
+                          axis=1)
+
+
+def compare_sklearn(tracker: Any, frames: list, large_batch: int = 4096) -> dict:
+    """scikit-learn ``predict`` vs :class:`CompactForest` on the features the tracker computed.
+
+    Per-frame-like: each cascade stage on its one sample per frame, the voting forest on the
+    frame's voters (a few hundred pixels), both summed over the frame; large batch: each forest
+    on ``large_batch`` samples. ``speedup`` = scikit-learn time / project time (per frame).
+    """
+    stages = tracker.cascade.palm_stages_ + tracker.cascade.finger_stages_
+    stage_x, voting_x = _record_features(tracker, frames)
+    forests = [s['forest'] for s in stages] + [tracker.voting.forest_]
+    sk_models = [sklearn_forests(f) for f in forests]
+    # Agreement check (float32 leaf averages vs scikit-learn's float64): max abs difference.
+    max_diff = 0.0
+    per_frame_ours = per_frame_sk = 0.0
+    n_frames = max(1, len(stage_x[0]))
+    for xs, forest, sk in zip(stage_x + [voting_x], forests, sk_models):
+        if not xs:
+            continue
+        for X in xs[:5]:
+            max_diff = max(max_diff, float(np.max(np.abs(forest.predict(X) - _sk_predict(sk, X)))))
+        per_frame_ours += sum(_best_of(lambda X=X: forest.predict(X)) for X in xs) / n_frames
+        per_frame_sk += sum(_best_of(lambda X=X: _sk_predict(sk, X)) for X in xs) / n_frames
+    large_ours = large_sk = 0.0
+    for xs, forest, sk in zip(stage_x + [voting_x], forests, sk_models):
+        if not xs:
+            continue
+        pool = np.concatenate(xs)
+        X = pool[np.arange(large_batch) % len(pool)]
+        large_ours += _best_of(lambda: forest.predict(X), repeat=2)
+        large_sk += _best_of(lambda: _sk_predict(sk, X), repeat=2)
+    lazy = []
+    for frame in frames[:20]:   # the tracker's own voting path (features computed lazily)
+        result = tracker.track_mm(frame.depth_mm, frame.intrinsics)
+        if 'voting' in result.timings_ms:
+            lazy.append(result.timings_ms['voting'])
+    voters = [len(x) for x in voting_x]
+    return {
+        'per_frame_ms_project': per_frame_ours,
+        'per_frame_ms_sklearn': per_frame_sk,
+        'speedup': per_frame_sk / per_frame_ours if per_frame_ours > 0 else math.nan,
+        'large_batch': large_batch,
+        'large_batch_ms_project': large_ours,
+        'large_batch_ms_sklearn': large_sk,
+        'large_batch_speedup': large_sk / large_ours if large_ours > 0 else math.nan,
+        'n_forests': len(forests),
+        'voters_median': float(np.median(voters)) if voters else 0.0,
+        'max_abs_diff': max_diff,
+    }
+
+
+# ---------------------------------------------------------------------------------- peer
+def compare_peer(frames: list, results: list) -> dict:
+    """Stretched-fingertip error of the tracker and of the convex-hull peer on the same frames.
+
+    Only frames where the tracker found a hand (the peer gets the tracker's mask) and fingers the
+    ground truth marks stretched count. Tracker: distance of its tip joint to the true tip. Peer:
+    distance of each true tip to the nearest peer tip (NaN, counted as a miss, when it has none).
+    """
+    from ihpe_ros.convex_hull_peer import convex_hull_fingertips, match_tips_to_truth
+    from ihpe_ros.joints import FINGERTIPS
+
+    tips = np.asarray(FINGERTIPS, dtype=np.intp)
+    ours, peer, peer_ms = [], [], []
+    for frame, result in zip(frames, results):
+        if not result.hand or frame.stretched is None:
+            continue
+        truth = np.asarray(frame.joints_mm, dtype=np.float64)[tips]
+        wanted = np.asarray(frame.stretched, dtype=bool)
+        if not wanted.any():
+            continue
+        t0 = time.perf_counter()
+        found = convex_hull_fingertips(result.mask, frame.depth_mm, frame.intrinsics)
+        peer_ms.append((time.perf_counter() - t0) * 1e3)
+        ours.extend(np.linalg.norm(result.joints_mm[tips][wanted] - truth[wanted], axis=1))
+        peer.extend(match_tips_to_truth(found, truth[wanted]))
+    ours_a, peer_a = np.asarray(ours, np.float64), np.asarray(peer, np.float64)
+    matched = peer_a[np.isfinite(peer_a)]
+    return {
+        'tips': int(ours_a.size),
+        'tracker_mean_mm': float(ours_a.mean()) if ours_a.size else math.nan,
+        'tracker_median_mm': float(np.median(ours_a)) if ours_a.size else math.nan,
+        'peer_mean_mm': float(matched.mean()) if matched.size else math.nan,
+        'peer_median_mm': float(np.median(matched)) if matched.size else math.nan,
+        'peer_miss_rate': float(1.0 - matched.size / peer_a.size) if peer_a.size else math.nan,
+        'peer_ms': summarise(peer_ms),
+    }
+
+
+# ---------------------------------------------------------------------------------- replay
+_REPLAY_CHILD = '''
+import json, sys
+from ihpe_ros.replay import replay_bag
+from ihpe_ros.tracker import HandTracker
+
+
+class ErrorRecordingTracker:
+    """The tracker, remembering the first exception it raised (for the summary)."""
+
+    def __init__(self, tracker):
+        self.tracker = tracker
+        self.first_error = None
+
+    def track_mm(self, depth_mm, intrinsics):
+        try:
+            return self.tracker.track_mm(depth_mm, intrinsics)
+        except Exception as err:
+            self.first_error = self.first_error or repr(err)
+            raise
+
+
+tracker = ErrorRecordingTracker(HandTracker(sys.argv[3]))
+s = replay_bag(sys.argv[1], sys.argv[2], progress=False, tracker=tracker)
+import resource
+kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+try:  # ru_maxrss survives exec (it would count the parent); VmHWM is this process's own
+    with open("/proc/self/status") as fh:
+        kb = [int(l.split()[1]) for l in fh if l.startswith("VmHWM:")][0]
+except (OSError, IndexError, ValueError):
+    pass
+print(json.dumps({"frames": s.frames, "hands": s.hands, "wall_s": s.wall_s, "maxrss_kb": kb,
+                  "rejected": dict(s.rejected), "first_error": tracker.first_error}))
+'''
+
+
+def bench_replay(model_dir: Path, seed: int, seconds: float, workdir: Path,
+                 threads: int = 1) -> dict:
+    """Write a sample 'click' bag and replay it in a child process (like ``ihpe-ros replay``).
+
+    Returns frames, hands, wall time, ``fps`` (frames / replay wall time, bag read and write
+    included, interpreter start and imports not) and the child's peak RSS (MB).
+    """
+    from ihpe_ros.synth import write_sequence_bag
+
+    bag = write_sequence_bag(workdir, 'bench_click', 'click', seed, seconds=seconds)
+    env = dict(os.environ)
+    for name in _THREAD_VARS:
+        env[name] = str(int(threads))
+    root = str(Path(__file__).resolve().parents[1])
+    env['PYTHONPATH'] = root + (os.pathsep + env['PYTHONPATH'] if env.get('PYTHONPATH') else '')
+    proc = subprocess.run([sys.executable, '-c', _REPLAY_CHILD, str(bag),
+                           str(workdir / 'bench_click_out'), str(model_dir)],
+                          capture_output=True, text=True, env=env, check=False)
+    if proc.returncode != 0:
+        return {'error': proc.stderr.strip().splitlines()[-1:] or ['replay failed'],
+                'fps': math.nan, 'peak_rss_mb': math.nan}
+    child = json.loads(proc.stdout.strip().splitlines()[-1])
+    return {'frames': child['frames'], 'hands': child['hands'], 'wall_s': child['wall_s'],
+            'fps': child['frames'] / child['wall_s'] if child['wall_s'] > 0 else math.nan,
+            'peak_rss_mb': child['maxrss_kb'] / 1024.0, 'rejected': child['rejected'],
+            'first_tracker_error': child['first_error']}
+
+
+# ---------------------------------------------------------------------------------- driver
+def run_bench(model_dir: str | Path | None = None, frames: int = 100, seed: int = 0,
+              threads: int = 1, replay_seconds: float = 3.5, sklearn: bool = True,
+              progress: Callable[[str], None] | None = None) -> dict:
+    """Run the whole benchmark and return its report (see :func:`format_report`).
+
+    Parameters
+    ----------
+    model_dir : path, optional
+        Model folder (default: the shipped models).
+    frames : int
+        Synthetic frames per resolution.
+    seed : int
+    threads : int
+        BLAS/OpenMP/OpenCV threads (1: one core, as the targets are stated).
+    replay_seconds : float
+        Length of the sample bag (30 frames/s); 0 skips the replay.
+    sklearn : bool
+        Run the scikit-learn comparison.
+    progress : callable(str), optional
+        Told what is being done.
+
+    Returns
+    -------
+    dict
+        JSON-ready: the headline keys (``fps_320x240``, ``p99_ms_640x480``, ``sklearn_speedup``,
+        ``replay_fps``, ``peak_rss_mb``, ``model_load_s``, ``peer_stretched_tip_mm``,
+        ``tracker_stretched_tip_mm`` ...) and the details per resolution.
+    """
+    from ihpe_ros.resources import models_dir
+    from ihpe_ros.ros.messages import RosbagsFactory
+    from ihpe_ros.tracker import HandTracker
+
+    say = progress or (lambda text: None)
+    model_dir = Path(model_dir) if model_dir is not None else Path(models_dir())
+    report: dict[str, Any] = {
+        'frames': int(frames), 'seed': int(seed), 'threads': int(threads),
+        'model_dir': str(model_dir), 'python': sys.version.split()[0],
+        'numpy': np.__version__, 'cpu_count': os.cpu_count(),
+        'load_average': list(os.getloadavg()) if hasattr(os, 'getloadavg') else None,
+    }
+    with limit_threads(threads):
+        loads = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            tracker = HandTracker(model_dir)
+            loads.append(time.perf_counter() - t0)
+        report['model_load_s'] = float(np.median(loads))
+        report['model_load_first_s'] = float(loads[0])
+        report['model_bytes'] = _model_bytes(model_dir)
+        factory = RosbagsFactory()
+        per_res: dict[str, Any] = {}
+        frames_320 = results_320 = None
+        for res in RESOLUTIONS:
+            say(f'rendering {frames} synthetic frames at {res}')
+            data = _frames(res, frames, seed)
+            say(f'timing the tracker at {res}')
+            timed = time_tracker(tracker, data, factory)
+            per_res[res] = {k: v for k, v in timed.items() if k != 'results'}
+            report[f'fps_{res}'] = timed['fps']
+            report[f'p99_ms_{res}'] = timed['stages']['end_to_end']['p99_ms']
+            report[f'median_ms_{res}'] = timed['stages']['end_to_end']['median_ms']
+            if res == '320x240':
+                frames_320, results_320 = data, timed['results']
+            else:
+                del data, timed
+        report['resolutions'] = per_res
+        report['bench_process_rss_mb_after_tracking'] = _peak_rss_mb()
+        say('convex-hull peer on the 320x240 frames')
+        peer = compare_peer(frames_320, results_320)
+        report['peer'] = peer
+        report['tracker_stretched_tip_mm'] = peer['tracker_mean_mm']
+        report['peer_stretched_tip_mm'] = peer['peer_mean_mm']
+        if sklearn:
+            say('scikit-learn predict vs CompactForest on the same samples')
+            report['sklearn'] = compare_sklearn(tracker, frames_320)
+            report['sklearn_speedup'] = report['sklearn']['speedup']
+        else:
+            report['sklearn_speedup'] = math.nan
+        del frames_320, results_320
+    if replay_seconds > 0:
+        say(f'replaying a {replay_seconds:g} s sample bag in a child process')
+        with tempfile.TemporaryDirectory(prefix='ihpe_bench_') as tmp:
+            replay = bench_replay(model_dir, seed, replay_seconds, Path(tmp), threads)
+        report['replay'] = replay
+        report['replay_fps'] = replay['fps']
+        report['peak_rss_mb'] = replay['peak_rss_mb']
+    else:
+        report['replay_fps'] = math.nan
+        report['peak_rss_mb'] = _peak_rss_mb()
+    report['bench_process_peak_rss_mb'] = _peak_rss_mb()
+    return report
+
+
+def _fmt(value: Any, spec: str = '.2f') -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return 'n/a'
+    return format(value, spec)
+
+
+def format_report(report: dict) -> str:
+    """The report as a table a person can read."""
+    lines = [f"ihpe-ros bench: {report['frames']} frames per resolution, seed {report['seed']}, "
+             f"{report['threads']} thread(s), models {report['model_dir']}"]
+    if report.get('load_average'):
+        lines.append('load average at start: ' + ' '.join(f'{x:.2f}' for x in
+                                                           report['load_average'])
+                     + f" on {report.get('cpu_count')} CPUs (figures are only as good as an "
+                       'idle machine)')
+    res = report['resolutions']
+    head = f"{'stage':<18}" + ''.join(f"{r + ' med':>13}{'p90':>8}{'p99':>8}" for r in res)
+    lines += ['', head + '   (ms)', '-' * len(head)]
+    for stage in STAGES:
+        row = f'{stage:<18}'
+        for r in res:
+            s = res[r]['stages'][stage]
+            row += f"{_fmt(s['median_ms'], '13.2f')}{_fmt(s['p90_ms'], '8.2f')}" \
+                   f"{_fmt(s['p99_ms'], '8.2f')}"
+        lines.append(row)
+    lines.append('')
+    for r in res:
+        lines.append(f"{r}: {_fmt(res[r]['fps'], '.1f')} frames/s (1000 / median end to end), "
+                     f"{_fmt(res[r]['throughput_fps'], '.1f')} frames/s throughput, hands found "
+                     f"{res[r]['hands']}/{report['frames']}")
+    lines.append(f"model load {_fmt(report['model_load_s'], '.3f')} s (first "
+                 f"{_fmt(report['model_load_first_s'], '.3f')} s), model files "
+                 f"{report['model_bytes'] / 1e6:.2f} MB")
+    sk = report.get('sklearn')
+    if sk:
+        lines.append(
+            f"forests vs scikit-learn predict (same {sk['n_forests']} forests, same samples, max "
+            f"|diff| {sk['max_abs_diff']:.2g}): per frame "
+            f"{_fmt(sk['per_frame_ms_project'], '.3f')} vs "
+            f"{_fmt(sk['per_frame_ms_sklearn'], '.3f')} ms = {_fmt(sk['speedup'], '.1f')}x; "
+            f"batch of {sk['large_batch']}: {_fmt(sk['large_batch_ms_project'], '.1f')} vs "
+            f"{_fmt(sk['large_batch_ms_sklearn'], '.1f')} ms = "
+            f"{_fmt(sk['large_batch_speedup'], '.1f')}x (median voters per frame "
+            f"{sk['voters_median']:.0f})")
+    p = report['peer']
+    lines.append(
+        f"stretched fingertips ({p['tips']} tips, 320x240): tracker mean "
+        f"{_fmt(p['tracker_mean_mm'], '.1f')} mm (median {_fmt(p['tracker_median_mm'], '.1f')}); "
+        f"convex-hull peer mean {_fmt(p['peer_mean_mm'], '.1f')} mm (median "
+        f"{_fmt(p['peer_median_mm'], '.1f')}, no tip for {_fmt(100 * p['peer_miss_rate'], '.0f')}"
+        f" %), peer {_fmt(p['peer_ms']['median_ms'], '.2f')} ms per frame")
+    rp = report.get('replay')
+    if rp:
+        if 'error' in rp:
+            lines.append(f"replay failed: {rp['error']}")
+        else:
+            lines.append(f"replay: {rp['frames']} frames in {rp['wall_s']:.2f} s = "
+                         f"{_fmt(rp['fps'], '.1f')} frames/s (bag read + write), hands "
+                         f"{rp['hands']}, peak RSS of the replay process "
+                         f"{_fmt(rp['peak_rss_mb'], '.0f')} MB")
+            if rp.get('first_tracker_error'):
+                lines.append(f"  replay tracker errors (first): {rp['first_tracker_error']}")
+    lines.append(f"peak RSS (node-like replay process) {_fmt(report['peak_rss_mb'], '.0f')} MB; "
+                 f"this bench process {_fmt(report['bench_process_peak_rss_mb'], '.0f')} MB "
+                 '(holds the rendered frames and the scikit-learn copies)')
+    return '\n'.join(lines)
+
+
+def to_json(report: dict) -> str:
+    """The report as JSON (NaN written as null)."""
+    def clean(value: Any) -> Any:
+        if isinstance(value, dict):
+            return {k: clean(v) for k, v in value.items()}
+        if isinstance(value, (list, tuple)):
+            return [clean(v) for v in value]
+        if isinstance(value, (np.floating, float)):
+            return float(value) if math.isfinite(value) else None
+        if isinstance(value, np.integer):
+            return int(value)
+        return value
+    return json.dumps(clean(report), indent=1, sort_keys=True)

@@ -1,0 +1,50 @@
+# Copyright 2026 The ihpe_ros authors. Licensed under the Apache License, Version 2.0.
+"""``ihpe-ros bench``: time every stage of the tracker and compare it with its peers."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+HELP = ('benchmark the tracker per stage at 320x240 and 640x480 (single-threaded by default), '
+        'against scikit-learn predict, the convex-hull peer and bag replay')
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('--frames', type=int, default=100, metavar='N',
+                        help='synthetic frames per resolution (default: 100)')
+    parser.add_argument('--json', default=None, metavar='OUT',
+                        help='also write the report as JSON')
+    parser.add_argument('--models', default=None, metavar='DIR',
+                        help='model folder (default: the shipped models)')
+    parser.add_argument('--threads', type=int, default=1, metavar='N',
+                        help='BLAS/OpenMP/OpenCV threads (default: 1, one core)')
+    parser.add_argument('--seed', type=int, default=0, help='seed of the synthetic frames')
+    parser.add_argument('--replay-seconds', type=float, default=3.5, metavar='S',
+                        help='length of the sample bag replayed at 30 frames/s (0: skip)')
+    parser.add_argument('--no-sklearn', action='store_true',
+                        help='skip the scikit-learn comparison')
+
+
+def run(args: argparse.Namespace) -> int:
+    from ihpe_ros.errors import IhpeError
+
+    if args.frames < 1:
+        raise IhpeError(f'--frames must be at least 1, got {args.frames}')
+    if args.threads < 1:
+        raise IhpeError(f'--threads must be at least 1, got {args.threads}')
+    import os
+
+    # Before numpy is imported (when it is not yet): BLAS/OpenMP read these once, at load time.
+    for name in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
+        os.environ[name] = str(args.threads)
+    from ihpe_ros.bench import format_report, run_bench, to_json
+
+    report = run_bench(args.models, frames=args.frames, seed=args.seed, threads=args.threads,
+                       replay_seconds=args.replay_seconds, sklearn=not args.no_sklearn,
+                       progress=lambda text: print(f'... {text}', file=sys.stderr, flush=True))
+    print(format_report(report))
+    if args.json:
+        with open(args.json, 'w', encoding='utf-8') as stream:
+            stream.write(to_json(report) + '\n')
+    return 0

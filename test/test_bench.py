@@ -1,0 +1,107 @@
+# Copyright 2026 The ihpe_ros authors. Licensed under the Apache License, Version 2.0.
+"""The benchmark runs end to end on a few frames and reports sane figures (no timing limits)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+
+import numpy as np
+import pytest
+
+from ihpe_ros.bench import STAGES, format_report, run_bench, sklearn_forests, summarise, to_json
+from ihpe_ros.forest import CompactForest, train_forest
+
+HEADLINE = ('fps_320x240', 'fps_640x480', 'p99_ms_320x240', 'p99_ms_640x480', 'sklearn_speedup',
+            'replay_fps', 'peak_rss_mb', 'model_load_s', 'peer_stretched_tip_mm',
+            'tracker_stretched_tip_mm')
+
+
+@pytest.fixture(scope='module')
+def report(tiny_models_dir):
+    return run_bench(tiny_models_dir, frames=3, seed=1, replay_seconds=0.2)
+
+
+def test_report_has_the_headline_keys_with_sane_values(report):
+    for key in HEADLINE:
+        assert key in report, key
+        assert isinstance(report[key], float) and math.isfinite(report[key]), (key, report[key])
+    for key in ('fps_320x240', 'fps_640x480', 'sklearn_speedup', 'replay_fps', 'model_load_s'):
+        assert report[key] > 0, key
+    assert 10 < report['peak_rss_mb'] < 100_000
+    assert report['model_bytes'] > 0
+    assert report['p99_ms_320x240'] >= report['median_ms_320x240'] > 0
+
+
+def test_every_stage_is_timed_at_both_resolutions(report):
+    for res in ('320x240', '640x480'):
+        stages = report['resolutions'][res]['stages']
+        assert set(stages) == set(STAGES)
+        for name in ('decode', 'segmentation', 'encode', 'track_total', 'end_to_end'):
+            s = stages[name]
+            assert s['n'] == 3, (res, name)
+            assert 0 <= s['median_ms'] <= s['p90_ms'] <= s['p99_ms'], (res, name, s)
+        assert stages['end_to_end']['median_ms'] >= stages['decode']['median_ms']
+
+
+def test_sklearn_copies_agree_and_replay_saw_every_frame(report):
+    assert report['sklearn']['max_abs_diff'] < 1e-3
+    assert report['replay']['frames'] == 6          # 0.2 s at 30 frames/s
+    assert report['peer']['tips'] > 0
+
+
+def test_json_and_table_render(report, tmp_path):
+    data = json.loads(to_json(report))
+    assert set(HEADLINE) <= set(data)
+    text = format_report(report)
+    for stage in STAGES:
+        assert stage in text
+    assert 'scikit-learn' in text and 'convex-hull' in text
+
+
+def test_sklearn_rebuild_matches_the_compact_forest():
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(400, 12)).astype(np.float32)
+    y = np.column_stack([X[:, 0] * 3 + X[:, 1], np.sin(X[:, 2])])
+    compact, _ = CompactForest.from_sklearn(train_forest(X, y, n_trees=3, max_depth=6,
+                                                         max_features=6))
+    stacked = CompactForest.stack([compact, compact])
+    models = sklearn_forests(stacked)
+    assert len(models) == 2
+    Xs = rng.normal(size=(50, stacked.n_features)).astype(np.float32)
+    ours = stacked.predict(Xs)
+    theirs = np.concatenate([m.predict(Xs[:, cols]) for m, cols in models], axis=1)
+    np.testing.assert_allclose(ours, theirs, atol=1e-5)
+
+
+def test_summarise_percentiles_and_empty():
+    s = summarise(np.arange(1, 101, dtype=float))
+    assert s['n'] == 100 and s['median_ms'] == pytest.approx(50.5)
+    assert s['p90_ms'] < s['p99_ms'] <= 100
+    assert math.isnan(summarise([])['median_ms'])
+
+
+def test_command_writes_json(tiny_models_dir, tmp_path, capsys):
+    from ihpe_ros.commands import bench
+
+    parser = argparse.ArgumentParser()
+    bench.add_arguments(parser)
+    out = tmp_path / 'bench.json'
+    args = parser.parse_args(['--frames', '1', '--models', str(tiny_models_dir), '--json',
+                              str(out), '--replay-seconds', '0', '--no-sklearn'])
+    assert bench.run(args) == 0
+    assert 'end_to_end' in capsys.readouterr().out
+    data = json.loads(out.read_text())
+    assert set(HEADLINE) <= set(data)
+    assert data['sklearn_speedup'] is None and data['fps_320x240'] > 0
+
+
+def test_command_rejects_bad_frame_count():
+    from ihpe_ros.commands import bench
+    from ihpe_ros.errors import IhpeError
+
+    parser = argparse.ArgumentParser()
+    bench.add_arguments(parser)
+    with pytest.raises(IhpeError, match='--frames must be at least 1'):
+        bench.run(parser.parse_args(['--frames', '0']))

@@ -1,0 +1,186 @@
+# Copyright 2026 The ihpe_ros authors. Licensed under the Apache License, Version 2.0.
+"""Corrupt, truncated, wrong-version and tampered model files: a ModelFileError naming the file.
+
+Nothing may be loaded with pickle: ``pickle.load``/``pickle.loads`` are made to fail for the
+whole module, and an ``.npz`` holding an object array (which only pickle can read) is refused.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import pickle
+import shutil
+
+import numpy as np
+import pytest
+
+from ihpe_ros.cascade import CascadedHandRegressor
+from ihpe_ros.errors import ModelFileError
+from ihpe_ros.tracker import HandTracker
+from ihpe_ros.voting import VotingForest
+
+NAMES = ('cascade', 'voting')
+
+
+@pytest.fixture(autouse=True)
+def no_pickle(monkeypatch):
+    """Any use of pickle while loading models fails the test."""
+    def refuse(*args, **kwargs):
+        raise AssertionError('pickle must not be used to load models')
+
+    monkeypatch.setattr(pickle, 'load', refuse)
+    monkeypatch.setattr(pickle, 'loads', refuse)
+    real_load = np.load
+
+    def checked_load(*args, **kwargs):
+        assert kwargs.get('allow_pickle', False) is False, 'np.load with allow_pickle'
+        return real_load(*args, **kwargs)
+
+    monkeypatch.setattr(np, 'load', checked_load)
+
+
+@pytest.fixture
+def models(tmp_path, tiny_models_dir):
+    folder = tmp_path / 'models'
+    shutil.copytree(tiny_models_dir, folder)
+    return folder
+
+
+def load_all(folder):
+    return HandTracker(folder)
+
+
+def _reseal(json_path, npz_path):
+    """Make the manifest's checksum match the (changed) npz, to reach the archive checks."""
+    manifest = json.loads(json_path.read_text())
+    manifest['npz_sha256'] = hashlib.sha256(npz_path.read_bytes()).hexdigest()
+    json_path.write_text(json.dumps(manifest))
+
+
+def test_intact_models_load_without_pickle(models):
+    tracker = load_all(models)
+    assert tracker.cascade is not None and tracker.voting is not None
+
+
+@pytest.mark.parametrize('name', NAMES)
+def test_tampered_forest_caught_by_checksum(models, name):
+    npz = models / f'{name}.npz'
+    data = bytearray(npz.read_bytes())
+    data[len(data) // 2] ^= 0x40
+    npz.write_bytes(bytes(data))
+    with pytest.raises(ModelFileError, match=rf'{name}\.npz.*sha256.*corrupt'):
+        load_all(models)
+
+
+@pytest.mark.parametrize('name', NAMES)
+@pytest.mark.parametrize('keep', [0.0, 0.1, 0.5, 0.99])
+def test_truncated_npz(models, name, keep):
+    npz = models / f'{name}.npz'
+    data = npz.read_bytes()
+    npz.write_bytes(data[:int(len(data) * keep)])
+    with pytest.raises(ModelFileError, match=rf'{name}\.npz.*sha256'):
+        load_all(models)
+    _reseal(models / f'{name}.json', npz)  # a consistent manifest: the archive itself is bad
+    with pytest.raises(ModelFileError, match=rf'{name}\.npz'):
+        load_all(models)
+
+
+@pytest.mark.parametrize('name', NAMES)
+def test_corrupt_npz_with_matching_checksum(models, name):
+    npz = models / f'{name}.npz'
+    rng = np.random.default_rng(0)
+    npz.write_bytes(b'PK\x03\x04' + rng.integers(0, 256, 5000, dtype=np.uint8).tobytes())
+    _reseal(models / f'{name}.json', npz)
+    with pytest.raises(ModelFileError, match=rf'{name}\.npz.*cannot be read'):
+        load_all(models)
+
+
+@pytest.mark.parametrize('name', NAMES)
+def test_object_array_is_refused_not_unpickled(models, name):
+    """An npz whose array needs pickle (object dtype) must be refused, never unpickled."""
+    npz = models / f'{name}.npz'
+    with np.load(npz) as archive:
+        arrays = {k: archive[k] for k in archive.files}
+    key = sorted(arrays)[0]
+    arrays[key] = np.array([{'evil': 1}, None], dtype=object)
+    np.savez(npz, **arrays)  # writes a pickled array (savez allows it)
+    _reseal(models / f'{name}.json', npz)
+    with pytest.raises(ModelFileError, match=rf'{name}\.npz'):
+        load_all(models)
+
+
+@pytest.mark.parametrize('name', NAMES)
+@pytest.mark.parametrize('version', [0, 2, '1', None, 99])
+def test_wrong_format_version(models, name, version):
+    path = models / f'{name}.json'
+    manifest = json.loads(path.read_text())
+    manifest['format_version'] = version
+    path.write_text(json.dumps(manifest))
+    with pytest.raises(ModelFileError, match=rf'{name}\.json.*format_version'):
+        load_all(models)
+
+
+@pytest.mark.parametrize('name', NAMES)
+@pytest.mark.parametrize('text', ['', '{', 'null', '[1, 2]', '\xff\xfe', '{"format_version": 1}'])
+def test_corrupt_manifest(models, name, text):
+    path = models / f'{name}.json'
+    path.write_bytes(text.encode('latin-1'))
+    with pytest.raises(ModelFileError, match=rf'{name}\.(json|npz)'):
+        load_all(models)
+
+
+@pytest.mark.parametrize('name', NAMES)
+@pytest.mark.parametrize('suffix', ['npz', 'json'])
+def test_missing_file(models, name, suffix):
+    (models / f'{name}.{suffix}').unlink()
+    with pytest.raises(ModelFileError, match=rf'{name}\.{suffix}.*does not exist'):
+        load_all(models)
+
+
+def test_swapped_models_wrong_kind(models):
+    for suffix in ('npz', 'json'):
+        (models / f'cascade.{suffix}').rename(models / f'tmp.{suffix}')
+        (models / f'voting.{suffix}').rename(models / f'cascade.{suffix}')
+        (models / f'tmp.{suffix}').rename(models / f'voting.{suffix}')
+    with pytest.raises(ModelFileError, match='kind'):
+        CascadedHandRegressor.load(models)
+    with pytest.raises(ModelFileError, match='kind'):
+        VotingForest.load(models)
+
+
+@pytest.mark.parametrize('name', NAMES)
+def test_array_shape_changed_in_manifest(models, name):
+    path = models / f'{name}.json'
+    manifest = json.loads(path.read_text())
+    key = sorted(manifest['arrays'])[0]
+    manifest['arrays'][key]['shape'] = [7, 7, 7]
+    path.write_text(json.dumps(manifest))
+    with pytest.raises(ModelFileError, match=rf'{name}\.npz.*manifest'):
+        load_all(models)
+
+
+@pytest.mark.parametrize('name', ['cascade', 'voting'])
+def test_array_removed_and_resealed(models, name):
+    """A consistent manifest + archive that lacks an array the model needs."""
+    npz = models / f'{name}.npz'
+    path = models / f'{name}.json'
+    with np.load(npz) as archive:
+        arrays = {k: archive[k] for k in archive.files}
+    key = sorted(arrays)[-1]
+    del arrays[key]
+    np.savez_compressed(npz, **arrays)
+    manifest = json.loads(path.read_text())
+    del manifest['arrays'][key]
+    path.write_text(json.dumps(manifest))
+    _reseal(path, npz)
+    with pytest.raises(ModelFileError, match=rf'{name}'):
+        load_all(models)
+
+
+def test_model_dir_is_a_file_or_missing(tmp_path):
+    with pytest.raises(ModelFileError, match='does not exist'):
+        HandTracker(tmp_path / 'nope')
+    (tmp_path / 'file').write_text('x')
+    with pytest.raises(ModelFileError):
+        HandTracker(tmp_path / 'file')
