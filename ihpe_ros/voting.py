@@ -107,6 +107,30 @@ def _surface_points(depth_mm: np.ndarray, pixels_uv: np.ndarray,
     return intrinsics.unproject(np.column_stack([pixels_uv.astype(np.float64), z]))
 
 
+def _nearest_joints(points: np.ndarray, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest joint of each point and its distance.
+
+    Parameters
+    ----------
+    points : ndarray of shape (N, 3), mm
+    joints : ndarray of shape (J, 3), mm
+
+    Returns
+    -------
+    nearest : ndarray of shape (N,), int
+    distance : ndarray of shape (N,), float64, mm
+    """
+    # |p - q|^2 = |p|^2 - 2 p.q + |q|^2 in float32 about the joints' mean (one matrix product),
+    # then the exact float64 distance to the winner only.
+    centre = joints.mean(axis=0)
+    p = (points - centre).astype(np.float32)
+    q = (joints - centre).astype(np.float32)
+    squared = (q * q).sum(axis=1)[None, :] - 2.0 * (p @ q.T)
+    nearest = np.argmin(squared, axis=1)
+    distance = np.linalg.norm(points - joints[nearest], axis=1)
+    return nearest, distance
+
+
 def voting_samples(frame: LabelledFrame, offsets: np.ndarray, rng: np.random.Generator,
                    pixels_per_image: int = 300, train_radius_mm: float = 25.0,
                    mask: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -145,9 +169,7 @@ def voting_samples(frame: LabelledFrame, offsets: np.ndarray, rng: np.random.Gen
     pixels = np.column_stack([u, v])
     points = _surface_points(depth, pixels, frame.intrinsics)
     joints = np.asarray(frame.joints_mm, dtype=np.float64)
-    distances = np.linalg.norm(points[:, None, :] - joints[None, :, :], axis=2)   # (N, 21)
-    nearest = np.argmin(distances, axis=1)
-    nearest_distance = distances[np.arange(len(nearest)), nearest]
+    nearest, nearest_distance = _nearest_joints(points, joints)
     eligible = np.isin(nearest, VOTABLE_JOINTS) & (nearest_distance < train_radius_mm)
     chosen = np.flatnonzero(eligible)
     if chosen.size == 0:
@@ -380,10 +402,10 @@ def vote_joints(forest: VotingForest, depth_mm: np.ndarray, mask: np.ndarray,
         return VoteResult(joints, refined, votes, spread)
     pixels = np.column_stack([uu + u0, vv + v0])
     points = _surface_points(depth_mm, pixels, intrinsics)
-    distances = np.linalg.norm(points[:, None, :] - pose[None, :, :], axis=2)   # (N, 21)
-    nearest = np.argmin(distances, axis=1)
-    nearest_distance = distances[np.arange(len(nearest)), nearest]
-    wanted = np.isin(nearest, update) & (nearest_distance < search_mm)
+    nearest, nearest_distance = _nearest_joints(points, pose)
+    votable = np.zeros(NUM_JOINTS, bool)
+    votable[update] = True
+    wanted = votable[nearest] & (nearest_distance < search_mm)
     if not np.any(wanted):
         return VoteResult(joints, refined, votes, spread)
 

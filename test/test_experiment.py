@@ -29,3 +29,33 @@ def test_experiment_reports_baseline_and_refined(tiny_models_dir, test_frames):
         assert len(report[key]['per_joint_mm']) == 21
         assert report[key]['mean_mm'] > 0
     assert 0.0 <= report['detection']['recall'] <= 1.0 or np.isnan(report['detection']['recall'])
+
+
+def test_evaluate_synthetic_writes_baseline_refined_and_detection(tiny_models_dir, tmp_path):
+    import json
+
+    from ihpe_ros.cli import main
+
+    out = tmp_path / 'eval.json'
+    code = main(['evaluate', '--synthetic', '--subjects', '8', '--frames-per-gesture', '1',
+                 '--models', str(tiny_models_dir), '--json', str(out)])
+    assert code == 0
+    report = json.loads(out.read_text())
+    assert report['frames'] == 17
+    for key in ('baseline', 'refined'):
+        assert set(report[key]) >= {'mean_mm', 'per_joint_mm', 'all_fingers_mm',
+                                    'all_fingertips_mm', 'stretched_fingertips_mm'}
+    assert set(report['detection']) >= {'precision', 'recall', 'per_finger'}
+
+
+def test_train_voting_command_writes_a_loadable_model(tmp_path):
+    from ihpe_ros.cli import main
+    from ihpe_ros.voting import VotingForest
+
+    code = main(['train', 'voting', '--format', 'synthetic', '--subjects', '0-1',
+                 '--frames-per-gesture', '1', '--trees', '2', '--max-depth', '6',
+                 '--candidates', '40', '--max-features', '20', '--out', str(tmp_path)])
+    assert code == 0
+    model = VotingForest.load(tmp_path)
+    assert model.n_trees == 2 and model.n_training_frames_ == 34
+    assert model.manifest_['training_data']['subjects'] == ['0', '1']

@@ -39,12 +39,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     mode.add_argument('--gt', metavar='GT_FILE', help='ground-truth joints file (or MSRA folder)')
     mode.add_argument('--data', metavar='DIR',
                       help='run the tracker (baseline and refined) over this dataset')
+    mode.add_argument('--synthetic', action='store_true',
+                      help='run the tracker over frames rendered on the fly (live-camera-like '
+                           'with --scene: body, table and objects behind the hand)')
     parser.add_argument('--pred', metavar='PRED_FILE', action='append',
                         help='prediction file; repeat to compare methods side by side')
     parser.add_argument('--name', action='append', metavar='NAME',
                         help='method name for each --pred (default: the file name)')
-    parser.add_argument('--format', required=True, choices=('msra', 'icvl', 'nyu'),
-                        help='dataset convention of the files (layout, intrinsics)')
+    parser.add_argument('--format', choices=('msra', 'icvl', 'nyu'),
+                        help='dataset convention of the files (layout, intrinsics); required '
+                             'with --gt and --data')
     parser.add_argument('--stretched', metavar='FILE',
                         help="stretched.txt with the ground truth's stretched-out flags")
     parser.add_argument('--subjects', nargs='+', metavar='S',
@@ -53,6 +57,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='with --data icvl: the label file (default DIR/labels.txt)')
     parser.add_argument('--models', metavar='DIR',
                         help='with --data: model folder (default: the shipped models)')
+    synthetic = parser.add_argument_group('with --synthetic')
+    synthetic.add_argument('--frames-per-gesture', type=int, default=6,
+                           help='frames per subject and gesture (default 6)')
+    synthetic.add_argument('--scene', action='store_true',
+                           help='render a body, table and objects behind the hand')
+    synthetic.add_argument('--cameras', default='msra', choices=('msra', 'realsense', 'both'),
+                           help='320x240 MSRA camera, random 640x480 RealSense-like cameras, or '
+                                'half each (default msra)')
+    synthetic.add_argument('--seed', type=int, default=8008, help='render seed (default 8008)')
     parser.add_argument('--json', metavar='OUT', help='write the metrics as JSON')
     parser.add_argument('--csv', metavar='OUT', help='write the metrics as CSV')
     parser.add_argument('--plots', metavar='DIR', help='write PNG figures into DIR')
@@ -62,9 +75,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ihpe_ros.errors import IhpeError
+
+    if args.synthetic:
+        return run_on_dataset(args)
+    if args.format is None:
+        raise IhpeError('--format is required with --gt and --data')
     if args.data is not None:
         return run_on_dataset(args)
     return run_on_files(args)
+
+
+def _synthetic_frames(args: argparse.Namespace):
+    """(frames, count) rendered for ``--synthetic``: subjects ``--subjects`` (default 8)."""
+    from ihpe_ros.synth import generate_camera_mix
+
+    subjects = [str(s).lstrip('Pp') for s in (args.subjects or ['8'])]
+    return generate_camera_mix(subjects, args.frames_per_gesture, args.seed,
+                               cameras=args.cameras, scene=args.scene)
 
 
 def _intrinsics(args: argparse.Namespace):
@@ -153,7 +181,7 @@ def run_on_files(args: argparse.Namespace) -> int:
 
 
 def run_on_dataset(args: argparse.Namespace) -> int:
-    """Mode 2: run the baseline and the refined tracker over the dataset in ``--data``."""
+    """Modes 2 and 3: baseline and refined tracker over ``--data`` or ``--synthetic`` frames."""
     from pathlib import Path
 
     from ihpe_ros.errors import IhpeError
@@ -161,10 +189,12 @@ def run_on_dataset(args: argparse.Namespace) -> int:
     from ihpe_ros.progress import Progress
     from ihpe_ros.tracker import HandTracker
 
-    root = Path(args.data)
-    if not root.is_dir():
+    root = Path(args.data or '.')
+    if args.synthetic:
+        frames, total = _synthetic_frames(args)
+    elif not root.is_dir():
         raise IhpeError(f'--data {args.data!r} is not a folder')
-    if args.format == 'msra':
+    elif args.format == 'msra':
         from ihpe_ros.datasets.msra import iter_msra, read_msra_labels
 
         subjects = args.subjects
@@ -185,7 +215,7 @@ def run_on_dataset(args: argparse.Namespace) -> int:
         result = run_experiment(frames, tracker, progress)
     report = result.report()
     if report['frames'] == 0:
-        raise IhpeError(f'no frames found in {args.data!r} (subjects {args.subjects})')
+        raise IhpeError(f'no frames to evaluate (data {args.data!r}, subjects {args.subjects})')
     named = {'baseline': report['baseline'], 'refined': report['refined']}
     extra = {key: report[key] for key in ('frames', 'hand_found', 'detection', 'median_ms')}
     print(f"hand found in {report['hand_found']} of {report['frames']} frames; "

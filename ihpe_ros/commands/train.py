@@ -124,18 +124,11 @@ def _frames(args, subjects: list[str], per_gesture: int, seed: int):
     from ihpe_ros.errors import IhpeError
 
     if args.format == 'synthetic':
-        from ihpe_ros import synth
-        from ihpe_ros.synth.poses import GESTURES
+        from ihpe_ros.synth import generate_camera_mix
 
-        cameras = ('msra', 'realsense') if args.cameras == 'both' else (args.cameras,)
-        per_camera = max(1, per_gesture // len(cameras))
-        parts = [synth.generate_frames(
-            subjects, per_camera, seed + 7919 * k, random_poses=args.random_poses,
-            jobs=args.jobs, scene=args.scene,
-            intrinsics='realsense' if camera == 'realsense' else synth.MSRA_INTRINSICS)
-            for k, camera in enumerate(cameras)]
-        return (itertools.chain(*parts),
-                len(cameras) * len(subjects) * len(GESTURES) * per_camera)
+        return generate_camera_mix(subjects, per_gesture, seed, cameras=args.cameras,
+                                   scene=args.scene, random_poses=args.random_poses,
+                                   jobs=args.jobs)
     if not args.data:
         raise IhpeError(f'--data DIR is required with --format {args.format}')
     # Real datasets are streamed (only the cascade's hand crops are kept): count unknown.

@@ -5,7 +5,9 @@ sensor model, scenes, motion scripts and rosbag2 export."""
 from ihpe_ros.camera import MSRA_INTRINSICS
 from ihpe_ros.synth.bag_export import write_sequence_bag
 from ihpe_ros.synth.engine import (
+    CAMERA_CHOICES,
     REALSENSE,
+    generate_camera_mix,
     generate_frames,
     random_realsense_intrinsics,
     render_frame,
@@ -16,12 +18,14 @@ from ihpe_ros.synth.poses import GESTURES, stretched_from_angles
 from ihpe_ros.synth.sensor import SensorModel
 
 __all__ = [
+    'CAMERA_CHOICES',
     'GESTURES',
     'HandPose',
     'HandShape',
     'MSRA_INTRINSICS',
     'REALSENSE',
     'SensorModel',
+    'generate_camera_mix',
     'generate_frames',
     'random_realsense_intrinsics',
     'render_frame',

@@ -8,6 +8,7 @@ same seed gives the same bytes, with any number of worker processes.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Iterable, Iterator, Sequence
 from functools import lru_cache
 
@@ -259,3 +260,36 @@ def generate_frames(subjects: Iterable[int | str], frames_per_gesture: int, seed
 def _worker_init() -> None:
     import cv2
     cv2.setNumThreads(1)
+
+
+#: Camera choices of :func:`generate_camera_mix`.
+CAMERA_CHOICES = ('msra', 'realsense', 'both')
+
+
+def generate_camera_mix(subjects: Sequence[int | str], frames_per_gesture: int, seed: int,
+                        cameras: str = 'msra', scene: bool = False, random_poses: float = 0.0,
+                        jobs: int = 1) -> tuple[Iterator[LabelledFrame], int]:
+    """Frames from the MSRA camera, random RealSense-like cameras, or half of them each.
+
+    Parameters
+    ----------
+    subjects, frames_per_gesture, seed, scene, random_poses, jobs : see :func:`generate_frames`.
+    cameras : {'msra', 'realsense', 'both'}
+        ``'msra'``: the 320x240 f=241.42 camera; ``'realsense'``: 640x480 with fx 380-620 drawn
+        per frame; ``'both'``: half of ``frames_per_gesture`` each (different seeds).
+
+    Returns
+    -------
+    (iterator of LabelledFrame, int)
+        The frames and how many there will be.
+    """
+    if cameras not in CAMERA_CHOICES:
+        raise ValueError(f'cameras must be one of {CAMERA_CHOICES}, got {cameras!r}')
+    kinds = ('msra', 'realsense') if cameras == 'both' else (cameras,)
+    per_camera = max(1, int(frames_per_gesture) // len(kinds))
+    parts = [generate_frames(subjects, per_camera, seed + 7919 * k, scene=scene,
+                             random_poses=random_poses, jobs=jobs,
+                             intrinsics='realsense' if kind == 'realsense' else MSRA_INTRINSICS)
+             for k, kind in enumerate(kinds)]
+    count = len(kinds) * len(subjects) * len(GESTURES) * per_camera
+    return itertools.chain(*parts), count
