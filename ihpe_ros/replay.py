@@ -147,6 +147,21 @@ class _SimpleProgress:
             self._next += 0.1
 
 
+def _prime_camera_info(source: BagSource, info_topic: str, core: TrackerCore) -> None:
+    """Give the core the bag's first readable CameraInfo before any image.
+
+    A camera publishes each image and its CameraInfo with the same stamp, in either order, so a
+    recording often starts with an image whose CameraInfo comes just after it. A camera's
+    intrinsics do not change within a stream: the first one is valid for the frames before it.
+    """
+    for raw in source.messages({info_topic}):
+        try:
+            core.on_camera_info(source.deserialize(raw))
+        except Exception:  # noqa: BLE001 - an undecodable one is counted in the main pass
+            continue
+        return
+
+
 def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
                gestures: bool = False, depth_topic: str | None = None,
                info_topic: str | None = None, overlay_dir: str | Path | None = None,
@@ -160,7 +175,7 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
         A rosbag2 folder or ``.mcap``/``.db3`` file.
     output : path
         The output bag folder; must not exist.
-    tracker : object with ``track(depth_mm, intrinsics)``, optional
+    tracker : object with ``track_mm(depth_mm, intrinsics)``, optional
         Default: ``ihpe_ros.tracker.HandTracker()`` (via ``config.model_dir``).
     gestures : bool
         Also run the gesture detector and write ``/gestures/click`` and ``/gestures/zoom``.
@@ -202,6 +217,8 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
         factory = RosbagsFactory()
         core = TrackerCore(factory, tracker=tracker, config=config)
         core.ensure_tracker()
+        if info is not None:
+            _prime_camera_info(source, info, core)
         detector = GestureDetector() if gestures else None
         overlays = _Overlays(Path(overlay_dir)) if overlay_dir is not None else None
         total = source.message_count(depth)

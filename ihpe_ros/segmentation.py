@@ -36,7 +36,7 @@ reason, never an exception (only an array of the wrong ndim or dtype raises
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -111,6 +111,12 @@ class SegmentationParams:
         times the finger area inside it.
     max_band_pieces : int
         At most this many pieces of a blob's depth band (nearest first) are tried.
+    regrow_reach_mm, regrow_near_mm, regrow_far_mm : float
+        Finger regrowth (:func:`regrow_fingers`): hand-side pixels within ``regrow_reach_mm`` of
+        the palm centre and from ``regrow_near_mm`` in front of to ``regrow_far_mm`` behind the
+        hand's median depth, connected to the mask across seams of up to ``regrow_bridge_mm``,
+        are added to it. 0 reach disables it.
+    regrow_bridge_mm : float
     fill_holes_px : int
         Invalid pixels up to this many (working-resolution) pixels from a valid one take the
         nearest neighbouring depth before the blob search.
@@ -155,6 +161,10 @@ class SegmentationParams:
     cut_max_mm: float = 70.0
     max_band_pieces: int = 6
     fill_holes_px: int = 1
+    regrow_reach_mm: float = 120.0
+    regrow_near_mm: float = 120.0
+    regrow_far_mm: float = 100.0
+    regrow_bridge_mm: float = 5.0
     structure_radius_mm: float = 50.0
     min_cut_hand_area_mm2: float = 800.0
     fringe_px: int = 3
@@ -562,6 +572,64 @@ def _wrist_cut(hand: np.ndarray, exit_uv, px_per_mm: float, params: Segmentation
     return palm_uv, r_px, fdir, t_cut
 
 
+def regrow_fingers(segment: HandSegment, depth_mm: np.ndarray, intrinsics: Intrinsics,
+                   params: SegmentationParams) -> HandSegment:
+    """Add back fingers that depth steps or sensor dropout cut from the hand blob.
+
+    A finger pointing at the camera, or curled in front of the palm, stands more than
+    ``depth_edge_mm`` in front of the palm all along its outline, so step 2 of the pipeline
+    separates it; sensor dropout at its base can do the same. Here the mask grows into the
+    connected pixels of a depth band around the hand (no depth-step split), limited to a disc of
+    ``regrow_reach_mm`` around the palm centre and to the hand side of the wrist cut.
+
+    Parameters
+    ----------
+    segment : HandSegment
+        A found segment.
+    depth_mm : ndarray of shape (H, W), float32, mm
+    intrinsics : Intrinsics
+    params : SegmentationParams
+
+    Returns
+    -------
+    HandSegment
+        The same segment with the grown mask (centre, box and palm fields unchanged).
+    """
+    if not segment.found or params.regrow_reach_mm <= 0 or segment.palm_center_uv is None:
+        return segment
+    h, w = depth_mm.shape
+    z_ref = float(segment.depth_ref_mm)
+    reach_px = params.regrow_reach_mm * 0.5 * (intrinsics.fx + intrinsics.fy) / max(z_ref, 1.0)
+    cu, cv = (float(c) for c in segment.palm_center_uv)
+    u0, u1 = max(0, int(cu - reach_px)), min(w, int(cu + reach_px) + 1)
+    v0, v1 = max(0, int(cv - reach_px)), min(h, int(cv + reach_px) + 1)
+    if u1 <= u0 or v1 <= v0:
+        return segment
+    d = depth_mm[v0:v1, u0:u1]
+    vv, uu = np.mgrid[v0:v1, u0:u1]
+    with np.errstate(invalid='ignore'):
+        band = (d >= z_ref - params.regrow_near_mm) & (d <= z_ref + params.regrow_far_mm)
+    band &= (uu - cu) ** 2 + (vv - cv) ** 2 <= reach_px ** 2
+    if segment.forearm_dir_uv is not None and segment.wrist_uv is not None:
+        fdir = np.asarray(segment.forearm_dir_uv, np.float64)
+        wu, wv = (float(c) for c in segment.wrist_uv)
+        band &= (uu - wu) * fdir[0] + (vv - wv) * fdir[1] <= 0.0
+    mask = segment.mask[v0:v1, u0:u1]
+    band |= mask
+    # Connectivity across the few-pixel dropout seams that sensors leave at depth steps.
+    bridge = max(1, int(round(params.regrow_bridge_mm * intrinsics.fx / max(z_ref, 1.0))))
+    joined = cv2.dilate(band.view(np.uint8), np.ones((2 * bridge + 1, 2 * bridge + 1), np.uint8))
+    n, labels = cv2.connectedComponents(joined, connectivity=8)
+    if n <= 1:
+        return segment
+    keep = np.zeros(n, bool)
+    keep[np.unique(labels[mask])] = True
+    keep[0] = False
+    grown = segment.mask.copy()
+    grown[v0:v1, u0:u1] |= keep[labels] & band
+    return replace(segment, mask=grown)
+
+
 def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
                  params: SegmentationParams = SegmentationParams()) -> HandSegment:
     """Find the hand in a depth frame and cut it at the wrist.
@@ -740,11 +808,11 @@ def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
     mask[gy0:gy1, gx0:gx1] = full
     z_ref = float(np.median(zf))
     goff = np.array([gx0, gy0], np.float32)
-    return HandSegment(
+    return regrow_fingers(HandSegment(
         found=True, reason='', mask=mask, center_mm=center_mm,
         center_uv=np.array([gu.mean(), gv.mean()], np.float32), depth_ref_mm=z_ref,
         bbox=(int(gu.min()), int(gv.min()), int(gu.max()) + 1, int(gv.max()) + 1),
         wrist_uv=None if wrist_g is None else (wrist_g + goff).astype(np.float32),
         forearm_dir_uv=None if fdir is None else fdir.astype(np.float32),
         palm_center_uv=(palm_uv_f + goff).astype(np.float32), palm_radius_px=float(r_f),
-        palm_radius_mm=float(r_f) * z_ref / (0.5 * (fxf + fyf)))
+        palm_radius_mm=float(r_f) * z_ref / (0.5 * (fxf + fyf))), d_full, intrinsics, params)

@@ -155,12 +155,14 @@ def test_sqlite_bag_with_a_broken_row(tmp_path, where):
     summary = replay_bag(bag, tmp_path / 'out', tracker=BlobTracker(), progress=False)
     assert summary.frames == 6
     if where == 'info':
-        # the first frame comes before any good CameraInfo
-        assert dict(summary.rejected) == {'no_camera_info': 1}
+        # the first CameraInfo is broken: the next readable one primes the replay, so every
+        # frame is processed, and the broken row is reported
+        assert not summary.rejected
         assert any('CameraInfo' in p for p in summary.problems)
+        assert_valid_output(tmp_path / 'out', 6)
     else:
         assert dict(summary.rejected) == {'deserialize': 1}
-    assert_valid_output(tmp_path / 'out', 5)
+        assert_valid_output(tmp_path / 'out', 5)
 
 
 def test_sqlite_bag_with_a_null_row_and_a_deleted_topic(tmp_path):

@@ -112,13 +112,14 @@ def test_replay_bad_frames_counted_and_continues(tmp_path):
                     bad=[(2, 'encoding'), (4, 'truncated'), (6, 'corrupt')])
     summary = replay_bag(bag, tmp_path / 'out', tracker=BlobTracker(), progress=False)
     assert summary.frames == 8
-    assert dict(summary.rejected) == {'no_camera_info': 1, 'encoding': 1, 'size': 1,
-                                      'deserialize': 1}
-    assert summary.processed == 4
+    # The frame before the first CameraInfo is tracked with it (the replay primes the
+    # intrinsics); the three bad frames are counted by reason.
+    assert dict(summary.rejected) == {'encoding': 1, 'size': 1, 'deserialize': 1}
+    assert summary.processed == 5
     out = read_out(tmp_path / 'out')
-    assert len(out['/hand/joints']) == 4
+    assert len(out['/hand/joints']) == 5
     values = {kv.key: kv.value for kv in out['/diagnostics'][-1][1].status[0].values}
-    assert values['rejected.encoding'] == '1' and values['rejected.no_camera_info'] == '1'
+    assert values['rejected.encoding'] == '1' and values['rejected.size'] == '1'
 
 
 def test_replay_truncated_mcap(tmp_path):

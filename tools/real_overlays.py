@@ -41,6 +41,22 @@ def _label(image: np.ndarray, lines: list[str]) -> None:
                     (80, 230, 255), 1, cv2.LINE_AA)
 
 
+def _crop_to_hand(image: np.ndarray, mask: np.ndarray | None, size: int = 300) -> np.ndarray:
+    """A square crop around the hand mask (the whole image without one), resized to ``size``."""
+    h, w = image.shape[:2]
+    if mask is not None and mask.any():
+        vv, uu = np.nonzero(mask)
+        half = int(0.75 * max(uu.max() - uu.min(), vv.max() - vv.min())) + 20
+        cu, cv = (uu.min() + uu.max()) // 2, (vv.min() + vv.max()) // 2
+        u0, v0 = max(0, cu - half), max(0, cv - half)
+        image = image[v0:min(h, cv + half), u0:min(w, cu + half)]
+    scale = size / max(image.shape[:2])
+    image = cv2.resize(image, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
+    canvas = np.zeros((size, size, 3), np.uint8)
+    canvas[:image.shape[0], :image.shape[1]] = image
+    return canvas
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--models', default=None, help='model folder (default: shipped models)')
@@ -61,7 +77,7 @@ def main() -> int:
             report[f'{name}/{path.name}'] = {
                 'hand': result.hand, 'reason': result.reason, 'stretched': stretched,
                 'total_ms': round(result.timings_ms.get('total', 0.0), 2)}
-            tile = render_overlay(depth_mm, result, intrinsics)
+            tile = _crop_to_hand(render_overlay(depth_mm, result, intrinsics), result.mask)
             _label(tile, [f'{path.parent.name}/{path.name}',
                           f'stretched: {", ".join(stretched) or "none"}' if result.hand
                           else f'no hand: {result.reason}'])
@@ -70,8 +86,6 @@ def main() -> int:
         while len(tiles) % cols:
             tiles.append(np.zeros_like(tiles[0]))
         sheet = np.vstack([np.hstack(tiles[i:i + cols]) for i in range(0, len(tiles), cols)])
-        if cols > 1:
-            sheet = cv2.resize(sheet, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA)
         footer = np.zeros((26, sheet.shape[1], 3), np.uint8)
         _label(footer, [f'source: {source}'])
         cv2.imwrite(str(ROOT / 'docs' / f'real_{name}.png'), np.vstack([sheet, footer]))

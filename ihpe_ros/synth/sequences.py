@@ -137,7 +137,7 @@ def script_sequence(kind: str, shape: HandShape, seconds: float, fps: float,
         shape, seconds, rng)
     n = int(round(seconds * fps))
     yaw0 = rng.uniform(-20.0, 20.0) + (0.0 if kind == 'wave' else 25.0)
-    pitch0 = rng.uniform(-15.0, 5.0)
+    pitch0 = rng.uniform(10.0, 30.0)     # hand held out towards the camera (see sample_view)
     roll0 = rng.uniform(-15.0, 15.0)
     centre0 = np.array([rng.uniform(-40.0, 40.0), rng.uniform(-20.0, 30.0), distance_mm])
     wrist = np.array([rng.uniform(-10.0, 10.0), rng.uniform(-5.0, 5.0)])
