@@ -21,10 +21,13 @@ import time
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ihpe_ros.bagio import BagSource, SafeWriter, find_topic
 from ihpe_ros.errors import BagError
+
+if TYPE_CHECKING:
+    from ihpe_ros.ros.node_core import TrackerCore
 
 __all__ = ['OUTPUT_TOPICS', 'ReplaySummary', 'replay_bag']
 
