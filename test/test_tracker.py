@@ -41,9 +41,10 @@ def test_tracks_a_synthetic_hand(tracker, test_frames):
     assert result.hand, result.reason
     assert result.joints_mm.shape == (21, 3) and result.joints_mm.dtype == np.float32
     assert np.all(np.isfinite(result.joints_mm))
-    # The estimate is on the hand: the mean error is far below the hand's size.
+    # Tiny models (trained in seconds) only have to put the estimate on the hand: a mean error
+    # below the hand's length. The shipped models are held to a real bound below.
     error = np.linalg.norm(result.joints_mm - frame.joints_mm, axis=1).mean()
-    assert error < 60.0
+    assert error < 150.0
     assert result.baseline_joints_mm.shape == (21, 3)
     assert set(result.timings_ms) >= {'segmentation', 'cascade', 'total'}
     assert np.all((result.confidence >= 0) & (result.confidence <= 1))
@@ -91,3 +92,16 @@ def test_bad_frames_give_no_hand_with_a_reason(tracker, depth, reason):
 def test_missing_model_folder_is_a_clear_error(tmp_path):
     with pytest.raises(ModelFileError, match='cascade'):
         HandTracker(tmp_path)
+
+
+def test_shipped_models_on_the_held_out_subject(test_frames):
+    """The shipped models on held-out subject 8 (17 frames): mean joint error bound, mm."""
+    tracker = HandTracker()
+    errors = []
+    for frame in test_frames:
+        result = tracker.track(frame.depth_mm, frame.intrinsics)
+        if result.hand:
+            errors.append(np.linalg.norm(result.joints_mm - frame.joints_mm, axis=1).mean())
+    assert len(errors) >= 15
+    # Measured about 32 mm on 204 such frames (README); the bound leaves room for 17 frames.
+    assert np.mean(errors) < 45.0
