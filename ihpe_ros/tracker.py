@@ -24,7 +24,8 @@ from ihpe_ros.result import TrackResult
 from ihpe_ros.segmentation import SegmentationParams, segment_hand
 from ihpe_ros.voting import VotingForest, VotingParams, vote_joints
 
-__all__ = ['HandTracker', 'TrackerConfig', 'depth_to_mm', 'clamp_to_frustum']
+__all__ = ['HandTracker', 'TrackerConfig', 'clamp_to_frustum', 'decimate', 'decimation_factor',
+           'depth_to_mm']
 
 
 @dataclass(frozen=True)
@@ -40,6 +41,10 @@ class TrackerConfig:
         Run the stretched-finger refinement (False gives the paper's baseline).
     near_mm, far_mm : float
         Depth range joints are kept in (the frustum's near and far planes), mm.
+    max_width : int
+        Wider images are processed decimated by the smallest integer factor that brings them to
+        at most this width (640x480 -> 320x240): features are metric, so the models do not care,
+        and a hand at arm's length still spans tens of pixels. 0 disables decimation.
     """
 
     segmentation: SegmentationParams = field(default_factory=SegmentationParams)
@@ -48,6 +53,7 @@ class TrackerConfig:
     refine: bool = True
     near_mm: float = 50.0
     far_mm: float = 5000.0
+    max_width: int = 400
 
 
 def depth_to_mm(depth: np.ndarray) -> np.ndarray:
@@ -74,6 +80,38 @@ def depth_to_mm(depth: np.ndarray) -> np.ndarray:
         mm[~np.isfinite(mm) | (mm < 0)] = 0.0
         return mm
     raise ValueError(f'expected uint16 (mm) or float (m) depth, got dtype {depth.dtype}')
+
+
+def decimation_factor(width: int, max_width: int) -> int:
+    """Smallest integer factor that brings ``width`` to at most ``max_width`` (1 if off)."""
+    if max_width <= 0 or width <= max_width:
+        return 1
+    return -(-int(width) // int(max_width))
+
+
+def decimate(depth_mm: np.ndarray, intrinsics: Intrinsics,
+             factor: int) -> tuple[np.ndarray, Intrinsics]:
+    """Keep every ``factor``-th pixel of each row and column, and the matching intrinsics.
+
+    Pixel ``(u, v)`` of the result is pixel ``(factor u, factor v)`` of the input, so
+    ``f' = f / factor`` and ``c' = c / factor`` (not the area-resize convention of
+    :meth:`Intrinsics.scaled`). Nearest-pixel sampling keeps depth values real (no mixing of hand
+    and background at edges).
+
+    Parameters
+    ----------
+    depth_mm : ndarray of shape (H, W)
+    intrinsics : Intrinsics
+    factor : int, >= 1
+
+    Returns
+    -------
+    (ndarray of shape (ceil(H / factor), ceil(W / factor)), Intrinsics)
+    """
+    small = depth_mm[::factor, ::factor]
+    return small, Intrinsics(intrinsics.fx / factor, intrinsics.fy / factor,
+                             intrinsics.cx / factor, intrinsics.cy / factor,
+                             small.shape[1], small.shape[0])
 
 
 def clamp_to_frustum(joints_mm: np.ndarray, intrinsics: Intrinsics, near_mm: float,
@@ -182,6 +220,10 @@ class HandTracker:
             return TrackResult.no_hand(
                 f'image is {depth_mm.shape[1]}x{depth_mm.shape[0]} but the camera info says '
                 f'{intrinsics.width}x{intrinsics.height}')
+        full_shape = depth_mm.shape
+        factor = decimation_factor(intrinsics.width, config.max_width)
+        if factor > 1:
+            depth_mm, intrinsics = decimate(depth_mm, intrinsics, factor)
         depth_mm = depth_mm.astype(np.float32, copy=True)
         depth_mm[~np.isfinite(depth_mm) | (depth_mm < 0)] = 0.0
 
@@ -229,7 +271,13 @@ class HandTracker:
             joints = clamp_to_frustum(joints, intrinsics, config.near_mm, config.far_mm)
 
         confidence = _joint_confidence(joints, segment.mask, intrinsics, refined, spread)
+        mask = segment.mask
+        if factor > 1:
+            mask = np.repeat(np.repeat(mask, factor, axis=0), factor, axis=1)
+            mask = np.pad(mask, ((0, max(0, full_shape[0] - mask.shape[0])),
+                                 (0, max(0, full_shape[1] - mask.shape[1]))))
+            mask = mask[:full_shape[0], :full_shape[1]]
         timings['total'] = (time.perf_counter() - t0) * 1e3
         return TrackResult(hand=True, joints_mm=joints.astype(np.float32), stretched=stretched,
-                           confidence=confidence, refined=refined, mask=segment.mask,
+                           confidence=confidence, refined=refined, mask=mask,
                            timings_ms=timings, baseline_joints_mm=baseline)

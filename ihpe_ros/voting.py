@@ -75,7 +75,7 @@ class VotingParams:
     min_votes: int = 3
     weighting: str = 'none'
     sigma_mm: float = 6.0
-    max_voters: int = 64
+    max_voters: int = 32
 
 
 @dataclass

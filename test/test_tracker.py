@@ -105,3 +105,29 @@ def test_shipped_models_on_the_held_out_subject(test_frames):
     assert len(errors) >= 15
     # Measured about 32 mm on 204 such frames (README); the bound leaves room for 17 frames.
     assert np.mean(errors) < 45.0
+
+
+def test_decimation_keeps_pixels_and_their_rays():
+    from ihpe_ros.tracker import decimate, decimation_factor
+
+    assert decimation_factor(640, 400) == 2 and decimation_factor(320, 400) == 1
+    assert decimation_factor(1280, 400) == 4 and decimation_factor(640, 0) == 1
+    camera = Intrinsics(600.0, 610.0, 319.5, 241.0, 640, 480)
+    depth = np.arange(480 * 640, dtype=np.float32).reshape(480, 640)
+    small, small_camera = decimate(depth, camera, 2)
+    assert small.shape == (240, 320) and (small_camera.width, small_camera.height) == (320, 240)
+    assert small[10, 20] == depth[20, 40]
+    # The same 3D point projects onto corresponding pixels.
+    point = np.array([[30.0, -20.0, 500.0]])
+    np.testing.assert_allclose(small_camera.project(point)[0, :2] * 2,
+                               camera.project(point)[0, :2])
+
+
+def test_640x480_frames_are_tracked_at_half_resolution_with_a_full_mask(tracker):
+    from ihpe_ros.synth import REALSENSE, generate_frames
+
+    frame = next(generate_frames(['8'], 1, seed=5, intrinsics=REALSENSE, gestures=['5']))
+    result = tracker.track(frame.depth_mm, frame.intrinsics)
+    assert result.hand, result.reason
+    assert result.mask.shape == frame.depth_mm.shape
+    assert (result.mask & frame.mask).sum() > 0.5 * frame.mask.sum()
