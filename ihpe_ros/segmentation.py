@@ -606,7 +606,7 @@ def regrow_fingers(segment: HandSegment, depth_mm: np.ndarray, intrinsics: Intri
     if u1 <= u0 or v1 <= v0:
         return segment
     d = depth_mm[v0:v1, u0:u1]
-    vv, uu = np.mgrid[v0:v1, u0:u1]
+    vv, uu = np.ogrid[v0:v1, u0:u1]
     with np.errstate(invalid='ignore'):
         band = (d >= z_ref - params.regrow_near_mm) & (d <= z_ref + params.regrow_far_mm)
     band &= (uu - cu) ** 2 + (vv - cv) ** 2 <= reach_px ** 2
