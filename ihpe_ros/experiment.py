@@ -60,6 +60,28 @@ class ExperimentResult:
     layout: JointLayout = MSRA21
     has_stretched_labels: bool = True
 
+    def detected_tip_errors(self) -> dict:
+        """Tip errors split by detection outcome (MSRA layout only).
+
+        ``true_positive``: stretched fingers detected and named correctly (refined and baseline
+        tip error of the same fingers); ``missed``: stretched fingers not detected (their tips
+        stay as the baseline gave them).
+        """
+        if self.layout.name != MSRA21.name:
+            return {}
+        found = self.hand_found
+        tips = np.asarray(MSRA21.fingertips)
+        gt = self.gt_mm[found][:, tips]
+        refined = np.linalg.norm(self.refined_mm[found][:, tips] - gt, axis=-1)
+        baseline = np.linalg.norm(self.baseline_mm[found][:, tips] - gt, axis=-1)
+        truth, detected = self.gt_stretched[found], self.detected[found]
+        hit, missed = truth & detected, truth & ~detected
+        return {'true_positive': {'count': int(hit.sum()),
+                                  'refined': _tip_error_stats(refined[hit]),
+                                  'baseline': _tip_error_stats(baseline[hit])},
+                'missed': {'count': int(missed.sum()), **_tip_error_stats(refined[missed])},
+                'false_positive': int((~truth & detected).sum())}
+
     def report(self) -> dict:
         """``baseline``, ``refined`` (metric summaries), ``detection`` and run statistics."""
         found = self.hand_found
@@ -72,8 +94,16 @@ class ExperimentResult:
             'refined': summarize(gt, self.refined_mm[found], self.layout, stretched),
             'detection': (detection_scores(self.gt_stretched[found], self.detected[found])
                           if self.has_stretched_labels else None),
+            'detected_stretched_tips': (self.detected_tip_errors()
+                                        if self.has_stretched_labels else None),
             'median_ms': float(np.median(self.total_ms)) if self.total_ms.size else 0.0,
         }
+
+
+def _tip_error_stats(errors: np.ndarray) -> dict:
+    if errors.size == 0:
+        return {'mean_mm': float('nan'), 'median_mm': float('nan')}
+    return {'mean_mm': float(errors.mean()), 'median_mm': float(np.median(errors))}
 
 
 def detection_scores(truth: np.ndarray, detected: np.ndarray) -> dict:

@@ -59,3 +59,13 @@ def test_train_voting_command_writes_a_loadable_model(tmp_path):
     model = VotingForest.load(tmp_path)
     assert model.n_trees == 2 and model.n_training_frames_ == 34
     assert model.manifest_['training_data']['subjects'] == ['0', '1']
+
+
+def test_detected_tip_errors_split_by_outcome(tiny_models_dir, test_frames):
+    result = run_experiment(test_frames[:6], HandTracker(tiny_models_dir))
+    split = result.report()['detected_stretched_tips']
+    found = result.hand_found
+    truth, detected = result.gt_stretched[found], result.detected[found]
+    assert split['true_positive']['count'] == int((truth & detected).sum())
+    assert split['missed']['count'] == int((truth & ~detected).sum())
+    assert split['false_positive'] == int((~truth & detected).sum())

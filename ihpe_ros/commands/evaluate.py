@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import argparse
 
+from ihpe_ros.commands import add_synthetic_view_arguments
+
 HELP = "Score hand-pose predictions with the paper's metrics (per joint, fingers, fingertips)."
 
 _EPILOG = """\
@@ -26,9 +28,13 @@ output: a table on stdout; --json/--csv save it; --plots DIR writes per_joint.pn
   all_fingers_mm, all_fingertips_mm, [stretched_fingers_mm, stretched_fingertips_mm], ...);
   with several, an object of method name -> summary.
 
-example:
+examples:
   ihpe-ros evaluate --format icvl --gt msg_samples/sample_predictions/icvl_gt.txt \\
       --pred msg_samples/sample_predictions/icvl_v2v_posenet.txt --json out/eval.json
+  ihpe-ros evaluate --data /data/msra --format msra --subjects 8 --json p8.json --plots p8/
+      (baseline and refined tracker over a dataset; JSON keys baseline, refined, detection)
+  ihpe-ros evaluate --synthetic --subjects 8 --scene --cameras both --json live.json
+      (the same over frames rendered on the fly, live-camera-like)
 """
 
 
@@ -60,11 +66,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     synthetic = parser.add_argument_group('with --synthetic')
     synthetic.add_argument('--frames-per-gesture', type=int, default=6,
                            help='frames per subject and gesture (default 6)')
-    synthetic.add_argument('--scene', action='store_true',
-                           help='render a body, table and objects behind the hand')
-    synthetic.add_argument('--cameras', default='msra', choices=('msra', 'realsense', 'both'),
-                           help='320x240 MSRA camera, random 640x480 RealSense-like cameras, or '
-                                'half each (default msra)')
+    add_synthetic_view_arguments(synthetic)
     synthetic.add_argument('--seed', type=int, default=8008, help='render seed (default 8008)')
     parser.add_argument('--json', metavar='OUT', help='write the metrics as JSON')
     parser.add_argument('--csv', metavar='OUT', help='write the metrics as CSV')
@@ -217,12 +219,21 @@ def run_on_dataset(args: argparse.Namespace) -> int:
     if report['frames'] == 0:
         raise IhpeError(f'no frames to evaluate (data {args.data!r}, subjects {args.subjects})')
     named = {'baseline': report['baseline'], 'refined': report['refined']}
-    extra = {key: report[key] for key in ('frames', 'hand_found', 'detection', 'median_ms')}
+    extra = {key: report[key] for key in ('frames', 'hand_found', 'detection',
+                                          'detected_stretched_tips', 'median_ms')}
     print(f"hand found in {report['hand_found']} of {report['frames']} frames; "
           f"median {report['median_ms']:.2f} ms per frame")
     detection = report['detection']
     if detection is not None:
         print(f"stretched-finger detection: precision {detection['precision']:.3f}, "
               f"recall {detection['recall']:.3f}")
+    tips = report['detected_stretched_tips']
+    if tips:
+        hit = tips['true_positive']
+        print(f"stretched tips detected and named right: {hit['count']}, refined median "
+              f"{hit['refined']['median_mm']:.1f} mm (mean {hit['refined']['mean_mm']:.1f}), "
+              f"baseline mean {hit['baseline']['mean_mm']:.1f} mm; missed: "
+              f"{tips['missed']['count']} (mean {tips['missed']['mean_mm']:.1f} mm); "
+              f"false: {tips['false_positive']}")
     save_outputs(named, result.layout, args, extra=extra)
     return 0

@@ -8,6 +8,8 @@ import itertools
 import sys
 import time
 
+from ihpe_ros.commands import add_synthetic_view_arguments
+
 HELP = ('Train a model: "baseline" (cascaded hierarchical regression) or "voting" '
         '(neighbour-pixel voting forest), on synthetic, MSRA15 or ICVL data.')
 
@@ -54,11 +56,7 @@ def add_data_arguments(parser: argparse.ArgumentParser) -> None:
                         help='synthetic held-out frames per gesture (default 5)')
     parser.add_argument('--random-poses', type=float, default=0.0,
                         help='fraction of synthetic frames with free random poses')
-    parser.add_argument('--scene', action='store_true',
-                        help='synthetic: render a body, table and objects behind the hand')
-    parser.add_argument('--cameras', default='msra', choices=('msra', 'realsense', 'both'),
-                        help='synthetic: the 320x240 MSRA camera, random 640x480 RealSense-like '
-                             'cameras, or half of the frames each (default msra)')
+    add_synthetic_view_arguments(parser)
     parser.add_argument('--stride', type=int, default=1,
                         help='use every STRIDE-th real frame (msra, icvl)')
     parser.add_argument('--label-file', default='labels.txt', help='ICVL label file')
