@@ -40,6 +40,7 @@ from ihpe_ros.forest import CompactForest, train_forest
 from ihpe_ros.frames import LabelledFrame
 from ihpe_ros.joints import JointLayout, layout_by_name
 from ihpe_ros.model_io import load_model, save_model
+from ihpe_ros.segmentation import segment_hand
 
 __all__ = ['CascadedHandRegressor', 'SimpleSegment', 'segment_from_mask']
 
@@ -88,14 +89,6 @@ def segment_from_mask(depth_mm: np.ndarray, intrinsics: Intrinsics,
     pts = intrinsics.unproject(np.stack([uu, vv, z], axis=1))
     bbox = (int(uu.min()), int(vv.min()), int(uu.max()) + 1, int(vv.max()) + 1)
     return SimpleSegment(found=True, mask=mask, center_mm=pts.mean(axis=0), bbox=bbox)
-
-
-def _segmenter() -> Callable | None:
-    try:
-        from ihpe_ros.segmentation import segment_hand
-    except ImportError:
-        return None
-    return segment_hand
 
 
 def _rotate(v: np.ndarray, theta: np.ndarray) -> np.ndarray:
@@ -165,7 +158,7 @@ class CascadedHandRegressor:
         Standard deviation of the rotation and translation perturbations, half-range of the scale.
     segmentation : {'auto', 'segmenter', 'mask'}
         How training frames are segmented: with :func:`ihpe_ros.segmentation.segment_hand`
-        (consistent with test time; 'auto' uses it when present), or from the ground-truth mask.
+        (consistent with test time; 'auto' is the same), or from the ground-truth mask.
     values_dtype : {'float16', 'float32'}
         Leaf values as stored.
     min_segment_iou : float
@@ -281,9 +274,7 @@ class CascadedHandRegressor:
         if self.segmentation not in ('auto', 'segmenter', 'mask'):
             raise ValueError(f"segmentation must be 'auto', 'segmenter' or 'mask', got "
                              f'{self.segmentation!r}')
-        segmenter = None if self.segmentation == 'mask' else _segmenter()
-        if self.segmentation == 'segmenter' and segmenter is None:
-            raise ValueError('ihpe_ros.segmentation is not available')
+        segmenter = None if self.segmentation == 'mask' else segment_hand
         images, intrs, truths, segs = [], [], [], []
         layout: JointLayout | None = None
         t_start = time.perf_counter()
@@ -486,11 +477,7 @@ class CascadedHandRegressor:
         t0 = time.perf_counter()
         depth = np.asarray(depth_mm)
         if segment is None:
-            segmenter = _segmenter()
-            if segmenter is not None:
-                segment = segmenter(depth.astype(np.float32, copy=False), intrinsics)
-            else:
-                segment = segment_from_mask(depth, intrinsics, depth > 0)
+            segment = segment_hand(depth.astype(np.float32, copy=False), intrinsics)
             timings['segment_ms'] = (time.perf_counter() - t0) * 1e3
         out = np.full((self.layout_.num_joints, 3), np.nan, dtype=np.float32)
         if not segment.found:

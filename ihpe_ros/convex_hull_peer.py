@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 
 from ihpe_ros.camera import Intrinsics
+from ihpe_ros.segmentation import palm_from_mask
 
 __all__ = ['ConvexHullParams', 'convex_hull_fingertips', 'match_tips_to_truth']
 
@@ -75,10 +76,8 @@ def convex_hull_fingertips(mask: np.ndarray, depth_mm: np.ndarray, intrinsics: I
     contour = max(contours, key=cv2.contourArea)
     if len(contour) < 5:
         return np.zeros((0, 3))
-    distance = cv2.distanceTransform(mask_u8, cv2.DIST_L2, 5)
-    palm_radius = float(distance.max())
-    palm_v, palm_u = np.unravel_index(int(np.argmax(distance)), distance.shape)
-    palm = np.array([palm_u, palm_v], np.float64)
+    palm_uv, palm_radius = palm_from_mask(mask_u8)
+    palm = palm_uv.astype(np.float64)
 
     hull_idx = cv2.convexHull(contour, returnPoints=False)
     points = contour[:, 0, :].astype(np.float64)
