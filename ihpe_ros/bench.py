@@ -347,18 +347,30 @@ def compare_sklearn(tracker: Any, frames: list, large_batch: int = 4096) -> dict
 
 
 # ---------------------------------------------------------------------------------- peer
-def compare_peer(frames: list, results: list) -> dict:
+def compare_peer(frames: list, results: list, gate_mm: float = 40.0) -> dict:
     """Stretched-fingertip error of the tracker and of the convex-hull peer on the same frames.
 
-    Only frames where the tracker found a hand (the peer gets the tracker's mask) and fingers the
-    ground truth marks stretched count. Tracker: distance of its tip joint to the true tip. Peer:
-    distance of each true tip to the nearest peer tip (NaN, counted as a miss, when it has none).
+    Frames where the tracker found a hand (the peer gets the tracker's mask) and fingers the
+    ground truth marks stretched count. Both methods are scored by one rule
+    (:func:`ihpe_ros.convex_hull_peer.match_tips_one_to_one`): the tips each reports as stretched
+    (the tracker: the tip joints of the fingers it flags; the peer: all its tips) are paired one
+    to one with the true stretched tips, nearest first, within ``gate_mm``. Per method: the mean
+    and median error of the paired tips, the recall (true tips paired) and the precision
+    (reported tips paired). Also given: the tracker's named error (its tip joint of every truly
+    stretched finger, detected or not, against that finger's true tip), and the peer's
+    nearest-tip error without the one-to-one rule.
     """
-    from ihpe_ros.convex_hull_peer import convex_hull_fingertips, match_tips_to_truth
+    from ihpe_ros.convex_hull_peer import (
+        convex_hull_fingertips,
+        match_tips_one_to_one,
+        match_tips_to_truth,
+    )
     from ihpe_ros.joints import FINGERTIPS
 
     tips = np.asarray(FINGERTIPS, dtype=np.intp)
-    ours, peer, peer_ms = [], [], []
+    named, nearest, peer_ms = [], [], []
+    scored: dict[str, dict[str, list]] = {m: {'errors': [], 'reported': [], 'false': []}
+                                          for m in ('tracker', 'peer')}
     for frame, result in zip(frames, results):
         if not result.hand or frame.stretched is None:
             continue
@@ -369,19 +381,32 @@ def compare_peer(frames: list, results: list) -> dict:
         t0 = time.perf_counter()
         found = convex_hull_fingertips(result.mask, frame.depth_mm, frame.intrinsics)
         peer_ms.append((time.perf_counter() - t0) * 1e3)
-        ours.extend(np.linalg.norm(result.joints_mm[tips][wanted] - truth[wanted], axis=1))
-        peer.extend(match_tips_to_truth(found, truth[wanted]))
-    ours_a, peer_a = np.asarray(ours, np.float64), np.asarray(peer, np.float64)
-    matched = peer_a[np.isfinite(peer_a)]
-    return {
-        'tips': int(ours_a.size),
-        'tracker_mean_mm': float(ours_a.mean()) if ours_a.size else math.nan,
-        'tracker_median_mm': float(np.median(ours_a)) if ours_a.size else math.nan,
-        'peer_mean_mm': float(matched.mean()) if matched.size else math.nan,
-        'peer_median_mm': float(np.median(matched)) if matched.size else math.nan,
-        'peer_miss_rate': float(1.0 - matched.size / peer_a.size) if peer_a.size else math.nan,
-        'peer_ms': summarise(peer_ms),
-    }
+        ours = np.asarray(result.joints_mm, np.float64)[tips]
+        named.extend(np.linalg.norm(ours[wanted] - truth[wanted], axis=1))
+        nearest.extend(match_tips_to_truth(found, truth[wanted]))
+        reported = {'tracker': ours[np.asarray(result.stretched, bool)], 'peer': found}
+        for method, tips_mm in reported.items():
+            match = match_tips_one_to_one(tips_mm, truth[wanted], gate_mm)
+            scored[method]['errors'].extend(match.errors_mm)
+            scored[method]['reported'].append(len(tips_mm))
+            scored[method]['false'].append(match.false_tips)
+    out: dict = {'tips': len(named), 'gate_mm': gate_mm, 'peer_ms': summarise(peer_ms)}
+    for method, acc in scored.items():
+        errors = np.asarray(acc['errors'], np.float64)
+        paired = errors[np.isfinite(errors)]
+        reported, false = int(np.sum(acc['reported'])), int(np.sum(acc['false']))
+        out[f'{method}_mean_mm'] = float(paired.mean()) if paired.size else math.nan
+        out[f'{method}_median_mm'] = float(np.median(paired)) if paired.size else math.nan
+        out[f'{method}_recall'] = float(paired.size / errors.size) if errors.size else math.nan
+        out[f'{method}_precision'] = (float((reported - false) / reported) if reported
+                                      else math.nan)
+    named_a = np.asarray(named, np.float64)
+    nearest_a = np.asarray(nearest, np.float64)
+    nearest_a = nearest_a[np.isfinite(nearest_a)]
+    out['tracker_named_mean_mm'] = float(named_a.mean()) if named_a.size else math.nan
+    out['tracker_named_median_mm'] = float(np.median(named_a)) if named_a.size else math.nan
+    out['peer_nearest_mean_mm'] = float(nearest_a.mean()) if nearest_a.size else math.nan
+    return out
 
 
 # ---------------------------------------------------------------------------------- replay
@@ -521,6 +546,8 @@ def run_bench(model_dir: str | Path | None = None, frames: int = 100, seed: int 
         report['peer'] = peer
         report['tracker_stretched_tip_mm'] = peer['tracker_mean_mm']
         report['peer_stretched_tip_mm'] = peer['peer_mean_mm']
+        report['tracker_stretched_tip_recall'] = peer['tracker_recall']
+        report['peer_stretched_tip_recall'] = peer['peer_recall']
         if sklearn:
             say('scikit-learn predict vs CompactForest on the same samples')
             report['sklearn'] = compare_sklearn(tracker, frames_320)
@@ -587,12 +614,19 @@ def format_report(report: dict) -> str:
             f"{_fmt(sk['large_batch_speedup'], '.1f')}x (median voters per frame "
             f"{sk['voters_median']:.0f})")
     p = report['peer']
+    for method, label in (('tracker', 'tracker'), ('peer', 'convex-hull peer')):
+        lines.append(
+            f"stretched fingertips, {label} ({p['tips']} true tips, 320x240, paired one to one "
+            f"within {p['gate_mm']:.0f} mm): mean {_fmt(p[f'{method}_mean_mm'], '.1f')} mm, "
+            f"median {_fmt(p[f'{method}_median_mm'], '.1f')} mm, recall "
+            f"{_fmt(p[f'{method}_recall'], '.2f')}, precision "
+            f"{_fmt(p[f'{method}_precision'], '.2f')}")
     lines.append(
-        f"stretched fingertips ({p['tips']} tips, 320x240): tracker mean "
-        f"{_fmt(p['tracker_mean_mm'], '.1f')} mm (median {_fmt(p['tracker_median_mm'], '.1f')}); "
-        f"convex-hull peer mean {_fmt(p['peer_mean_mm'], '.1f')} mm (median "
-        f"{_fmt(p['peer_median_mm'], '.1f')}, no tip for {_fmt(100 * p['peer_miss_rate'], '.0f')}"
-        f" %), peer {_fmt(p['peer_ms']['median_ms'], '.2f')} ms per frame")
+        f"  tracker named tip of every stretched finger: mean "
+        f"{_fmt(p['tracker_named_mean_mm'], '.1f')} mm (median "
+        f"{_fmt(p['tracker_named_median_mm'], '.1f')}); peer nearest tip without pairing: mean "
+        f"{_fmt(p['peer_nearest_mean_mm'], '.1f')} mm; peer "
+        f"{_fmt(p['peer_ms']['median_ms'], '.2f')} ms per frame")
     rp = report.get('replay')
     if rp:
         if 'error' in rp:

@@ -18,7 +18,8 @@ import numpy as np
 from ihpe_ros.camera import Intrinsics
 from ihpe_ros.segmentation import palm_from_mask
 
-__all__ = ['ConvexHullParams', 'convex_hull_fingertips', 'match_tips_to_truth']
+__all__ = ['ConvexHullParams', 'TipMatch', 'convex_hull_fingertips', 'match_tips_one_to_one',
+           'match_tips_to_truth']
 
 
 @dataclass(frozen=True)
@@ -135,3 +136,57 @@ def match_tips_to_truth(tips_mm: np.ndarray, truth_mm: np.ndarray) -> np.ndarray
         return np.full(len(truth_mm), np.nan)
     distances = np.linalg.norm(truth_mm[:, None, :] - tips_mm[None, :, :], axis=2)
     return distances.min(axis=1)
+
+
+@dataclass(frozen=True)
+class TipMatch:
+    """Reported fingertips matched one to one with the true stretched ones in a frame.
+
+    Attributes
+    ----------
+    errors_mm : ndarray of shape (M,), float64
+        Per true tip, the distance to its reported partner, mm; NaN where it has none.
+    false_tips : int
+        Reported tips left without a true partner.
+    """
+
+    errors_mm: np.ndarray
+    false_tips: int
+
+
+def match_tips_one_to_one(tips_mm: np.ndarray, truth_mm: np.ndarray,
+                          gate_mm: float = 40.0) -> TipMatch:
+    """Pair reported and true fingertips one to one, nearest pairs first.
+
+    The same rule for any method, whether it names fingers or not: every true tip takes at
+    most one reported tip and every reported tip serves at most one true tip; a pair further
+    apart than ``gate_mm`` is no pair (the true tip is missed and the reported one is false).
+
+    Parameters
+    ----------
+    tips_mm : ndarray of shape (K, 3)
+        Reported fingertips, mm.
+    truth_mm : ndarray of shape (M, 3)
+        True tips of the stretched fingers, mm.
+    gate_mm : float
+        Largest distance of a pair, mm.
+
+    Returns
+    -------
+    TipMatch
+    """
+    tips = np.asarray(tips_mm, np.float64).reshape(-1, 3)
+    truth = np.asarray(truth_mm, np.float64).reshape(-1, 3)
+    errors = np.full(len(truth), np.nan)
+    if len(tips) == 0 or len(truth) == 0:
+        return TipMatch(errors, len(tips))
+    dist = np.linalg.norm(truth[:, None, :] - tips[None, :, :], axis=2)     # (M, K)
+    truth_free, tip_free = np.ones(len(truth), bool), np.ones(len(tips), bool)
+    for flat in np.argsort(dist, axis=None, kind='stable'):
+        row, col = divmod(int(flat), len(tips))
+        if dist[row, col] > gate_mm:
+            break
+        if truth_free[row] and tip_free[col]:
+            errors[row] = dist[row, col]
+            truth_free[row] = tip_free[col] = False
+    return TipMatch(errors, int(tip_free.sum()))

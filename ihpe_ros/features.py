@@ -60,15 +60,18 @@ def prepare_feature_image(depth_mm: np.ndarray, mask: np.ndarray | None = None) 
     depth = np.asarray(depth_mm)
     if depth.ndim != 2:
         raise ValueError(f'expected a (H, W) depth image, got shape {depth.shape}')
-    image = depth.astype(np.float32, copy=True)
-    valid = np.isfinite(image) & (image > 0)
+    image = depth.astype(np.float32, copy=False)
+    # Finite and positive: NaN and -inf fail the first test, +inf the second.
+    valid = image > 0
+    valid &= image < np.float32(np.inf)
     if mask is not None:
         mask = np.asarray(mask, dtype=bool)
         if mask.shape != depth.shape:
             raise ValueError(f'mask shape {mask.shape} differs from depth shape {depth.shape}')
         valid &= mask
-    image[~valid] = BACKGROUND_MM
-    return image
+    out = np.full(image.shape, np.float32(BACKGROUND_MM), dtype=np.float32)
+    np.copyto(out, image, where=valid)
+    return out
 
 
 def random_offset_pairs(n: int, max_offset: float, rng: np.random.Generator,

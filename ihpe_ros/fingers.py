@@ -28,7 +28,8 @@ from ihpe_ros.camera import Intrinsics
 from ihpe_ros.joints import FINGER_JOINTS
 from ihpe_ros.segmentation import palm_from_mask
 
-__all__ = ['DetectedFinger', 'FingerParams', 'assign_fingers', 'detect_stretched_fingers']
+__all__ = ['CANDIDATE_FEATURES', 'DetectedFinger', 'FingerParams', 'assign_fingers',
+           'detect_stretched_fingers', 'meets_thresholds']
 
 
 @dataclass(frozen=True)
@@ -113,6 +114,9 @@ class DetectedFinger:
         The contour point the tip was found at.
     base_uv : ndarray of shape (2,), float32
         Midpoint of the finger's base on the contour.
+    features : ndarray of shape (len(CANDIDATE_FEATURES),), float32
+        Shape measurements of the candidate (:data:`CANDIDATE_FEATURES`), read by
+        :class:`ihpe_ros.finger_verifier.FingerVerifier`.
     """
 
     tip_uv: np.ndarray
@@ -123,6 +127,33 @@ class DetectedFinger:
     length_mm: float
     contour_tip_uv: np.ndarray | None = None
     base_uv: np.ndarray | None = None
+    features: np.ndarray | None = None
+
+
+#: Names of :attr:`DetectedFinger.features`: lengths in mm, distances to the palm also in palm
+#: radii, ``tip_cos`` the k-curvature cosine at the tip (1 = sharp), ``valley_ratio`` the valley's
+#: distance to the palm centre over the tip's, depths as differences in mm (positive = the first
+#: is farther from the camera), ``rank`` 0 for the farthest tip of the ``candidates`` in the mask.
+CANDIDATE_FEATURES = ('visible_length_mm', 'width_mm', 'width_near_tip_mm', 'width_near_base_mm',
+                      'tip_distance_mm', 'tip_distance_r', 'tip_cos', 'valley_ratio',
+                      'palm_radius_mm', 'length_3d_mm', 'tip_minus_root_depth_mm',
+                      'tip_minus_palm_depth_mm', 'candidates', 'rank', 'px_per_mm')
+
+
+@dataclass(frozen=True)
+class _BoxView:
+    """The hand's bounding box as the per-finger geometry sees it (box pixel coordinates)."""
+
+    mask: np.ndarray          # (h, w) bool
+    depth: np.ndarray         # (h, w) float32 mm
+    valid: np.ndarray         # (h, w) bool, mask & valid depth
+    offset: np.ndarray        # (2,) box origin in the image, pixels
+    z_ref: float              # median hand depth, mm
+    f_mean: float             # mean focal length, pixels
+    palm_uv: np.ndarray       # (2,) palm centre, box pixels
+    palm_r_px: float          # palm radius, pixels
+    fractions: np.ndarray     # (4,) root -> tip fractions of MCP, PIP, DIP, TIP
+    intrinsics: Intrinsics
 
 
 def _sliding_max(x: np.ndarray, half: int) -> np.ndarray:
@@ -136,6 +167,39 @@ def _sliding_max(x: np.ndarray, half: int) -> np.ndarray:
     return out[0, half:half + x.size].astype(np.float64)
 
 
+def meets_thresholds(finger: DetectedFinger, params: FingerParams) -> bool:
+    """Whether a candidate found with looser settings passes the thresholds of ``params``.
+
+    Checks the length, width, distance to the palm (in mm and palm radii) and tip sharpness
+    recorded in ``finger.features``: the decisions of :func:`detect_stretched_fingers` with
+    ``params``, for a candidate of a looser run.
+    """
+    x = finger.features
+    if x is None:
+        return False
+    f = dict(zip(CANDIDATE_FEATURES, (float(v) for v in x)))
+    return (f['visible_length_mm'] >= params.min_finger_length_mm
+            and params.min_finger_width_mm <= f['width_mm'] <= params.max_finger_width_mm
+            and f['tip_distance_mm'] >= params.tip_min_dist_mm
+            and f['tip_distance_r'] >= params.tip_min_dist_r
+            and f['tip_cos'] >= float(np.cos(np.deg2rad(params.max_tip_angle_deg))))
+
+
+def _width_across(contour: np.ndarray, tip: int, arc: int, axis: np.ndarray) -> float:
+    """Distance across the finger axis between the contour points ``arc`` beside ``tip``."""
+    n = contour.shape[0]
+    across = contour[(tip - arc) % n] - contour[(tip + arc) % n]
+    return abs(float(across[0] * -axis[1] + across[1] * axis[0]))
+
+
+def _median(values: np.ndarray) -> float:
+    """Median of a non-empty 1-D array (``np.median``'s value, without its overhead)."""
+    n = values.size
+    lo, hi = (n - 1) // 2, n // 2
+    part = np.partition(values, (lo, hi)) if n > 2 else values
+    return 0.5 * (float(part[lo]) + float(part[hi]))
+
+
 def _local_depth(depth: np.ndarray, valid: np.ndarray, uv: np.ndarray, half: int) -> float:
     h, w = depth.shape
     u, v = int(round(float(uv[0]))), int(round(float(uv[1])))
@@ -146,7 +210,7 @@ def _local_depth(depth: np.ndarray, valid: np.ndarray, uv: np.ndarray, half: int
             continue
         win = depth[y0:y1, x0:x1][valid[y0:y1, x0:x1]]
         if win.size:
-            return float(np.median(win))
+            return _median(win)
     return float('nan')
 
 
@@ -224,7 +288,7 @@ def detect_stretched_fingers(mask: np.ndarray, depth_mm: np.ndarray, intrinsics:
         valid = m & (d > 0) & np.isfinite(d)
     if not valid.any():
         return []
-    z_ref = float(np.median(d[valid]))
+    z_ref = _median(d[valid])
     f_mean = 0.5 * (float(intrinsics.fx) + float(intrinsics.fy))
     px_per_mm = f_mean / z_ref
     c_dt, r_px = palm_from_mask(m8)
@@ -278,9 +342,13 @@ def detect_stretched_fingers(mask: np.ndarray, depth_mm: np.ndarray, intrinsics:
 
     max_arc = min(arc_idx(params.max_finger_arc_mm), n // 2 - 1)
     fr = np.cumsum((0.0,) + tuple(params.segment_fractions))
-    fr = fr / fr[-1]
+    view = _BoxView(mask=m, depth=d, valid=valid, offset=boff, z_ref=z_ref, f_mean=f_mean,
+                    palm_uv=c, palm_r_px=float(r_px), fractions=fr / fr[-1],
+                    intrinsics=intrinsics)
+    palm_z = _local_depth(d, valid, c, max(2, int(round(0.5 * r_px))))
+    palm_z = z_ref if not np.isfinite(palm_z) else palm_z
     fingers: list[DetectedFinger] = []
-    for i in kept:
+    for rank, i in enumerate(kept):
         offs = np.arange(1, max_arc + 1)
         left = dist[(i - offs) % n]
         right = dist[(i + offs) % n]
@@ -298,39 +366,58 @@ def detect_stretched_fingers(mask: np.ndarray, depth_mm: np.ndarray, intrinsics:
             continue
         axis /= vis_len
         # Width: the contour pair half-way down, measured across the finger axis.
-        jm = max(1, j // 2)
-        across = cont[(i - jm) % n] - cont[(i + jm) % n]
-        width_px = abs(float(across[0] * -axis[1] + across[1] * axis[0]))
+        width_px = _width_across(cont, i, max(1, j // 2), axis)
         if vis_len / px_per_mm < params.min_finger_length_mm:
             continue
         if not (params.min_finger_width_mm <= width_px / px_per_mm <= params.max_finger_width_mm):
             continue
-        tip = tip_c + axis * min(0.5 * width_px, 0.5 * vis_len)
-        root = _root_on_palm_circle(tip, axis, c, params.root_radius_r * r_px)
-        if root is None or float(np.sum((root - tip) * axis)) < float(np.sum((base - tip) * axis)):
-            root = base + axis * params.root_extension * vis_len
-        uv = tip[None, :] * fr[:, None] + root[None, :] * (1.0 - fr[:, None])
-        search = max(2, int(round(width_px)))
-        uv = np.stack([_inside(m, p, search) for p in uv])
-        half = max(params.depth_window_px, int(round(0.25 * width_px)))
-        zs = np.array([_local_depth(d, valid, p, half) for p in uv])
-        if not np.all(np.isfinite(zs)):
-            zs = np.where(np.isfinite(zs), zs, z_ref)
-        width_mm = width_px * float(np.median(zs)) / f_mean
-        zs = zs + 0.5 * width_mm
-        length_mm = float(np.hypot(*(uv[3] - uv[0]))) * float(np.median(zs)) / f_mean
-        uv = uv + boff
-        xyz = np.stack([(uv[:, 0] - intrinsics.cx) * zs / intrinsics.fx,
-                        (uv[:, 1] - intrinsics.cy) * zs / intrinsics.fy, zs], axis=1)
-        fingers.append(DetectedFinger(
-            tip_uv=uv[3].astype(np.float32), root_uv=uv[0].astype(np.float32),
-            joints_uv=uv.astype(np.float32), joints_mm=xyz.astype(np.float32),
-            width_mm=float(width_mm), length_mm=length_mm,
-            contour_tip_uv=(tip_c + boff).astype(np.float32),
-            base_uv=(base + boff).astype(np.float32)))
+        finger = _finger_along_axis(tip_c, base, axis, vis_len, width_px, view, params)
+        widths = [_width_across(cont, i, max(1, jj), axis) for jj in (j // 4, (3 * j) // 4)]
+        tip_z, root_z = float(finger.joints_mm[3, 2]), float(finger.joints_mm[0, 2])
+        finger.features = np.array([
+            vis_len / px_per_mm, width_px / px_per_mm, widths[0] / px_per_mm,
+            widths[1] / px_per_mm, dist[i] / px_per_mm, dist[i] / r_px, cosang[i],
+            min(float(left[jl - 1]), float(right[jr - 1])) / max(float(dist[i]), 1e-6),
+            r_px / px_per_mm, float(np.linalg.norm(finger.joints_mm[3] - finger.joints_mm[0])),
+            tip_z - root_z, tip_z - palm_z, len(kept), rank, px_per_mm], np.float32)
+        fingers.append(finger)
         if len(fingers) >= params.max_fingers:
             break
     return fingers
+
+
+def _finger_along_axis(tip_c: np.ndarray, base: np.ndarray, axis: np.ndarray, vis_len: float,
+                       width_px: float, box: _BoxView, params: FingerParams) -> DetectedFinger:
+    """One finger from its contour tip and base (box pixels): joints in the image and in 3D.
+
+    The tip joint sits half a finger width inside the contour tip; the root on the palm circle
+    (or ``root_extension`` beyond the base); PIP and DIP at ``segment_fractions`` between, each
+    pulled inside the mask and lifted to 3D with a local median depth plus half the width.
+    """
+    tip = tip_c + axis * min(0.5 * width_px, 0.5 * vis_len)
+    root = _root_on_palm_circle(tip, axis, box.palm_uv, params.root_radius_r * box.palm_r_px)
+    if root is None or float(np.sum((root - tip) * axis)) < float(np.sum((base - tip) * axis)):
+        root = base + axis * params.root_extension * vis_len
+    uv = tip[None, :] * box.fractions[:, None] + root[None, :] * (1.0 - box.fractions[:, None])
+    search = max(2, int(round(width_px)))
+    uv = np.stack([_inside(box.mask, p, search) for p in uv])
+    half = max(params.depth_window_px, int(round(0.25 * width_px)))
+    zs = np.array([_local_depth(box.depth, box.valid, p, half) for p in uv])
+    if not np.all(np.isfinite(zs)):
+        zs = np.where(np.isfinite(zs), zs, box.z_ref)
+    width_mm = width_px * _median(zs) / box.f_mean
+    zs = zs + 0.5 * width_mm
+    length_mm = float(np.hypot(*(uv[3] - uv[0]))) * _median(zs) / box.f_mean
+    uv = uv + box.offset
+    intr = box.intrinsics
+    xyz = np.stack([(uv[:, 0] - intr.cx) * zs / intr.fx, (uv[:, 1] - intr.cy) * zs / intr.fy, zs],
+                   axis=1)
+    return DetectedFinger(
+        tip_uv=uv[3].astype(np.float32), root_uv=uv[0].astype(np.float32),
+        joints_uv=uv.astype(np.float32), joints_mm=xyz.astype(np.float32),
+        width_mm=float(width_mm), length_mm=length_mm,
+        contour_tip_uv=(tip_c + box.offset).astype(np.float32),
+        base_uv=(base + box.offset).astype(np.float32))
 
 
 def assign_fingers(detected: list[DetectedFinger],

@@ -40,6 +40,12 @@ def _float32_floor(threshold: np.ndarray) -> np.ndarray:
     return t32
 
 
+def _next_node_left(children_right: np.ndarray) -> np.ndarray:
+    """``children_left`` of a depth-first numbered forest: the next node, -1 at leaves."""
+    ids = np.arange(children_right.shape[0], dtype=np.int32)
+    return np.where(children_right >= 0, ids + 1, -1).astype(children_right.dtype)
+
+
 @dataclass
 class CompactForest:
     """A forest (or several stacked forests) as flat numpy arrays; see the module docstring.
@@ -88,20 +94,25 @@ class CompactForest:
         if leaf.any() and self.leaf_index[leaf].max() >= self.values.shape[0]:
             raise ValueError('forest leaf_index points past the values array')
         # Traversal arrays: leaves loop onto themselves, so a fixed number of steps suffices.
+        # int32 (not intp): a shipped cascade has millions of nodes, and these tables are most
+        # of the tracker's memory.
         ids = np.arange(n, dtype=np.int32)
-        self._left = np.where(leaf, ids, self.children_left).astype(np.intp)
-        self._right = np.where(leaf, ids, self.children_right).astype(np.intp)
-        self._feature = np.where(leaf, 0, self.feature).astype(np.intp)
+        self._feature = np.where(leaf, 0, self.feature).astype(np.int32)
         self._threshold = np.where(leaf, np.float32(np.inf), self.threshold).astype(np.float32)
         self._is_split = ~leaf
         # child[2 * node + (x > threshold)]: one gather per level instead of two and a select.
-        self._child = np.stack([self._left, self._right], axis=1).reshape(-1)
+        self._child = np.empty(2 * n, dtype=np.int32)
+        self._child[0::2] = np.where(leaf, ids, self.children_left)
+        self._child[1::2] = np.where(leaf, ids, self.children_right)
         self._roots = self.roots.astype(np.intp)
         counts = np.bincount(self.tree_group, minlength=self.n_groups)
         self._tree_weight = (1.0 / counts[self.tree_group]).astype(np.float32)
         # Trees sorted by group, equal counts: average by a reshape.
         self._regular = bool(np.all(np.diff(self.tree_group) >= 0) and np.all(counts == counts[0]))
-        self._leaf_rows = self.leaf_index.astype(np.intp)
+        self._leaf_rows = self.leaf_index.astype(np.int32)
+        # float16 -> float32 is exact: convert once, not per prediction.
+        self._values32 = self.values.astype(np.float32, copy=False)
+        self._n_groups = self.n_groups
 
     # ------------------------------------------------------------------ construction
     @property
@@ -230,10 +241,15 @@ class CompactForest:
         """Arrays to save (names prefixed with ``prefix``).
 
         ``leaf_index`` is left out (leaves are numbered in node order, so it is rebuilt on
-        load), ``feature`` is int16 when it fits, and ``meta`` holds (n_features, max_depth).
+        load), and so is ``children_left`` when every split's left child is the next node (as
+        scikit-learn's depth-first builder numbers them: then ``children_right`` says it all);
+        ``feature`` is int16 when it fits, and ``meta`` holds (n_features, max_depth).
         """
+        skip = {'leaf_index'}
+        if np.array_equal(self.children_left, _next_node_left(self.children_right)):
+            skip.add('children_left')
         arrays = {prefix + name: getattr(self, name) for name in FOREST_ARRAYS
-                  if name != 'leaf_index'}
+                  if name not in skip}
         if self.n_features < np.iinfo(np.int16).max:
             arrays[prefix + 'feature'] = self.feature.astype(np.int16)
         arrays[prefix + 'meta'] = np.array([self.n_features, self.max_depth], dtype=np.int64)
@@ -244,7 +260,9 @@ class CompactForest:
         """Inverse of :meth:`to_arrays`; raises ValueError (or KeyError) on inconsistent arrays."""
         meta = arrays[prefix + 'meta']
         fields = {name: arrays[prefix + name] for name in FOREST_ARRAYS
-                  if prefix + name in arrays or name != 'leaf_index'}
+                  if prefix + name in arrays or name not in ('leaf_index', 'children_left')}
+        if 'children_left' not in fields:
+            fields['children_left'] = _next_node_left(np.asarray(fields['children_right']))
         if 'leaf_index' not in fields:
             leaf = np.asarray(fields['children_left']) < 0
             fields['leaf_index'] = np.where(leaf, np.cumsum(leaf) - 1, -1).astype(np.int32)
@@ -259,10 +277,42 @@ class CompactForest:
         return int(sum(getattr(self, name).nbytes for name in FOREST_ARRAYS))
 
     # ------------------------------------------------------------------ inference
+    def traversal_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The arrays of a custom level-by-level traversal (leaves loop onto themselves).
+
+        Returns
+        -------
+        child : ndarray of shape (2 * n_nodes,), int32
+            ``child[2 * node + (x > threshold[node])]`` is the next node; a leaf's children are
+            itself.
+        threshold : ndarray of shape (n_nodes,), float32
+            ``+inf`` at the leaves (so any finite ``x`` stays there).
+        feature : ndarray of shape (n_nodes,), int32
+            Column tested at each node (0 at the leaves).
+        roots : ndarray of shape (n_trees,), intp
+        """
+        return self._child, self._threshold, self._feature, self._roots
+
+    def leaf_mean(self, node: np.ndarray, n_samples: int) -> np.ndarray:
+        """Prediction from the final nodes of a traversal.
+
+        Parameters
+        ----------
+        node : ndarray of shape (n_samples * n_trees,), int
+            Leaf reached by each (sample, tree), sample-major (``np.tile(roots, n_samples)``
+            order).
+        n_samples : int
+
+        Returns
+        -------
+        ndarray of shape (n_samples, n_groups * n_outputs), float32
+        """
+        return self._finish(node, n_samples)
+
     def _finish(self, node: np.ndarray, n_samples: int) -> np.ndarray:
         """Average the leaf values of the final nodes: (n_samples * n_trees,) -> (N, G * O)."""
-        leaf_values = self.values[self._leaf_rows[node]].astype(np.float32, copy=False)
-        g, o = self.n_groups, self.n_outputs
+        leaf_values = self._values32.take(self._leaf_rows.take(node), axis=0)
+        g, o = self._n_groups, self.values.shape[1]
         if self._regular:
             leaf_values = leaf_values.reshape(n_samples, g, self.n_trees // g, o)
             return leaf_values.mean(axis=2, dtype=np.float32).reshape(n_samples, g * o)
@@ -327,7 +377,8 @@ class CompactForest:
                 break
             at = node[active]
             x = np.asarray(feature_fn(sample[active], self._feature[at]), dtype=np.float32)
-            node[active] = np.where(x <= self._threshold[at], self._left[at], self._right[at])
+            # Right unless x <= threshold (so NaN goes right, as it always did here).
+            node[active] = self._child[2 * at + ~(x <= self._threshold[at])]
         return self._finish(node, n_samples)
 
 

@@ -10,9 +10,11 @@ and raises :class:`~ihpe_ros.errors.ModelFileError` naming the file and the prob
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import platform
 import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -75,9 +77,28 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
+def _write_npz(path: Path, arrays: dict[str, np.ndarray], min_saving: float = 0.1) -> None:
+    """``np.savez`` with per-member compression: deflated where that saves ``min_saving``."""
+    with zipfile.ZipFile(path, 'w', allowZip64=True) as archive:
+        for key, value in arrays.items():
+            buffer = io.BytesIO()
+            np.lib.format.write_array(buffer, value, allow_pickle=False)
+            raw = buffer.getvalue()
+            packed_size = len(zlib.compress(raw, 6))
+            method = (zipfile.ZIP_DEFLATED if packed_size < (1.0 - min_saving) * len(raw)
+                      else zipfile.ZIP_STORED)
+            info = zipfile.ZipInfo(key + '.npy', date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = method
+            archive.writestr(info, raw)
+
+
 def save_model(path: str | Path, arrays: dict[str, np.ndarray], manifest: dict[str, Any],
                name: str = 'model') -> tuple[Path, Path]:
-    """Write ``arrays`` to ``NAME.npz`` (compressed) and ``manifest`` to ``NAME.json``.
+    """Write ``arrays`` to ``NAME.npz`` and ``manifest`` to ``NAME.json``.
+
+    The ``.npz`` is a plain NumPy archive; members that deflate well are deflated, the others
+    (the float16 leaf values, most of a forest's bytes) are stored, which loads faster at
+    almost the same size.
 
     Parameters
     ----------
@@ -110,7 +131,7 @@ def save_model(path: str | Path, arrays: dict[str, np.ndarray], manifest: dict[s
                              'can be saved')
         clean[key] = value
         table[key] = {'shape': list(value.shape), 'dtype': value.dtype.str}
-    np.savez_compressed(npz_path, **clean)
+    _write_npz(npz_path, clean)
     full = dict(_jsonable(manifest))
     full.update(format_version=FORMAT_VERSION, arrays=table, npz_file=npz_path.name,
                 npz_sha256=_sha256(npz_path), npz_bytes=npz_path.stat().st_size,

@@ -238,6 +238,42 @@ def _as_depth(depth_mm: np.ndarray) -> np.ndarray:
     return depth_mm.astype(np.float32)
 
 
+_KERNEL3 = np.ones((3, 3), np.uint8)
+_SMOOTH3 = np.ones(3) / 3.0
+
+
+def _median(x: np.ndarray):
+    """``np.median`` of a 1-D array without NaNs (same value and dtype), without its overhead."""
+    n = x.size
+    k = n // 2
+    if n % 2:
+        return np.partition(x, k)[k]
+    p = np.partition(x, (k - 1, k))
+    return (p[k - 1] + p[k]) / 2
+
+
+def _mean(x: np.ndarray):
+    """``x.mean()`` of a non-empty 1-D array (the same float64 value), without its overhead."""
+    return x.sum() / x.size
+
+
+def _bool_u8(mask: np.ndarray) -> np.ndarray:
+    """A C-contiguous uint8 0/1 (or 0/nonzero) image of a mask, without a copy when possible."""
+    if mask.dtype == np.bool_:
+        return np.ascontiguousarray(mask).view(np.uint8)
+    return np.ascontiguousarray(mask, dtype=np.uint8)
+
+
+def _nonzero(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.nonzero`` of a 2-D mask (rows, columns; row-major order), int32, a few times faster."""
+    pts = cv2.findNonZero(_bool_u8(mask))
+    if pts is None or pts.size == 0:
+        e = np.zeros(0, np.int32)
+        return e, e
+    pts = pts.reshape(-1, 2)
+    return pts[:, 1], pts[:, 0]
+
+
 def palm_from_mask(mask: np.ndarray) -> tuple[np.ndarray, float]:
     """Palm centre and radius of a hand mask: the maximum of its distance transform.
 
@@ -252,111 +288,147 @@ def palm_from_mask(mask: np.ndarray) -> tuple[np.ndarray, float]:
     radius_px : float
         Distance to the nearest background pixel there, pixels (0 for an empty mask).
     """
-    m = np.ascontiguousarray(mask, dtype=np.uint8)
-    if not m.any():
+    m = _bool_u8(mask)
+    if m.size == 0:
         return np.full(2, np.nan, np.float32), 0.0
-    # Pad so that the image border counts as background.
-    dt = cv2.distanceTransform(cv2.copyMakeBorder(m, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0),
-                               cv2.DIST_L2, 5)
+    x0, y0, bw, bh = cv2.boundingRect(m)
+    if bw == 0:
+        return np.full(2, np.nan, np.float32), 0.0
+    # On the mask's box padded by one background pixel (also where the image border is): the
+    # nearest background pixel of the whole image is always one of that frame, and chamfer paths
+    # stay in their ends' box, so the distances are those of the whole image.
+    dt = cv2.distanceTransform(cv2.copyMakeBorder(m[y0:y0 + bh, x0:x0 + bw], 1, 1, 1, 1,
+                                                  cv2.BORDER_CONSTANT, value=0), cv2.DIST_L2, 5)
     _, vmax, _, loc = cv2.minMaxLoc(dt)
-    return np.array([loc[0] - 1, loc[1] - 1], np.float32), float(vmax)
-
-
-def _largest_component(mask_u8: np.ndarray) -> np.ndarray:
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask_u8, connectivity=8)
-    if n <= 2:
-        return mask_u8.astype(bool)
-    best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    return labels == best
-
-
-def _component_at(mask_u8: np.ndarray, uv: np.ndarray) -> np.ndarray:
-    n, labels = cv2.connectedComponents(mask_u8, connectivity=8)
-    if n <= 2:
-        return mask_u8.astype(bool)
-    lab = labels[int(round(uv[1])), int(round(uv[0]))]
-    if lab == 0:
-        return _largest_component(mask_u8)
-    return labels == lab
+    return np.array([loc[0] - 1 + x0, loc[1] - 1 + y0], np.float32), float(vmax)
 
 
 def _border_contact(region: np.ndarray, sl: tuple[slice, slice], shape: tuple[int, int]) -> int:
     h, w = shape
     n = 0
     if sl[0].start == 0:
-        n += int(region[0, :].sum())
+        n += int(np.count_nonzero(region[0, :]))
     if sl[0].stop == h:
-        n += int(region[-1, :].sum())
+        n += int(np.count_nonzero(region[-1, :]))
     if sl[1].start == 0:
-        n += int(region[:, 0].sum())
+        n += int(np.count_nonzero(region[:, 0]))
     if sl[1].stop == w:
-        n += int(region[:, -1].sum())
+        n += int(np.count_nonzero(region[:, -1]))
     return n
 
 
-def _drop_big_structures(fg: np.ndarray, d0: np.ndarray, f: float,
-                         params: SegmentationParams) -> tuple[np.ndarray, np.ndarray]:
+def _grown_crop(mask: np.ndarray, sl: tuple[slice, slice], radius: int) -> np.ndarray:
+    """``cv2.dilate(mask, square of side 2 radius + 1)[sl]``, computed on the crop only."""
+    h, w = mask.shape
+    y0, y1 = max(0, sl[0].start - radius), min(h, sl[0].stop + radius)
+    x0, x1 = max(0, sl[1].start - radius), min(w, sl[1].stop + radius)
+    sub = np.ascontiguousarray(mask[y0:y1, x0:x1]).view(np.uint8)
+    k = np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
+    grown = cv2.dilate(sub, k).view(bool)
+    return grown[sl[0].start - y0:sl[0].stop - y0, sl[1].start - x0:sl[1].stop - x0]
+
+
+def _drop_big_structures(fg: np.ndarray, dz: np.ndarray, f: float,
+                         params: SegmentationParams) -> tuple[np.ndarray, np.ndarray | None]:
     """Remove the parts of ``fg`` wider than a palm (torso, head, table, wall).
 
     A morphological opening whose disk has a metric radius (``structure_radius_mm`` at each
     pixel's depth), done with two distance transforms: the disk centres are the pixels at least
     that far inside ``fg``; the structure is every pixel within its nearest centre's radius.
 
-    Returns ``(fg_without_structures, touch, structures)``, ``touch`` marking the kept pixels
-    next to a removed structure.
+    Parameters
+    ----------
+    fg : ndarray of shape (h, w), bool
+    dz : ndarray of shape (h, w), float32
+        Depth, mm (any value outside ``fg``).
+    f : float
+        Focal length, pixels.
+    params : SegmentationParams
+
+    Returns
+    -------
+    (fg_without_structures, structures)
+        ``structures`` is None when nothing was removed.
     """
     if params.structure_radius_mm <= 0:
-        return fg, np.zeros_like(fg), np.zeros_like(fg)
+        return fg, None
     fg8 = fg.view(np.uint8)
     dt = cv2.distanceTransform(fg8, cv2.DIST_L2, 3)
-    with np.errstate(divide='ignore'):
-        r_px = np.where(fg, (params.structure_radius_mm * f) / np.maximum(d0, 1.0), np.inf)
-    r_px = r_px.astype(np.float32)
-    centres = dt >= r_px
-    if not centres.any():
-        return fg, np.zeros_like(fg), np.zeros_like(fg)
+    _, dt_max, _, _ = cv2.minMaxLoc(dt)
+    _, z_max, _, _ = cv2.minMaxLoc(dz, mask=fg8)
+    # The radius at each pixel, float32 as numpy computes it; the farthest pixel has the least.
+    rf = np.float32(params.structure_radius_mm * f)
+    one = np.float32(1.0)
+    r_lo = rf / max(np.float32(z_max), one)
+    if not dt_max >= r_lo:
+        return fg, None
+    cand = np.flatnonzero(dt.ravel() >= r_lo)
+    r_c = rf / np.maximum(dz.ravel()[cand], one)
+    is_c = dt.ravel()[cand] >= r_c
+    centres = cand[is_c]
+    if centres.size == 0:
+        return fg, None
+    r_c = r_c[is_c]
     # Only within the centre's own blob (a hand in front of a torso is a blob of its own).
     _, blob = cv2.connectedComponents(fg8, connectivity=8, ltype=cv2.CV_32S)
-    dc, near_lab = cv2.distanceTransformWithLabels((~centres).view(np.uint8), cv2.DIST_L2, 3,
+    # Only pixels within ``max r + 1`` of a centre can be removed, and a chamfer distance is at
+    # least 0.955 times the chessboard one: the nearest-centre transform runs on the box of the
+    # centres grown by that much (a shortest chamfer path stays in its ends' box, so the
+    # distances in it are those of the whole image).
+    h, w = fg.shape
+    cy, cx = np.divmod(centres, w)
+    m = int((float(r_c.max()) + 1.0) / 0.955) + 2
+    y0, y1 = max(0, int(cy.min()) - m), min(h, int(cy.max()) + m + 1)
+    x0, x1 = max(0, int(cx.min()) - m), min(w, int(cx.max()) + m + 1)
+    rh, rw = y1 - y0, x1 - x0
+    src = np.ones((rh, rw), np.uint8)
+    c_roi = (cy - y0) * rw + (cx - x0)
+    src.ravel()[c_roi] = 0
+    blob_f = np.ascontiguousarray(blob[y0:y1, x0:x1]).ravel()
+    dc, near_lab = cv2.distanceTransformWithLabels(src, cv2.DIST_L2, 3,
                                                    labelType=cv2.DIST_LABEL_PIXEL)
-    cy, cx = np.nonzero(centres)
-    lab_blob = np.zeros(cy.size + 1, np.int32)
-    lab_r = np.zeros(cy.size + 1, np.float32)
-    lab_blob[near_lab[cy, cx]] = blob[cy, cx]
-    lab_r[near_lab[cy, cx]] = r_px[cy, cx]
+    lab_c = near_lab.ravel()[c_roi].astype(np.intp)
+    n_lab = int(lab_c.max()) + 1
+    lab_blob = np.zeros(n_lab, np.int32)
+    lab_thr = np.zeros(n_lab, np.float32)
+    lab_blob[lab_c] = blob_f[c_roi]
     # Each pixel within its nearest centre's radius (+1 px: chamfer distances leave a rim).
-    big = fg & (dc <= lab_r[near_lab] + 1.0) & (lab_blob[near_lab] == blob)
-    kept = fg & ~big
-    touch = cv2.dilate(big.view(np.uint8), np.ones((3, 3), np.uint8)).astype(bool) & kept
-    return kept, touch, big
+    lab_thr[lab_c] = r_c + one
+    dc_f, lab_f = dc.ravel(), near_lab.ravel()
+    fg_f = np.ascontiguousarray(fg8[y0:y1, x0:x1]).ravel()
+    near = np.flatnonzero(fg_f & (dc_f <= lab_thr.max()))
+    nl = lab_f[near].astype(np.intp)
+    near = near[(dc_f[near] <= lab_thr[nl]) & (lab_blob[nl] == blob_f[near])]
+    big = np.zeros(fg.shape, bool)
+    big_roi = np.zeros(rh * rw, bool)
+    big_roi[near] = True
+    big[y0:y1, x0:x1] = big_roi.reshape(rh, rw)
+    return fg & ~big, big
 
 
 def _hand_region(comp: np.ndarray, dc: np.ndarray, near: float, sl: tuple[slice, slice],
                  shape: tuple[int, int], fx: float, fy: float, params: SegmentationParams,
-                 fringe: np.ndarray | None = None):
+                 big: np.ndarray | None = None):
     """The hand part of one blob (cropped to its box), or None when it is not hand-like.
 
-    Returns ``(near_mm, sl, comp, band, hand, band_mm)``: the band is tightened until the piece
-    holding the blob's nearest pixels is at most ``max_hand_area_mm2``.
+    ``big`` (full working image, or None) marks the removed large structures; a piece mostly
+    within ``fringe_px`` of them is their rim. Returns ``(near_mm, sl, comp, band, hand,
+    band_mm)``: the band is tightened until the piece holding the blob's nearest pixels is at
+    most ``max_hand_area_mm2``.
     """
     band_mm = params.hand_depth_band_mm
+    fringe = None
+    f_mean = 0.5 * (fx + fy)
     for _ in range(params.band_tightening_steps + 1):
         band = comp & (dc <= near + band_mm)
-        n, lab, st, _ = cv2.connectedComponentsWithStats(band.view(np.uint8), connectivity=8)
+        n, lab = cv2.connectedComponents(band.view(np.uint8), connectivity=8)
         if n <= 1:
             return None
-        # The pieces of the band, nearest first: the first hand-sized one away from the border.
-        near_px = band & (dc <= near + 0.1 * band_mm)
-        counts = np.bincount(lab[near_px], minlength=n)
-        counts[0] = 0
-        lb, zb = lab[band], dc[band]
-        by_depth = np.argsort(zb, kind='stable')
-        labs, first = np.unique(lb[by_depth], return_index=True)
-        order = labs[np.argsort(first)]
-        z_min = np.zeros(n)
-        z_min[labs] = zb[by_depth[first]]
-        order = [int(i) for i in order if i > 0][:params.max_band_pieces]
+        # The pieces of the band, nearest first (ties: first in row-major order).
+        z_min, order = _pieces_by_depth(lab, n, dc)
+        order = order[:params.max_band_pieces]
         too_big = False
+        near_cut = near + 0.1 * band_mm
         for k in order:
             piece = lab == k
             z = dc[piece].astype(np.float64)
@@ -364,21 +436,47 @@ def _hand_region(comp: np.ndarray, dc: np.ndarray, near: float, sl: tuple[slice,
             if area < params.min_hand_area_mm2:
                 continue
             if area > params.max_hand_area_mm2:
-                too_big = too_big or counts[k] > 0
+                too_big = too_big or bool(np.any(z <= near_cut))
                 continue
-            z_ref = float(np.median(z))
-            contact_mm = _border_contact(piece, sl, shape) * z_ref / (0.5 * (fx + fy))
+            z_ref = float(_median(z))
+            contact_mm = _border_contact(piece, sl, shape) * z_ref / f_mean
             if contact_mm > params.max_border_contact_mm:
                 continue
-            if fringe is not None and np.count_nonzero(piece & fringe) > \
-                    params.max_fringe_fraction * piece.sum():
-                # The rim left over from a removed large structure (a torso's edge).
-                continue
+            if big is not None:
+                if fringe is None:
+                    fringe = _grown_crop(big, sl, params.fringe_px)
+                if np.count_nonzero(piece & fringe) > params.max_fringe_fraction * z.size:
+                    # The rim left over from a removed large structure (a torso's edge).
+                    continue
             return float(z_min[k]), sl, comp, band, piece, band_mm + near - float(z_min[k])
         if not too_big:
             return None
         band_mm *= params.band_tightening
     return None
+
+
+def _pieces_by_depth(lab: np.ndarray, n: int, dc: np.ndarray) -> tuple[np.ndarray, list[int]]:
+    """Nearest depth of each labelled piece and the pieces (labels >= 1) nearest first.
+
+    Ties are broken by the row-major position of the nearest pixel, as a stable sort of the
+    pixels by depth would.
+    """
+    z_min = np.zeros(n)
+    if n <= 16:
+        first = np.zeros(n, np.int64)
+        w = lab.shape[1]
+        for k in range(1, n):
+            zk, _, loc, _ = cv2.minMaxLoc(dc, mask=(lab == k).view(np.uint8))
+            z_min[k] = zk
+            first[k] = loc[1] * w + loc[0]
+        order = np.lexsort((first[1:], z_min[1:])) + 1
+        return z_min, [int(i) for i in order]
+    band = lab > 0
+    lb, zb = lab[band], dc[band]
+    by_depth = np.argsort(zb, kind='stable')
+    labs, first = np.unique(lb[by_depth], return_index=True)
+    z_min[labs] = zb[by_depth[first]]
+    return z_min, [int(i) for i in labs[np.argsort(first)] if i > 0]
 
 
 def _finger_area(region: np.ndarray, dc: np.ndarray, edge: np.ndarray, fx: float, fy: float,
@@ -388,7 +486,7 @@ def _finger_area(region: np.ndarray, dc: np.ndarray, edge: np.ndarray, fx: float
     Thin pieces touching the image border (``edge``) do not count: an arm cut by the border
     looks thin there.
     """
-    z_ref = float(np.median(dc[region]))
+    z_ref = float(_median(dc[region]))
     fing = _finger_pieces(region, z_ref, fx, fy, params)
     if (fing & edge).any():
         n, lab = cv2.connectedComponents(fing.view(np.uint8), connectivity=8)
@@ -403,41 +501,67 @@ def _thin_parts(region: np.ndarray, radius_px: float) -> np.ndarray:
     """Pixels of ``region`` removed by an opening with a disk of the given radius (fingers)."""
     k = max(1, int(round(radius_px)))
     disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * k + 1, 2 * k + 1))
-    opened = cv2.morphologyEx(region.view(np.uint8), cv2.MORPH_OPEN, disk)
-    return region & ~opened.astype(bool)
+    r8 = region.view(np.uint8)
+    opened = cv2.morphologyEx(r8, cv2.MORPH_OPEN, disk)
+    return cv2.subtract(r8, opened).view(bool)
 
 
 def _finger_pieces(region: np.ndarray, z_ref: float, fx: float, fy: float,
                    params: SegmentationParams) -> np.ndarray:
     """Finger-like parts of a region: thin (opening) and each sizeable (not speckle)."""
-    px_per_mm = 0.5 * (fx + fy) / z_ref
-    thin = _thin_parts(region, params.finger_max_width_mm * 0.5 * px_per_mm)
+    radius = params.finger_max_width_mm * 0.5 * (0.5 * (fx + fy) / z_ref)
+    # On the region's box grown by more than the disk (clipped to the array, whose border keeps
+    # its meaning): the opening and the pieces are the same there, and nothing outside.
+    h, w = region.shape
+    x0, y0, bw, bh = cv2.boundingRect(region.view(np.uint8))
+    if bw == 0:
+        return np.zeros_like(region)
+    g = max(1, int(round(radius))) + 1
+    ya, yb, xa, xb = max(0, y0 - g), min(h, y0 + bh + g), max(0, x0 - g), min(w, x0 + bw + g)
+    cropped = (yb - ya) * (xb - xa) < 0.8 * h * w
+    sub = np.ascontiguousarray(region[ya:yb, xa:xb]) if cropped else region
+    thin = _thin_parts(sub, radius)
     mm2 = (z_ref * z_ref) / (fx * fy)
-    nt, tlab, tst, _ = cv2.connectedComponentsWithStats(thin.view(np.uint8), connectivity=8)
+    nt, tlab = cv2.connectedComponents(thin.view(np.uint8), connectivity=8)
     if nt <= 1:
         return np.zeros_like(region)
-    keep = tst[:, cv2.CC_STAT_AREA] * mm2 >= params.min_finger_piece_mm2
+    keep = np.bincount(tlab.ravel(), minlength=nt) * mm2 >= params.min_finger_piece_mm2
     keep[0] = False
-    return keep[tlab]
+    n_keep = int(np.count_nonzero(keep))
+    if n_keep == 0:
+        return np.zeros_like(region)
+    if n_keep == nt - 1:
+        out = thin
+    elif n_keep == 1:
+        out = tlab == int(np.flatnonzero(keep)[0])
+    else:
+        out = keep[tlab]
+    if not cropped:
+        return out
+    full = np.zeros_like(region)
+    full[ya:yb, xa:xb] = out
+    return full
 
 
-def _reanchor_on_fingers(comp, dc, band, hand, near, fx, fy, params):
+def _reanchor_on_fingers(comp, dc, band, hand, near, fx, fy, params, z_ref=None):
     """When the band holds a bare forearm and the fingers lie farther along the same blob.
 
-    Returns ``(band, hand, near, far)`` around the fingers' depth, or None to keep the band.
+    ``z_ref`` is the median depth of ``hand`` (computed when None). Returns ``(band, hand, near,
+    far)`` around the fingers' depth, or None to keep the band.
     """
     ext = comp & (dc <= near + params.arm_depth_band_mm)
     if not (ext & ~band).any():
         return None
-    z_ref = float(np.median(dc[hand]))
+    if z_ref is None:
+        z_ref = float(_median(dc[hand]))
     mm2 = (z_ref * z_ref) / (fx * fy)
     thin = _finger_pieces(ext, z_ref, fx, fy, params)
     thin_in = float(np.count_nonzero(thin & hand)) * mm2
-    thin_out = float(np.count_nonzero(thin & ~band)) * mm2
     outside = thin & ~band
+    thin_out = float(np.count_nonzero(outside)) * mm2
     if thin_out < params.min_finger_area_mm2 or thin_out < params.reanchor_ratio * thin_in:
         return None
-    z_f = float(np.median(dc[outside]))
+    z_f = float(_median(dc[outside]))
     lo = z_f - 0.5 * params.hand_depth_band_mm
     hi = z_f + 0.5 * params.hand_depth_band_mm
     band2 = comp & (dc >= lo) & (dc <= hi)
@@ -463,9 +587,8 @@ def _exit_point(hand: np.ndarray, comp: np.ndarray, band: np.ndarray, sl: tuple[
     from it is the forearm, else the widest.
     """
     h, w = shape
-    kernel = np.ones((3, 3), np.uint8)
     beyond = (comp & ~band).view(np.uint8)
-    exits = cv2.dilate(beyond, kernel).astype(bool) & hand
+    exits = cv2.dilate(beyond, _KERNEL3).view(bool) & hand
     if touch is not None:
         exits |= touch & hand
     if sl[0].start == 0:
@@ -480,13 +603,13 @@ def _exit_point(hand: np.ndarray, comp: np.ndarray, band: np.ndarray, sl: tuple[
         return None
     grown = cv2.dilate(exits.view(np.uint8), np.ones((5, 5), np.uint8))
     ne, elab = cv2.connectedComponents(grown, connectivity=8)
-    counts = np.bincount(elab[exits], minlength=ne)
+    ev, eu = _nonzero(exits)
+    el = elab[ev, eu]
+    counts = np.bincount(el, minlength=ne)
     counts[0] = 0
     ok = np.flatnonzero(counts / px_per_mm >= params.forearm_min_width_mm)
     if ok.size == 0:
         return None
-    ev, eu = np.nonzero(exits)
-    el = elab[ev, eu]
     cu = np.bincount(el, weights=eu, minlength=ne)[ok] / counts[ok]
     cv_ = np.bincount(el, weights=ev, minlength=ne)[ok] / counts[ok]
     if fingers_uv is None:
@@ -500,7 +623,7 @@ def _exit_point(hand: np.ndarray, comp: np.ndarray, band: np.ndarray, sl: tuple[
 def _elongated_end(uu: np.ndarray, vv: np.ndarray, zz: np.ndarray, px_per_mm: float,
                    params: SegmentationParams, fingers_uv: np.ndarray | None = None):
     """For a long blob without a visible exit, the end of its major axis holding the forearm."""
-    cu, cv_ = uu.mean(), vv.mean()
+    cu, cv_ = _mean(uu), _mean(vv)
     du, dv = uu - cu, vv - cv_
     cov = np.array([[np.sum(du * du), np.sum(du * dv)], [np.sum(du * dv), np.sum(dv * dv)]])
     evals, evecs = np.linalg.eigh(cov)
@@ -510,8 +633,8 @@ def _elongated_end(uu: np.ndarray, vv: np.ndarray, zz: np.ndarray, px_per_mm: fl
     if (hi - lo) / px_per_mm < params.elongated_min_mm:
         return None
     end_len = 0.2 * (hi - lo)
-    z_lo = float(np.median(zz[t <= lo + end_len]))
-    z_hi = float(np.median(zz[t >= hi - end_len]))
+    z_lo = float(_median(zz[t <= lo + end_len]))
+    z_hi = float(_median(zz[t >= hi - end_len]))
     if fingers_uv is not None:
         tf = (fingers_uv[0] - cu) * axis[0] + (fingers_uv[1] - cv_) * axis[1]
         sign = -1.0 if tf > 0 else 1.0
@@ -526,20 +649,22 @@ def _elongated_end(uu: np.ndarray, vv: np.ndarray, zz: np.ndarray, px_per_mm: fl
     return np.array([cu + axis[0] * end_t, cv_ + axis[1] * end_t])
 
 
-def _wrist_cut(hand: np.ndarray, exit_uv, px_per_mm: float, params: SegmentationParams):
+def _wrist_cut(hand: np.ndarray, exit_uv, px_per_mm: float, params: SegmentationParams,
+               pixels: tuple[np.ndarray, np.ndarray] | None = None):
     """Palm centre, palm radius, forearm direction and the cut ``(palm_uv, r, fdir, t_cut)``.
 
     All in the (crop) pixel coordinates of ``hand``; ``fdir`` and ``t_cut`` are None without an
-    exit. The hand is the part with ``(p - palm_uv) . fdir <= t_cut``.
+    exit. The hand is the part with ``(p - palm_uv) . fdir <= t_cut``. ``pixels`` is
+    ``_nonzero(hand)`` when already known.
     """
     hand_u8 = hand.view(np.uint8)
     if exit_uv is None:
         palm_uv, r_px = palm_from_mask(hand_u8)
         return palm_uv, r_px, None, None
-    vv, uu = np.nonzero(hand)
-    cen = np.array([uu.mean(), vv.mean()])
+    vv, uu = _nonzero(hand) if pixels is None else pixels
+    cen = np.array([_mean(uu), _mean(vv)])
     axis = exit_uv - cen
-    norm = float(np.hypot(*axis))
+    norm = math.hypot(axis[0], axis[1])
     if norm < 1e-6:
         palm_uv, r_px = palm_from_mask(hand_u8)
         return palm_uv, r_px, None, None
@@ -550,7 +675,7 @@ def _wrist_cut(hand: np.ndarray, exit_uv, px_per_mm: float, params: Segmentation
     distal[vv[keep], uu[keep]] = 1
     palm_uv, r_px = palm_from_mask(distal)
     fdir = exit_uv - palm_uv
-    fnorm = float(np.hypot(*fdir))
+    fnorm = math.hypot(fdir[0], fdir[1])
     if fnorm < 1e-6:
         return palm_uv, r_px, None, None
     fdir = fdir / fnorm
@@ -567,9 +692,10 @@ def _wrist_cut(hand: np.ndarray, exit_uv, px_per_mm: float, params: Segmentation
     prof = np.bincount(np.floor(s[sel] - t_lo).astype(np.intp), minlength=nb)[:nb]
     prof = prof.astype(np.float64)
     if prof.size >= 3:
-        prof = np.convolve(np.pad(prof, 1, mode='edge'), np.ones(3) / 3.0, mode='valid')
+        prof = np.convolve(np.concatenate((prof[:1], prof, prof[-1:])), _SMOOTH3, mode='valid')
     t_cut = t_lo + float(np.argmin(prof)) + 0.5
     return palm_uv, r_px, fdir, t_cut
+
 
 
 def regrow_fingers(segment: HandSegment, depth_mm: np.ndarray, intrinsics: Intrinsics,
@@ -586,7 +712,7 @@ def regrow_fingers(segment: HandSegment, depth_mm: np.ndarray, intrinsics: Intri
     ----------
     segment : HandSegment
         A found segment.
-    depth_mm : ndarray of shape (H, W), float32, mm
+    depth_mm : ndarray of shape (H, W), float32 (or integer) mm
     intrinsics : Intrinsics
     params : SegmentationParams
 
@@ -594,40 +720,96 @@ def regrow_fingers(segment: HandSegment, depth_mm: np.ndarray, intrinsics: Intri
     -------
     HandSegment
         The same segment with the grown mask (centre, box and palm fields unchanged).
+
+    Raises
+    ------
+    ImageDecodeError
+        When ``depth_mm`` is not a 2-D numeric array.
     """
     if not segment.found or params.regrow_reach_mm <= 0 or segment.palm_center_uv is None:
         return segment
+    grown = segment.mask.copy()
+    if not _regrow_into(grown, float(segment.depth_ref_mm), segment.palm_center_uv,
+                        segment.wrist_uv, segment.forearm_dir_uv, _as_depth(depth_mm), intrinsics,
+                        params):
+        return segment
+    return replace(segment, mask=grown)
+
+
+def _regrow_into(grown: np.ndarray, z_ref: float, palm_uv: np.ndarray, wrist_uv, forearm_dir_uv,
+                 depth_mm: np.ndarray, intrinsics: Intrinsics,
+                 params: SegmentationParams) -> bool:
+    """:func:`regrow_fingers` on the mask ``grown`` (float32 ``depth_mm``), in place.
+
+    The disc and the wrist's half-plane are drawn (1/16 pixel precision), so pixels within
+    about a pixel of their edges may differ from the exact geometric tests. Returns False
+    where :func:`regrow_fingers` returns the segment unchanged.
+    """
     h, w = depth_mm.shape
-    z_ref = float(segment.depth_ref_mm)
     reach_px = params.regrow_reach_mm * 0.5 * (intrinsics.fx + intrinsics.fy) / max(z_ref, 1.0)
-    cu, cv = (float(c) for c in segment.palm_center_uv)
+    cu, cv = (float(c) for c in palm_uv)
     u0, u1 = max(0, int(cu - reach_px)), min(w, int(cu + reach_px) + 1)
     v0, v1 = max(0, int(cv - reach_px)), min(h, int(cv + reach_px) + 1)
     if u1 <= u0 or v1 <= v0:
-        return segment
+        return False
     d = depth_mm[v0:v1, u0:u1]
-    vv, uu = np.ogrid[v0:v1, u0:u1]
-    with np.errstate(invalid='ignore'):
-        band = (d >= z_ref - params.regrow_near_mm) & (d <= z_ref + params.regrow_far_mm)
-    band &= (uu - cu) ** 2 + (vv - cv) ** 2 <= reach_px ** 2
-    if segment.forearm_dir_uv is not None and segment.wrist_uv is not None:
-        fdir = np.asarray(segment.forearm_dir_uv, np.float64)
-        wu, wv = (float(c) for c in segment.wrist_uv)
-        band &= (uu - wu) * fdir[0] + (vv - wv) * fdir[1] <= 0.0
-    mask = segment.mask[v0:v1, u0:u1]
+    mask = grown[v0:v1, u0:u1]
+    # The depth band (0/255; NaN is out; bounds rounded to float32 as numpy compares them).
+    band8 = cv2.inRange(d, float(np.float32(z_ref - params.regrow_near_mm)),
+                        float(np.float32(z_ref + params.regrow_far_mm)))
+    # Nothing outside this box can join: shrink it to the band and the mask (exact, see below).
+    bx, by, bw, bh = cv2.boundingRect(cv2.bitwise_or(band8, mask.view(np.uint8)))
+    if bw == 0 or bh == 0:
+        return False
+    mask = mask[by:by + bh, bx:bx + bw]
+    u0, v0 = u0 + bx, v0 + by
+    u1, v1 = u0 + bw, v0 + bh
+    # The disc and the hand side of the wrist, drawn (1/16 pixel precision).
+    keep = np.zeros((bh, bw), np.uint8)
+    cv2.circle(keep, (int(round((cu - u0) * 16)), int(round((cv - v0) * 16))),
+               int(reach_px * 16), 1, -1, cv2.LINE_8, 4)
+    if forearm_dir_uv is not None and wrist_uv is not None:
+        fu_, fv_ = (float(c) for c in forearm_dir_uv)
+        wu, wv = float(wrist_uv[0]) - u0, float(wrist_uv[1]) - v0
+        big_l = 2.0 * (bw + bh + abs(wu) + abs(wv))
+        # The forearm side: the wrist line's two far ends, pushed along the forearm.
+        q = np.array([[wu - fv_ * big_l, wv + fu_ * big_l], [wu + fv_ * big_l, wv - fu_ * big_l],
+                      [wu + fv_ * big_l + fu_ * big_l, wv - fu_ * big_l + fv_ * big_l],
+                      [wu - fv_ * big_l + fu_ * big_l, wv + fu_ * big_l + fv_ * big_l]])
+        cv2.fillConvexPoly(keep, np.round(q * 16).astype(np.int32), 0, cv2.LINE_8, 4)
+    band = cv2.bitwise_and(band8[by:by + bh, bx:bx + bw], keep).view(bool)
+    new = band & ~mask
+    if not new.any():
+        return True
     band |= mask
-    # Connectivity across the few-pixel dropout seams that sensors leave at depth steps.
+    # Connectivity across the few-pixel dropout seams that sensors leave at depth steps. The
+    # dilated squares of two pixels meet inside the two pixels' bounding box, so cropping to
+    # the bounding box of ``band`` does not change which pixels join.
     bridge = max(1, int(round(params.regrow_bridge_mm * intrinsics.fx / max(z_ref, 1.0))))
     joined = cv2.dilate(band.view(np.uint8), np.ones((2 * bridge + 1, 2 * bridge + 1), np.uint8))
     n, labels = cv2.connectedComponents(joined, connectivity=8)
     if n <= 1:
-        return segment
-    keep = np.zeros(n, bool)
-    keep[np.unique(labels[mask])] = True
-    keep[0] = False
-    grown = segment.mask.copy()
-    grown[v0:v1, u0:u1] |= keep[labels] & band
-    return replace(segment, mask=grown)
+        return False
+    # The labels under the mask (it is one blob, so nearly always a single one).
+    lab_lo, lab_hi, _, _ = cv2.minMaxLoc(labels, mask=np.ascontiguousarray(mask).view(np.uint8))
+    if lab_lo == lab_hi:
+        add = labels == int(lab_lo)
+    else:
+        keep = np.zeros(n, bool)
+        keep[labels[mask]] = True
+        keep[0] = False
+        add = keep[labels]
+    mask |= add & new
+    return True
+
+
+def _upsample(img: np.ndarray, step: int) -> np.ndarray:
+    """Each pixel repeated ``step`` times along both axes (nearest-neighbour upsampling)."""
+    h, w = img.shape
+    if step in (2, 4, 8):
+        # Exact for power-of-two factors (the source index is dst * 2^-k, no rounding).
+        return cv2.resize(img, (w * step, h * step), interpolation=cv2.INTER_NEAREST)
+    return np.broadcast_to(img[:, None, :, None], (h, step, w, step)).reshape(h * step, w * step)
 
 
 def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
@@ -660,65 +842,65 @@ def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
     if hf < 3 or wf < 3:
         return HandSegment.not_found(f'depth image too small ({hf}x{wf})')
     step = max(1, int(round(wf / float(params.work_width))))
-    d = d_full[::step, ::step]
+    d = np.ascontiguousarray(d_full[::step, ::step])
     h, w = d.shape
     fx, fy = float(intrinsics.fx) / step, float(intrinsics.fy) / step
-    with np.errstate(invalid='ignore'):
-        valid = (d >= params.min_depth_mm) & (d <= params.max_depth_mm)
-    if not valid.any():
+    # cv2.inRange is False for NaN; the bounds rounded to float32 as numpy would compare them.
+    lo32, hi32 = float(np.float32(params.min_depth_mm)), float(np.float32(params.max_depth_mm))
+    valid8 = cv2.inRange(d, lo32, hi32)
+    if cv2.countNonZero(valid8) == 0:
         return HandSegment.not_found('no valid depth in range')
-    kernel = np.ones((3, 3), np.uint8)
-    dbig = np.where(valid, d, _BIG_DEPTH)
+    # dbig: the depth, _BIG_DEPTH where invalid.
+    dbig = np.full((h, w), _BIG_DEPTH, np.float32)
+    cv2.copyTo(d, valid8, dbig)
     for _ in range(params.fill_holes_px):
         # Sensor dropouts inside the hand would break it into pieces: fill them with the nearest
-        # valid neighbour (the outline grows by as many pixels, trimmed at full resolution).
-        dbig = np.minimum(dbig, cv2.erode(dbig, kernel))
+        # valid neighbour (the outline grows by as many pixels, trimmed at full resolution). The
+        # 3x3 minimum includes the pixel itself.
+        dbig = cv2.erode(dbig, _KERNEL3)
     valid = dbig < _BIG_DEPTH
-    d0 = np.where(valid, dbig, np.float32(0.0))
-    dmin = cv2.erode(dbig, kernel)
-    fg = valid & ((d0 - dmin) <= params.depth_edge_mm)
-    fg, touch_big, big = _drop_big_structures(fg, d0, 0.5 * (fx + fy), params)
-    k_fr = 2 * params.fringe_px + 1
-    fringe = cv2.dilate(big.view(np.uint8), np.ones((k_fr, k_fr), np.uint8)).view(bool)
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(fg.view(np.uint8), connectivity=8,
-                                                           ltype=cv2.CV_32S)
+    dmin = cv2.erode(dbig, _KERNEL3)
+    fg = valid & ((dbig - dmin) <= params.depth_edge_mm)
+    fg, big = _drop_big_structures(fg, dbig, 0.5 * (fx + fy), params)
+    n, labels = cv2.connectedComponents(fg.view(np.uint8), connectivity=8, ltype=cv2.CV_32S)
     if n <= 1:
         return HandSegment.not_found('no valid depth in range')
-    # Metric area of each blob: sum of z^2 / (fx fy), via the bounding boxes' mean depth would be
-    # too coarse; a bincount over the low-resolution image is cheap.
-    area_mm2 = np.bincount(labels.ravel(), weights=(d0 * d0).ravel(), minlength=n) / (fx * fy)
+    # Metric area of each blob: sum of z^2 / (fx fy) (label 0, the background, is ignored).
+    # (Summed over the blob pixels only, in the same order: the same sums.)
+    on = np.flatnonzero(fg)
+    z_on = dbig.ravel()[on]
+    area_mm2 = np.bincount(labels.ravel()[on], weights=z_on * z_on, minlength=n) / (fx * fy)
     area_mm2[0] = 0.0
-    big = np.flatnonzero(area_mm2 >= params.min_hand_area_mm2)
-    if big.size == 0:
+    cands = np.flatnonzero(area_mm2 >= params.min_hand_area_mm2)
+    if cands.size == 0:
         return HandSegment.not_found(f'no blob of at least {params.min_hand_area_mm2:.0f} mm^2 '
                                      f'(largest {area_mm2.max():.0f} mm^2)')
-    big = big[np.argsort(-area_mm2[big])][:params.max_candidates]
+    cands = cands[np.argsort(-area_mm2[cands])][:params.max_candidates]
     crops = []
-    for lab in big:
-        x0, y0, bw, bh = (int(v) for v in stats[lab, :4])
+    for lab in cands:
+        eq = labels == lab
+        x0, y0, bw, bh = cv2.boundingRect(eq.view(np.uint8))
         sl = (slice(y0, y0 + bh), slice(x0, x0 + bw))
-        comp = labels[sl] == lab
-        zc = d0[sl][comp]
+        comp = np.ascontiguousarray(eq[sl])
+        zc = dbig[sl][comp]
         kth = min(zc.size - 1, int(zc.size * params.near_percentile / 100.0))
         near = float(np.partition(zc, kth)[kth])
         crops.append((near, sl, comp))
-    best = None
-    # Nearest first; the first hand-like region wins.
-    crops.sort(key=lambda c: c[0])
     # Nearest first; the first hand-like region wins unless one a little behind it has far more
     # fingers (the nearest is a bare arm hanging beside the body, a ball).
+    crops.sort(key=lambda c: c[0])
     found = []
     for near, sl, comp in crops:
         if found and near > found[0][0] + params.prefer_fingers_mm:
             break
-        r = _hand_region(comp, d0[sl], near, sl, (h, w), fx, fy, params, fringe[sl])
+        r = _hand_region(comp, dbig[sl], near, sl, (h, w), fx, fy, params, big)
         if r is not None:
             found.append(r)
     best = found[0] if found else None
     if len(found) > 1:
         edge = np.ones((h, w), bool)
         edge[2:-2, 2:-2] = False
-        fa = [_finger_area(r[4], d0[r[1]], edge[r[1]], fx, fy, params) for r in found]
+        fa = [_finger_area(r[4], dbig[r[1]], edge[r[1]], fx, fy, params) for r in found]
         k = int(np.argmax(fa))
         if fa[k] >= params.prefer_min_finger_mm2 and fa[k] >= params.prefer_fingers_ratio * fa[0]:
             best = found[k]
@@ -728,72 +910,91 @@ def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
                                      f'{params.hand_depth_band_mm:.0f} mm of its near end)')
     near, sl, comp, band, hand, band_mm = best
     y0, x0 = sl[0].start, sl[1].start
-    dc = d0[sl]
+    dc = dbig[sl]
     far_mm = near + band_mm
-    moved = _reanchor_on_fingers(comp, dc, band, hand, near, fx, fy, params)
+    vv, uu = _nonzero(hand)
+    zz = dc[vv, uu]
+    z_ref = float(_median(zz))
+    moved = _reanchor_on_fingers(comp, dc, band, hand, near, fx, fy, params, z_ref)
     if moved is not None:
         band, hand, near, far_mm = moved
-    vv, uu = np.nonzero(hand)
-    zz = dc[vv, uu]
-    z_ref = float(np.median(zz))
+        vv, uu = _nonzero(hand)
+        zz = dc[vv, uu]
+        z_ref = float(_median(zz))
     px_per_mm = 0.5 * (fx + fy) / z_ref
     fing = _finger_pieces(hand, z_ref, fx, fy, params)
-    fv, fu = np.nonzero(fing)
+    fv, fu = _nonzero(fing)
     fingers_uv = None
     if fu.size * (z_ref * z_ref) / (fx * fy) >= params.min_finger_area_mm2:
-        fingers_uv = np.array([fu.mean(), fv.mean()])
-    exit_uv = _exit_point(hand, comp, band, sl, (h, w), px_per_mm, params, touch_big[sl],
-                          fingers_uv)
+        fingers_uv = np.array([_mean(fu), _mean(fv)])
+    touch = None if big is None else _grown_crop(big, sl, 1)
+    exit_uv = _exit_point(hand, comp, band, sl, (h, w), px_per_mm, params, touch, fingers_uv)
     if exit_uv is None:
         exit_uv = _elongated_end(uu, vv, zz, px_per_mm, params, fingers_uv)
-    palm_uv, r_px, fdir, t_cut = _wrist_cut(hand, exit_uv, px_per_mm, params)
+    palm_uv, r_px, fdir, t_cut = _wrist_cut(hand, exit_uv, px_per_mm, params, (vv, uu))
 
-    # Full resolution: the band test inside the (grown) low-resolution hand region.
-    off = np.array([x0, y0], np.float64)
-    gx0, gy0 = max(0, (x0 - 1) * step), max(0, (y0 - 1) * step)
-    gx1 = min(wf, (sl[1].stop + 1) * step)
-    gy1 = min(hf, (sl[0].stop + 1) * step)
-    pad = np.zeros((gy1 - gy0, gx1 - gx0), np.uint8)
-    hy, hx = vv + y0, uu + x0
+    # Full resolution: the band test inside the (grown) low-resolution hand region, on the box
+    # of the blob grown by a pixel, cut down to that of the grown hand region and its 3x3
+    # neighbours (which the depth-step test sees; the same result as on the blob's box).
+    hx, hy, hbw, hbh = cv2.boundingRect(hand.view(np.uint8))
+    X0, Y0 = x0 + hx, y0 + hy
+    gx0 = max(0, (x0 - 1) * step, (X0 - 1) * step - 1)
+    gy0 = max(0, (y0 - 1) * step, (Y0 - 1) * step - 1)
+    gx1 = min(wf, (sl[1].stop + 1) * step, (X0 + hbw + 1) * step + 1)
+    gy1 = min(hf, (sl[0].stop + 1) * step, (Y0 + hbh + 1) * step + 1)
     pad_lr = np.zeros(((gy1 - gy0 + step - 1) // step + 2, (gx1 - gx0 + step - 1) // step + 2),
                       np.uint8)
-    pad_lr[hy - gy0 // step, hx - gx0 // step] = 1
+    py0, px0 = Y0 - gy0 // step, X0 - gx0 // step
+    pad_lr[py0:py0 + hbh, px0:px0 + hbw] = hand[hy:hy + hbh, hx:hx + hbw].view(np.uint8)
     if step > 1:
-        pad_lr = cv2.dilate(pad_lr, kernel)
-        up = np.repeat(np.repeat(pad_lr, step, axis=0), step, axis=1)
+        pad_lr = cv2.dilate(pad_lr, _KERNEL3)
         oy, ox = gy0 - (gy0 // step) * step, gx0 - (gx0 // step) * step
-        pad[:] = up[oy:oy + pad.shape[0], ox:ox + pad.shape[1]]
+        pad = _upsample(pad_lr, step)[oy:oy + gy1 - gy0, ox:ox + gx1 - gx0]
     else:
-        pad[:] = pad_lr[:pad.shape[0], :pad.shape[1]]
+        pad = pad_lr[:gy1 - gy0, :gx1 - gx0]
     dcf = d_full[gy0:gy1, gx0:gx1]
-    with np.errstate(invalid='ignore'):
-        inband = (dcf >= max(params.min_depth_mm, near - params.depth_edge_mm)) & \
-            (dcf <= far_mm)
+    # The band (0/255; NaN is out; bounds rounded to float32 as numpy compares them).
+    lo_f = float(np.float32(max(params.min_depth_mm, near - params.depth_edge_mm)))
+    inb8 = cv2.inRange(dcf, lo_f, float(np.float32(far_mm)))
+    full8 = cv2.bitwise_and(inb8, pad)
     if step > 1:
-        dbf = np.where(inband, dcf, _BIG_DEPTH)
-        inband &= (np.where(inband, dcf, 0) - cv2.erode(dbf, kernel)) <= params.depth_edge_mm
-    full = inband & pad.astype(bool)
+        # Depth steps at full resolution (only where the grown hand region is: the 3x3 minimum
+        # of a pixel in it sees its in-band neighbours, all of them within the padded box).
+        dbf = np.full(dcf.shape, _BIG_DEPTH, np.float32)
+        cv2.copyTo(dcf, inb8, dbf)
+        full8 &= ((dbf - cv2.erode(dbf, _KERNEL3)) <= params.depth_edge_mm).view(np.uint8)
+    full = full8.view(bool)
     # Geometry back to full-resolution pixel coordinates of the crop.
     scale = float(step)
-    palm_g = (palm_uv + off) * scale - np.array([gx0, gy0])
-    yy, xx = np.nonzero(full)
+    palm_g = (palm_uv + np.array([x0, y0], np.float64)) * scale - np.array([gx0, gy0])
+    yy, xx = _nonzero(full)
     if fdir is not None:
         s_full = (xx - palm_g[0]) * fdir[0] + (yy - palm_g[1]) * fdir[1]
         t_cut_g = t_cut * scale
-        cut = s_full <= t_cut_g
-        full[yy[~cut], xx[~cut]] = False
+        cut = s_full > t_cut_g
+        full[yy[cut], xx[cut]] = False
         slab = np.abs(s_full - t_cut_g) <= max(1.0, 0.5 * scale)
         if slab.any():
-            wrist_g = np.array([xx[slab].mean(), yy[slab].mean()])
+            wrist_g = np.array([_mean(xx[slab]), _mean(yy[slab])])
         else:
             wrist_g = palm_g + fdir * t_cut_g
+        keep = ~cut
+        yy, xx = yy[keep], xx[keep]
     else:
         wrist_g = None
-    if not full.any():
+    if yy.size == 0:
         return HandSegment.not_found('the hand region is empty at full resolution')
-    full = _component_at(full.view(np.uint8), palm_g) if fdir is not None else \
-        _largest_component(full.view(np.uint8))
-    yy, xx = np.nonzero(full)
+    # One connected piece: the one at the palm centre (with a forearm), else the largest.
+    n, labels = cv2.connectedComponents(full8, connectivity=8)
+    if n > 2:
+        lab = 0
+        if fdir is not None:
+            lab = int(labels[int(round(palm_g[1])), int(round(palm_g[0]))])
+        if lab == 0:
+            lab = 1 + int(np.argmax(np.bincount(labels.ravel(), minlength=n)[1:]))
+        full = labels == lab
+        on = labels[yy, xx] == lab
+        yy, xx = yy[on], xx[on]
     zf = dcf[yy, xx].astype(np.float64)
     fxf, fyf = float(intrinsics.fx), float(intrinsics.fy)
     hand_area = float(np.sum(zf * zf)) / (fxf * fyf)
@@ -801,18 +1002,22 @@ def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
         return HandSegment.not_found(f'hand after the wrist cut is too small ({hand_area:.0f} '
                                      f'mm^2)')
     gu, gv = xx + gx0, yy + gy0
-    center_mm = np.array([np.mean((gu - intrinsics.cx) * zf) / fxf,
-                          np.mean((gv - intrinsics.cy) * zf) / fyf, zf.mean()], np.float32)
-    palm_uv_f, r_f = palm_from_mask(full.view(np.uint8))
+    center_mm = np.array([_mean((gu - intrinsics.cx) * zf) / fxf,
+                          _mean((gv - intrinsics.cy) * zf) / fyf, _mean(zf)], np.float32)
+    palm_uv_f, r_f = palm_from_mask(full)
     mask = np.zeros((hf, wf), bool)
     mask[gy0:gy1, gx0:gx1] = full
-    z_ref = float(np.median(zf))
+    z_ref = float(_median(zf))
     goff = np.array([gx0, gy0], np.float32)
-    return regrow_fingers(HandSegment(
+    palm_c = (palm_uv_f + goff).astype(np.float32)
+    wrist_uv = None if wrist_g is None else (wrist_g + goff).astype(np.float32)
+    fdir32 = None if fdir is None else fdir.astype(np.float32)
+    if params.regrow_reach_mm > 0:
+        # regrow_fingers, on the new mask in place.
+        _regrow_into(mask, z_ref, palm_c, wrist_uv, fdir32, d_full, intrinsics, params)
+    return HandSegment(
         found=True, reason='', mask=mask, center_mm=center_mm,
-        center_uv=np.array([gu.mean(), gv.mean()], np.float32), depth_ref_mm=z_ref,
+        center_uv=np.array([_mean(gu), _mean(gv)], np.float32), depth_ref_mm=z_ref,
         bbox=(int(gu.min()), int(gv.min()), int(gu.max()) + 1, int(gv.max()) + 1),
-        wrist_uv=None if wrist_g is None else (wrist_g + goff).astype(np.float32),
-        forearm_dir_uv=None if fdir is None else fdir.astype(np.float32),
-        palm_center_uv=(palm_uv_f + goff).astype(np.float32), palm_radius_px=float(r_f),
-        palm_radius_mm=float(r_f) * z_ref / (0.5 * (fxf + fyf))), d_full, intrinsics, params)
+        wrist_uv=wrist_uv, forearm_dir_uv=fdir32, palm_center_uv=palm_c,
+        palm_radius_px=float(r_f), palm_radius_mm=float(r_f) * z_ref / (0.5 * (fxf + fyf)))

@@ -18,11 +18,13 @@ import numpy as np
 from ihpe_ros.camera import Intrinsics
 from ihpe_ros.cascade import CascadedHandRegressor
 from ihpe_ros.features import prepare_feature_image
+from ihpe_ros.finger_verifier import MODEL_NAME as VERIFIER_NAME
+from ihpe_ros.finger_verifier import FingerVerifier
 from ihpe_ros.fingers import FingerParams, assign_fingers, detect_stretched_fingers
 from ihpe_ros.joints import FINGER_JOINTS, NUM_FINGERS, NUM_JOINTS
 from ihpe_ros.result import TrackResult
 from ihpe_ros.segmentation import SegmentationParams, segment_hand
-from ihpe_ros.voting import VotingForest, VotingParams, vote_joints
+from ihpe_ros.voting import VotingForest, VotingParams, shift_along_fingers, vote_joints
 
 __all__ = ['HandTracker', 'TrackerConfig', 'clamp_to_frustum', 'decimate', 'decimation_factor',
            'depth_to_mm']
@@ -36,6 +38,12 @@ class TrackerConfig:
     ----------
     segmentation : SegmentationParams
     fingers : FingerParams
+        Thresholds of the stretched-finger detector (the paper's decision).
+    verify_fingers : bool
+        With a finger verifier loaded (``finger_verifier.*`` in the model folder), detect with
+        its loose candidate settings and keep the candidates that pass ``fingers``' thresholds
+        or that the verifier accepts (:mod:`ihpe_ros.finger_verifier`); False uses the
+        thresholds alone.
     voting : VotingParams
     refine : bool
         Run the stretched-finger refinement (False gives the paper's baseline).
@@ -49,6 +57,7 @@ class TrackerConfig:
 
     segmentation: SegmentationParams = field(default_factory=SegmentationParams)
     fingers: FingerParams = field(default_factory=FingerParams)
+    verify_fingers: bool = True
     voting: VotingParams = field(default_factory=VotingParams)
     refine: bool = True
     near_mm: float = 50.0
@@ -158,19 +167,24 @@ class HandTracker:
     Parameters
     ----------
     model_dir : str or Path, optional
-        Folder with ``cascade.npz/json`` and ``voting.npz/json``; the shipped ``models/`` by
-        default. Loading validates every file (no pickle) and raises
-        :class:`~ihpe_ros.errors.ModelFileError` naming the file when one is missing or corrupt.
+        Folder with ``cascade.npz/json`` and ``voting.npz/json`` (and, optionally,
+        ``finger_verifier.npz/json``); the shipped ``models/`` by default. Loading validates
+        every file (no pickle) and raises :class:`~ihpe_ros.errors.ModelFileError` naming the
+        file when one is missing or corrupt.
     config : TrackerConfig, optional
     cascade : CascadedHandRegressor, optional
         An already loaded baseline (instead of reading it from ``model_dir``).
     voting : VotingForest, optional
         An already loaded voting forest.
+    verifier : FingerVerifier, optional
+        An already loaded finger verifier; by default read from ``model_dir`` when it holds
+        one, else the detector's thresholds decide alone.
     """
 
     def __init__(self, model_dir: str | Path | None = None, config: TrackerConfig | None = None,
                  cascade: CascadedHandRegressor | None = None,
-                 voting: VotingForest | None = None) -> None:
+                 voting: VotingForest | None = None,
+                 verifier: FingerVerifier | None = None) -> None:
         if model_dir is None and (cascade is None or voting is None):
             from ihpe_ros.resources import models_dir
             model_dir = models_dir()
@@ -178,6 +192,10 @@ class HandTracker:
         t0 = time.perf_counter()
         self.cascade = cascade if cascade is not None else CascadedHandRegressor.load(model_dir)
         self.voting = voting if voting is not None else VotingForest.load(model_dir)
+        if verifier is None and model_dir is not None and (
+                Path(model_dir) / f'{VERIFIER_NAME}.json').exists():
+            verifier = FingerVerifier.load(model_dir)
+        self.verifier = verifier
         self.model_load_s = time.perf_counter() - t0
         self.model_dir = Path(model_dir) if model_dir is not None else None
 
@@ -191,6 +209,46 @@ class HandTracker:
         except ValueError as err:
             return TrackResult.no_hand(f'bad depth image: {err}')
         return self.track_mm(depth_mm, intrinsics)
+
+    def finger_candidates(self, depth_mm: np.ndarray, intrinsics: Intrinsics,
+                          params: FingerParams) -> tuple[list, np.ndarray] | None:
+        """The steps of :meth:`track_mm` up to finger detection, for training a verifier.
+
+        Decimation, segmentation and the baseline as in :meth:`track_mm`, then the detector
+        with ``params`` (no verifier, no naming).
+
+        Parameters
+        ----------
+        depth_mm : ndarray of shape (H, W)
+            Depth, mm.
+        intrinsics : Intrinsics
+        params : FingerParams
+
+        Returns
+        -------
+        (list of DetectedFinger, ndarray of shape (21, 3)) or None
+            The candidates (camera frame, so they compare with labels at full resolution) and
+            the baseline joints, mm; None without a hand.
+        """
+        depth_mm = np.asarray(depth_mm)
+        if depth_mm.ndim != 2 or depth_mm.shape != (intrinsics.height, intrinsics.width):
+            return None
+        factor = decimation_factor(intrinsics.width, self.config.max_width)
+        if factor > 1:
+            depth_mm, intrinsics = decimate(depth_mm, intrinsics, factor)
+        depth_mm = depth_mm.astype(np.float32, copy=True)
+        depth_mm[~np.isfinite(depth_mm) | (depth_mm < 0)] = 0.0
+        segment = segment_hand(depth_mm, intrinsics, self.config.segmentation)
+        if not segment.found:
+            return None
+        baseline = self.cascade.predict(depth_mm, intrinsics, segment=segment)
+        if not np.all(np.isfinite(baseline)):
+            return None
+        baseline = clamp_to_frustum(baseline, intrinsics, self.config.near_mm,
+                                    self.config.far_mm)
+        detected = detect_stretched_fingers(segment.mask, depth_mm, intrinsics, params,
+                                            segment.palm_center_uv)
+        return detected, baseline
 
     def track_mm(self, depth_mm: np.ndarray, intrinsics: Intrinsics,
                  refine: bool | None = None) -> TrackResult:
@@ -245,8 +303,14 @@ class HandTracker:
         spread = np.zeros(NUM_JOINTS, np.float32)
         stretched = np.zeros(NUM_FINGERS, bool)
         if refine:
-            detected = detect_stretched_fingers(segment.mask, depth_mm, intrinsics,
-                                                config.fingers, segment.palm_center_uv)
+            if self.verifier is not None and config.verify_fingers:
+                detected = detect_stretched_fingers(segment.mask, depth_mm, intrinsics,
+                                                    self.verifier.candidate_params,
+                                                    segment.palm_center_uv)
+                detected = self.verifier.keep(detected, baseline, config.fingers)
+            else:
+                detected = detect_stretched_fingers(segment.mask, depth_mm, intrinsics,
+                                                    config.fingers, segment.palm_center_uv)
             assigned = assign_fingers(detected, baseline) if detected else {}
             t3 = time.perf_counter()
             timings['finger_detection'] = (t3 - t2) * 1e3
@@ -262,8 +326,10 @@ class HandTracker:
                 feature_image = prepare_feature_image(depth_mm, segment.mask)
                 votes = vote_joints(self.voting, depth_mm, segment.mask, intrinsics, joints,
                                     np.array(update), config.voting, feature_image)
-                joints = votes.joints_mm
                 refined = votes.refined
+                joints = shift_along_fingers(
+                    votes.joints_mm, refined, config.voting.axial_shift_mm,
+                    config.voting.axial_shift_per_px, 0.5 * (intrinsics.fx + intrinsics.fy))
                 spread = votes.spread_mm
             timings['voting'] = (time.perf_counter() - t3) * 1e3
             if not np.all(np.isfinite(joints)):

@@ -34,6 +34,7 @@ import numpy as np
 from ihpe_ros.camera import Intrinsics
 from ihpe_ros.errors import ModelFileError
 from ihpe_ros.features import (
+    BACKGROUND_MM,
     pixel_features,
     prepare_feature_image,
     random_offset_pairs,
@@ -44,12 +45,15 @@ from ihpe_ros.frames import LabelledFrame
 from ihpe_ros.joints import FINGER_JOINTS, NUM_JOINTS
 from ihpe_ros.model_io import load_model, save_model
 
-__all__ = ['VotingForest', 'VotingParams', 'VoteResult', 'vote_joints', 'voting_samples']
+__all__ = ['VotingForest', 'VotingParams', 'VoteResult', 'shift_along_fingers', 'vote_joints',
+           'voting_samples']
 
 MODEL_KIND = 'voting'
 MODEL_NAME = 'voting'
 #: (15,) int: the joints voting can update: PIP, DIP and TIP of every finger.
 VOTABLE_JOINTS = FINGER_JOINTS[:, 1:].reshape(-1)
+#: Threshold of leaves in the traversal table: above any feature, finite (so products stay so).
+_LEAF_THRESHOLD = np.float32(1e30)
 
 
 @dataclass(frozen=True)
@@ -69,6 +73,14 @@ class VotingParams:
         Width of the distance weight, mm.
     max_voters : int
         At most this many voters per joint (the nearest ones), to bound the time per frame.
+    axial_shift_mm, axial_shift_per_px : tuple of 3 float
+        After voting, each refined PIP, DIP and TIP moves along its finger, towards the tip, by
+        ``axial_shift_mm + axial_shift_per_px * pixel_mm`` mm, where ``pixel_mm`` is the size of
+        a pixel at the joint's depth (depth / focal length, mm; :func:`shift_along_fingers`).
+        The mean of the votes falls short of the joint, the more so the coarser the pixels: the
+        forest's offsets shrink towards zero and a fingertip's voters all lie on one side of it.
+        The defaults were fitted on training subjects 0-7 with ``tools/calibrate_voting.py``
+        (never on the held-out subject); zeros give the paper's plain mean.
     """
 
     radius_mm: float = 10.0
@@ -76,6 +88,8 @@ class VotingParams:
     weighting: str = 'none'
     sigma_mm: float = 6.0
     max_voters: int = 32
+    axial_shift_mm: tuple[float, float, float] = (-0.59, 3.04, 2.32)
+    axial_shift_per_px: tuple[float, float, float] = (0.92, 0.70, 1.84)
 
 
 @dataclass
@@ -100,6 +114,47 @@ class VoteResult:
     spread_mm: np.ndarray
 
 
+def shift_along_fingers(joints_mm: np.ndarray, refined: np.ndarray,
+                        shift_mm: tuple[float, float, float],
+                        shift_per_px: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                        focal_px: float = 1.0) -> np.ndarray:
+    """Move the refined PIP, DIP and TIP of each finger along the finger.
+
+    Parameters
+    ----------
+    joints_mm : ndarray of shape (21, 3)
+        Pose, MSRA order, camera frame, mm.
+    refined : ndarray of shape (21,), bool
+        Joints that came from votes; only these move.
+    shift_mm, shift_per_px : tuple of 3 float
+        For PIP, DIP and TIP: the joint moves ``shift_mm + shift_per_px * z / focal_px`` mm
+        (``z`` its depth, so ``z / focal_px`` is the pixel size there), positive towards the
+        tip, along the unit vector from the finger's PIP to its TIP.
+    focal_px : float
+        Focal length of the image the joints were found in, pixels.
+
+    Returns
+    -------
+    ndarray of shape (21, 3), same dtype as ``joints_mm``
+    """
+    out = np.array(joints_mm, copy=True)
+    base = np.asarray(shift_mm, np.float64).reshape(3)
+    slope = np.asarray(shift_per_px, np.float64).reshape(3)
+    if not (np.any(base) or np.any(slope)) or not np.any(refined):
+        return out
+    chains = FINGER_JOINTS[:, 1:]                                        # (5, 3) PIP, DIP, TIP
+    pose = out[chains].astype(np.float64)                                # (5, 3, 3)
+    axis = pose[:, 2] - pose[:, 0]
+    length = np.linalg.norm(axis, axis=1, keepdims=True)
+    axis = np.divide(axis, length, out=np.zeros_like(axis), where=length > 1e-6)
+    pixel_mm = pose[:, :, 2] / max(float(focal_px), 1e-6)                # (5, 3)
+    distance = base[None, :] + slope[None, :] * pixel_mm                 # (5, 3)
+    move = np.asarray(refined, bool)[chains]
+    moved = pose + axis[:, None, :] * distance[:, :, None]
+    out[chains[move]] = moved[move].astype(out.dtype)
+    return out
+
+
 def _surface_points(depth_mm: np.ndarray, pixels_uv: np.ndarray,
                     intrinsics: Intrinsics) -> np.ndarray:
     """(N, 2) int pixels with valid depth -> (N, 3) float64 surface points, mm."""
@@ -122,12 +177,16 @@ def _nearest_joints(points: np.ndarray, joints: np.ndarray) -> tuple[np.ndarray,
     """
     # |p - q|^2 = |p|^2 - 2 p.q + |q|^2 in float32 about the joints' mean (one matrix product),
     # then the exact float64 distance to the winner only.
+    # (2 q) is exact, so p @ (2 q).T equals 2 (p @ q.T) bit for bit.
     centre = joints.mean(axis=0)
     p = (points - centre).astype(np.float32)
     q = (joints - centre).astype(np.float32)
-    squared = (q * q).sum(axis=1)[None, :] - 2.0 * (p @ q.T)
+    squared = p @ (q + q).T
+    np.subtract((q * q).sum(axis=1)[None, :], squared, out=squared)
     nearest = np.argmin(squared, axis=1)
-    distance = np.linalg.norm(points - joints[nearest], axis=1)
+    delta = points - joints[nearest]
+    delta *= delta
+    distance = np.sqrt(delta.sum(axis=1))
     return nearest, distance
 
 
@@ -291,6 +350,11 @@ class VotingForest:
         n = len(pixels_uv)
         if n == 0:
             return np.zeros((0, 3), np.float32)
+        pixels_uv = np.asarray(pixels_uv)
+        depth_at_pixels = np.asarray(depth_at_pixels, dtype=np.float32)
+        if isinstance(self.forest_, CompactForest):
+            return self._predict_pixels(feature_image, pixels_uv, depth_at_pixels, focal_px)
+        # Any other forest object (e.g. a recording wrapper): the generic lazy traversal.
         offsets = self.offsets_                                             # (F_used, 2, 2)
         scale = (np.float32(focal_px) / np.maximum(depth_at_pixels, 1.0)).astype(np.float32)
         u0 = pixels_uv[:, 0].astype(np.float32)
@@ -306,6 +370,104 @@ class VotingForest:
             return first - second
 
         return self.forest_.predict_lazy(feature_fn, n)
+
+    def _node_table(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """The voting forest as one record per node, built once per (forest, offsets).
+
+        Returns
+        -------
+        steps : ndarray of shape (n_nodes, 4), int32
+            ``(threshold, left, right, feature)``: the threshold's float32 bits
+            (``_LEAF_THRESHOLD`` at leaves), the children's node ids (a leaf's children are
+            itself) and the node's offset pair (row of ``probes``; 0 at leaves).
+        probes : ndarray of shape (n_features, 4), float32
+            ``(du1, dv1, du2, dv2)`` of each offset pair, mm.
+        reach_mm : float
+            Largest absolute offset component, mm.
+        """
+        key = getattr(self, '_table_key', (None, None))
+        if key[0] is not self.forest_ or key[1] is not self.offsets_:
+            forest = self.forest_
+            child, threshold, feature, _ = forest.traversal_arrays()
+            split = forest.children_left >= 0
+            probes = np.ascontiguousarray(np.asarray(self.offsets_, np.float32).reshape(-1, 4))
+            steps = np.zeros((forest.n_nodes, 4), dtype=np.int32)
+            steps[:, 0] = np.where(split, threshold, _LEAF_THRESHOLD).astype(np.float32).view(
+                np.int32)
+            steps[:, 1:3] = child.reshape(-1, 2)
+            steps[:, 3] = feature
+            reach = float(np.abs(probes).max()) if probes.size else 0.0
+            self._table = (steps, probes, reach)
+            self._table_key = (self.forest_, self.offsets_)
+        return self._table
+
+    def _predict_pixels(self, feature_image: np.ndarray, pixels_uv: np.ndarray,
+                        depth_at_pixels: np.ndarray, focal_px: float) -> np.ndarray:
+        """:meth:`predict_offsets` of a CompactForest: all trees and voters in one traversal.
+
+        Every (voter, tree) walks down one level per step (leaves loop onto themselves); the
+        probes read a crop of the feature image around the voters, bordered with background wide
+        enough for the longest probe, so no read needs a bounds test. The arithmetic is that of
+        :func:`ihpe_ros.features.read_feature_image` in float32, so the outputs are the same.
+        """
+        forest = self.forest_
+        steps, probes, reach_mm = self._node_table()
+        roots = forest.traversal_arrays()[3]
+        n, n_trees = len(pixels_uv), forest.n_trees
+        h, w = feature_image.shape
+        scale = (np.float32(focal_px) / np.maximum(depth_at_pixels, 1.0)).astype(np.float32)
+        u0 = pixels_uv[:, 0].astype(np.float32)
+        v0 = pixels_uv[:, 1].astype(np.float32)
+        # Crop [ulo, uhi] x [vlo, vhi] (inclusive): every probe lands inside it.
+        margin = int(np.ceil(reach_mm * float(scale.max()))) + 2
+        ulo, uhi = int(np.floor(u0.min())) - margin, int(np.ceil(u0.max())) + margin
+        vlo, vhi = int(np.floor(v0.min())) - margin, int(np.ceil(v0.max())) + margin
+        clip = (uhi - ulo + 1) * (vhi - vlo + 1) > 4 * (h + 2) * (w + 2)
+        if clip:
+            # Very near voters (huge probe reach): clip reads into a one-pixel border instead.
+            ulo, vlo, uhi, vhi = -1, -1, w, h
+        wc, hc = uhi - ulo + 1, vhi - vlo + 1
+        crop = np.full((hc, wc), np.float32(BACKGROUND_MM), dtype=np.float32)
+        iu0, iu1, iv0, iv1 = max(ulo, 0), min(uhi + 1, w), max(vlo, 0), min(vhi + 1, h)
+        if iu1 > iu0 and iv1 > iv0:
+            crop[iv0 - vlo:iv1 - vlo, iu0 - ulo:iu1 - ulo] = feature_image[iv0:iv1, iu0:iu1]
+        flat = crop.reshape(-1)
+        # (u, v) -> u + v * wc - origin, exact in float32 (integers below 2**24).
+        to_index = np.array([1.0, wc], dtype=np.float32)
+        origin = np.float32(vlo * wc + ulo)
+
+        k = n * n_trees
+        s = np.repeat(scale, 4 * n_trees).reshape(k, 4)
+        base = np.repeat(np.column_stack([u0, v0, u0, v0]), n_trees, axis=0)  # (K, 4)
+        high = np.tile(np.array([w, h, w, h], np.float32), (k, 1)) if clip else None
+        node = np.broadcast_to(roots.astype(np.int32), (n, n_trees)).reshape(k)
+        probe = np.empty((k, 4), dtype=np.float32)
+        pairs = probe.reshape(2 * k, 2)
+        index = np.empty(2 * k, dtype=np.float32)
+        flat_index = np.empty(2 * k, dtype=np.intp)
+        reads = np.empty(2 * k, dtype=np.float32)
+        step = np.empty((k, 4), dtype=np.int32)
+        threshold = step[:, 0].view(np.float32)
+        feature = np.empty(k, dtype=np.float32)
+        go_right = np.empty(k, dtype=bool)
+        for _ in range(forest.max_depth):
+            steps.take(node, axis=0, out=step, mode='clip')                # (K, 4)
+            probes.take(step[:, 3], axis=0, out=probe, mode='clip')
+            probe *= s
+            probe += base
+            probe += np.float32(0.5)
+            np.floor(probe, out=probe)
+            if clip:
+                np.maximum(probe, np.float32(-1.0), out=probe)
+                np.minimum(probe, high, out=probe)
+            np.matmul(pairs, to_index, out=index)                          # (2K,)
+            index -= origin
+            flat_index[:] = index
+            flat.take(flat_index, out=reads, mode='clip')
+            np.subtract(reads[0::2], reads[1::2], out=feature)
+            np.greater(feature, threshold, out=go_right)
+            node = np.where(go_right, step[:, 2], step[:, 1])
+        return forest.leaf_mean(node, n)
 
     def save(self, directory: str | Path, extra_manifest: dict | None = None) -> tuple[Path, Path]:
         """Write ``voting.npz`` and ``voting.json`` into ``directory``."""
@@ -347,6 +509,7 @@ class VotingForest:
         model.n_training_samples_ = training.get('samples', 0)
         model.n_training_frames_ = training.get('frames', 0)
         model.manifest_ = manifest
+        model._node_table()     # build the traversal table now, not on the first frame
         return model
 
 
@@ -396,53 +559,90 @@ def vote_joints(forest: VotingForest, depth_mm: np.ndarray, mask: np.ndarray,
     v1 = int(min(h, np.ceil((uvz[:, 1] + reach_px).max()) + 1))
     if u1 <= u0 or v1 <= v0:
         return VoteResult(joints, refined, votes, spread)
-    box = mask[v0:v1, u0:u1] & (depth_mm[v0:v1, u0:u1] > 0)
-    vv, uu = np.nonzero(box)
+    box_depth = depth_mm[v0:v1, u0:u1]
+    valid = mask[v0:v1, u0:u1] & (box_depth > 0)
+    vv, uu = np.nonzero(valid)
     if uu.size == 0:
         return VoteResult(joints, refined, votes, spread)
-    pixels = np.column_stack([uu + u0, vv + v0])
-    points = _surface_points(depth_mm, pixels, intrinsics)
+    pixel_depth = box_depth[valid]
+    uu += u0
+    vv += v0
+    # Surface points, as Intrinsics.unproject computes them (float64).
+    points = np.empty((uu.size, 3), dtype=np.float64)
+    points[:, 2] = pixel_depth
+    z = points[:, 2]
+    np.multiply(uu - intrinsics.cx, z, out=points[:, 0])
+    points[:, 0] /= intrinsics.fx
+    np.multiply(vv - intrinsics.cy, z, out=points[:, 1])
+    points[:, 1] /= intrinsics.fy
     nearest, nearest_distance = _nearest_joints(points, pose)
     votable = np.zeros(NUM_JOINTS, bool)
     votable[update] = True
-    wanted = votable[nearest] & (nearest_distance < search_mm)
-    if not np.any(wanted):
+    candidates = np.flatnonzero(votable[nearest] & (nearest_distance < search_mm))
+    if candidates.size == 0:
         return VoteResult(joints, refined, votes, spread)
 
-    # Choose the voters of each joint: within the radius, or twice it when too few.
-    voter_idx = []
-    for joint in update:
-        own = np.flatnonzero(wanted & (nearest == joint))
-        inside = own[nearest_distance[own] < params.radius_mm]
-        if inside.size < params.min_votes:
-            inside = own
-        if inside.size < params.min_votes:
-            continue
-        order = np.argsort(nearest_distance[inside])[:params.max_voters]
-        voter_idx.append(inside[order])
-    if not voter_idx:
+    # Choose the voters of each joint: within the radius, or twice it when too few; at most
+    # max_voters, the nearest. Sorted by joint then distance, a joint's pixels inside the radius
+    # are the first of its run.
+    cand_joint = nearest[candidates]
+    cand_distance = nearest_distance[candidates]
+    order = np.lexsort((cand_distance, cand_joint))
+    candidates, cand_joint = candidates[order], cand_joint[order]
+    own = np.bincount(cand_joint, minlength=NUM_JOINTS)
+    inside = np.bincount(cand_joint[cand_distance[order] < params.radius_mm],
+                         minlength=NUM_JOINTS)
+    take = np.where(inside >= params.min_votes, inside,
+                    np.where(own >= params.min_votes, own, 0))
+    take = np.minimum(take, max(int(params.max_voters), 0))
+    rank = np.arange(candidates.size) - (np.cumsum(own) - own)[cand_joint]
+    keep = rank < take[cand_joint]
+    voters = candidates[keep]
+    if voters.size == 0:
         return VoteResult(joints, refined, votes, spread)
-    voters = np.concatenate(voter_idx)
+    voted = np.flatnonzero(take)                                       # ascending joints
+    count = take[voted]
+    starts = np.cumsum(count) - count
+
+    voter_pixels = np.column_stack([uu[voters], vv[voters]])
+    voter_depth = pixel_depth[voters].astype(np.float32)
     if feature_image is None:
-        feature_image = prepare_feature_image(depth_mm, mask)
-    voter_depth = depth_mm[pixels[voters, 1], pixels[voters, 0]].astype(np.float32)
-    offsets = forest.predict_offsets(feature_image, pixels[voters], voter_depth, intrinsics.fx)
+        feature_image = _feature_image_around(depth_mm, mask, voter_pixels, voter_depth,
+                                              forest, intrinsics.fx)
+    offsets = forest.predict_offsets(feature_image, voter_pixels, voter_depth, intrinsics.fx)
     ballots = points[voters] + offsets.astype(np.float64)
-
-    start = 0
-    for chosen in voter_idx:
-        stop = start + chosen.size
-        joint = nearest[chosen[0]]
-        joint_ballots = ballots[start:stop]
-        if params.weighting == 'distance':
-            weight = np.exp(-0.5 * (nearest_distance[chosen] / params.sigma_mm) ** 2)
-            weight = weight / max(weight.sum(), 1e-12)
-            estimate = (joint_ballots * weight[:, None]).sum(axis=0)
-        else:
-            estimate = joint_ballots.mean(axis=0)
-        joints[joint] = estimate
-        refined[joint] = True
-        votes[joint] = chosen.size
-        spread[joint] = np.sqrt(np.mean(np.sum((joint_ballots - estimate) ** 2, axis=1)))
-        start = stop
+    if params.weighting == 'distance':
+        weight = np.exp(-0.5 * (nearest_distance[voters] / params.sigma_mm) ** 2)
+        total = np.maximum(np.add.reduceat(weight, starts), 1e-12)
+        weight = weight / np.repeat(total, count)
+        estimate = np.add.reduceat(ballots * weight[:, None], starts, axis=0)
+    else:
+        estimate = np.add.reduceat(ballots, starts, axis=0) / count[:, None]
+    residual = ballots - np.repeat(estimate, count, axis=0)
+    squared = np.sum(residual ** 2, axis=1)
+    joints[voted] = estimate
+    refined[voted] = True
+    votes[voted] = count
+    spread[voted] = np.sqrt(np.add.reduceat(squared, starts) / count)
     return VoteResult(joints, refined, votes, spread)
+
+
+def _feature_image_around(depth_mm: np.ndarray, mask: np.ndarray, pixels_uv: np.ndarray,
+                          depth_at_pixels: np.ndarray, forest: VotingForest,
+                          focal_px: float) -> np.ndarray:
+    """:func:`prepare_feature_image` filled only where the voters' probes can land.
+
+    Elsewhere the image holds :data:`BACKGROUND_MM`, which no probe reads: every probe lies
+    within ``max |offset| * focal_px / depth`` pixels of its voter.
+    """
+    h, w = depth_mm.shape
+    reach = float(np.abs(forest.offsets_).max()) if forest.offsets_.size else 0.0
+    scale = np.float32(focal_px) / np.maximum(depth_at_pixels, np.float32(1.0))
+    margin = int(np.ceil(reach * float(scale.max()))) + 2
+    u0 = max(int(pixels_uv[:, 0].min()) - margin, 0)
+    u1 = min(int(pixels_uv[:, 0].max()) + margin + 1, w)
+    v0 = max(int(pixels_uv[:, 1].min()) - margin, 0)
+    v1 = min(int(pixels_uv[:, 1].max()) + margin + 1, h)
+    image = np.full((h, w), np.float32(BACKGROUND_MM), dtype=np.float32)
+    image[v0:v1, u0:u1] = prepare_feature_image(depth_mm[v0:v1, u0:u1], mask[v0:v1, u0:u1])
+    return image

@@ -5,7 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ihpe_ros.convex_hull_peer import convex_hull_fingertips, match_tips_to_truth
+from ihpe_ros.convex_hull_peer import (
+    convex_hull_fingertips,
+    match_tips_one_to_one,
+    match_tips_to_truth,
+)
 from ihpe_ros.joints import FINGERTIPS
 
 
@@ -29,3 +33,18 @@ def test_empty_mask_gives_no_tips(test_frames):
     empty = np.zeros_like(frame.mask)
     assert convex_hull_fingertips(empty, frame.depth_mm, frame.intrinsics).shape == (0, 3)
     assert np.isnan(match_tips_to_truth(np.zeros((0, 3)), np.ones((2, 3)))).all()
+
+
+def test_one_to_one_matching_pairs_each_tip_once_within_the_gate():
+    truth = np.array([[0.0, 0.0, 400.0], [30.0, 0.0, 400.0], [200.0, 0.0, 400.0]])
+    # Two reported tips near the first true tip, one near the second, one far from all.
+    tips = np.array([[1.0, 0.0, 400.0], [4.0, 0.0, 400.0], [28.0, 0.0, 400.0],
+                     [500.0, 0.0, 400.0]])
+    match = match_tips_one_to_one(tips, truth, gate_mm=40.0)
+    np.testing.assert_allclose(match.errors_mm[:2], [1.0, 2.0])
+    assert np.isnan(match.errors_mm[2])          # nothing within 40 mm of the third
+    assert match.false_tips == 2                 # the second near-duplicate and the far one
+    # Nearest-tip matching, by contrast, lets one reported tip serve two true tips.
+    assert match_tips_to_truth(tips[:1], truth[:2]).tolist() == [1.0, 29.0]
+    empty = match_tips_one_to_one(np.zeros((0, 3)), truth)
+    assert np.isnan(empty.errors_mm).all() and empty.false_tips == 0

@@ -35,6 +35,22 @@ def test_prepare_feature_image_background_and_mask():
     assert_allclose(prepare_feature_image(depth), [[BACKGROUND_MM, 500], [600, 700]])
 
 
+@pytest.mark.parametrize('dtype', [np.float32, np.float64, np.uint16, np.int32])
+def test_prepare_feature_image_equals_its_definition(dtype):
+    rng = np.random.default_rng(2)
+    depth = (rng.random((30, 40)) * 1200 - 200).astype(dtype)
+    if depth.dtype.kind == 'f':
+        depth[0, :5] = [np.nan, np.inf, -np.inf, -0.0, 1e-50]
+    mask = rng.random((30, 40)) < 0.6
+    image32 = depth.astype(np.float32)
+    for m in (None, mask, mask.astype(np.uint8)):
+        keep = np.isfinite(image32) & (image32 > 0) & (True if m is None else m.astype(bool))
+        expected = np.where(keep, image32, np.float32(BACKGROUND_MM))
+        image = prepare_feature_image(depth, m)
+        assert image.dtype == np.float32 and not np.shares_memory(image, depth)
+        np.testing.assert_array_equal(image, expected)
+
+
 def test_prepare_feature_image_rejects_bad_shapes():
     with pytest.raises(ValueError, match='mask shape'):
         prepare_feature_image(np.ones((3, 3)), np.ones((2, 3), bool))

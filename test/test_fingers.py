@@ -203,3 +203,20 @@ def test_synthetic_frames_precision():
     # broken off the palm or thinned to 1-3 px by the sensor noise of far hands.
     assert tp / max(tp + fp, 1) >= 0.8
     assert tp / max(tp + fn, 1) >= 0.68
+
+
+def test_thresholds_applied_to_loose_candidates_match_the_strict_detector(test_frames):
+    from ihpe_ros.finger_verifier import CANDIDATE_PARAMS
+    from ihpe_ros.fingers import meets_thresholds
+
+    strict, agree = 0, 0
+    for frame in test_frames:
+        depth = frame.depth_mm.astype(np.float32)
+        direct = detect_stretched_fingers(frame.mask, depth, frame.intrinsics, FingerParams())
+        loose = detect_stretched_fingers(frame.mask, depth, frame.intrinsics, CANDIDATE_PARAMS)
+        passed = [f for f in loose if meets_thresholds(f, FingerParams())]
+        strict += len(direct)
+        for finger in direct:
+            agree += any(np.allclose(finger.contour_tip_uv, f.contour_tip_uv) for f in passed)
+        assert len(passed) >= len(direct) - 1
+    assert strict > 10 and agree >= 0.9 * strict

@@ -75,6 +75,24 @@ def test_predict_lazy_equals_predict_and_reads_few_features():
     assert sum(reads) <= 50 * 8 * forest.max_depth
 
 
+def test_custom_traversal_with_traversal_arrays_equals_predict():
+    X, y = _data()
+    model = train_forest(X, y, n_trees=5, max_depth=12, max_features=10)
+    forest, used = CompactForest.from_sklearn(model, values_dtype=np.float16)
+    Xu = np.ascontiguousarray(X[:40, used])
+    child, threshold, feature, roots = forest.traversal_arrays()
+    assert np.all(np.isinf(threshold[forest.children_left < 0]))
+    node = np.tile(roots, len(Xu))
+    sample = np.repeat(np.arange(len(Xu)), forest.n_trees)
+    for _ in range(forest.max_depth):
+        node = child[2 * node + (Xu[sample, feature[node]] > threshold[node])]
+    assert np.all(forest.children_left[node] < 0)
+    np.testing.assert_array_equal(forest.leaf_mean(node, len(Xu)), forest.predict(Xu))
+    # Each row is the mean of the trees' leaves (float16 values read as float32).
+    leaves = forest.values[forest.leaf_index[node]].astype(np.float32).reshape(40, 5, 3)
+    assert_allclose(forest.leaf_mean(node, 40), leaves.mean(axis=1), rtol=1e-6)
+
+
 def test_float16_values_close_and_smaller():
     X, y = _data()
     model = train_forest(X, y, n_trees=4)
@@ -118,3 +136,27 @@ def test_train_forest_rejects_unknown_kind():
     X, y = _data(50)
     with pytest.raises(ValueError, match='forest kind'):
         train_forest(X, y, kind='boosted')
+
+
+def test_saved_arrays_leave_out_the_left_children_of_depth_first_trees():
+    rng = np.random.default_rng(3)
+    X = rng.normal(size=(300, 6)).astype(np.float32)
+    y = X[:, :2] @ np.array([[1.0, 0.5], [-0.5, 2.0]])
+    forest, used = CompactForest.from_sklearn(train_forest(X, y, n_trees=3, max_depth=6,
+                                                           max_features=3))
+    X = X[:, used]
+    arrays = forest.to_arrays('f_')
+    assert 'f_children_left' not in arrays and 'f_leaf_index' not in arrays
+    back = CompactForest.from_arrays(arrays, 'f_')
+    np.testing.assert_array_equal(back.children_left, forest.children_left)
+    np.testing.assert_array_equal(back.predict(X), forest.predict(X))
+    # A forest numbered otherwise keeps its left children: swap the two subtrees of a root.
+    left, right = forest.children_left.copy(), forest.children_right.copy()
+    root = int(forest.roots[0])
+    left[root], right[root] = right[root], left[root]
+    swapped = CompactForest(left, right, forest.feature, forest.threshold, forest.leaf_index,
+                            forest.values, forest.roots, forest.tree_group, forest.n_features,
+                            forest.max_depth)
+    kept = swapped.to_arrays()
+    assert 'children_left' in kept
+    np.testing.assert_array_equal(CompactForest.from_arrays(kept).children_left, left)

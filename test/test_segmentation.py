@@ -14,7 +14,13 @@ from hypothesis import strategies as st
 
 from ihpe_ros.camera import MSRA_INTRINSICS, Intrinsics
 from ihpe_ros.errors import ImageDecodeError
-from ihpe_ros.segmentation import HandSegment, SegmentationParams, segment_hand
+from ihpe_ros.segmentation import (
+    HandSegment,
+    SegmentationParams,
+    palm_from_mask,
+    regrow_fingers,
+    segment_hand,
+)
 
 REAL = Path(__file__).resolve().parents[1].parent / 'shared' / 'real'
 
@@ -274,3 +280,108 @@ def test_real_frames_hand_without_body():
         area = float(np.sum(z.astype(np.float64) ** 2)) / (intr.fx * intr.fy)
         assert 4000 < area < 25000, (path, area)
         assert seg.wrist_uv is not None, path
+
+
+def _random_blobs(rng, h, w):
+    m = np.zeros((h, w), np.uint8)
+    for _ in range(int(rng.integers(0, 4))):
+        c = (int(rng.integers(-5, w + 5)), int(rng.integers(-5, h + 5)))
+        ax = (int(rng.integers(1, 20)), int(rng.integers(1, 20)))
+        cv2.ellipse(m, c, ax, float(rng.uniform(0, 180)), 0, 360, 1, -1)
+    return m.astype(bool)
+
+
+def test_nonzero_matches_numpy():
+    from ihpe_ros.segmentation import _nonzero
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        m = _random_blobs(rng, int(rng.integers(1, 40)), int(rng.integers(1, 40)))
+        yy, xx = _nonzero(m)
+        want = np.nonzero(m)
+        assert np.array_equal(yy, want[0]) and np.array_equal(xx, want[1])
+
+
+def test_palm_from_mask_equals_the_transform_of_the_whole_image():
+    """palm_from_mask works on the mask's box: same centre and radius as on the padded image."""
+    rng = np.random.default_rng(4)
+    for _ in range(100):
+        m = _random_blobs(rng, int(rng.integers(5, 80)), int(rng.integers(5, 80)))
+        uv, r = palm_from_mask(m)
+        if not m.any():
+            assert r == 0.0 and np.all(np.isnan(uv))
+            continue
+        padded = cv2.copyMakeBorder(m.view(np.uint8), 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
+        dt = cv2.distanceTransform(padded, cv2.DIST_L2, 5)
+        _, vmax, _, loc = cv2.minMaxLoc(dt)
+        assert r == float(vmax)
+        assert tuple(uv) == (loc[0] - 1, loc[1] - 1)
+
+
+def test_finger_pieces_on_the_box_equal_those_on_the_whole_crop():
+    from ihpe_ros.segmentation import _finger_pieces, _thin_parts
+    params = SegmentationParams()
+    rng = np.random.default_rng(6)
+    for _ in range(60):
+        region = _random_blobs(rng, int(rng.integers(5, 90)), int(rng.integers(5, 90)))
+        z_ref = float(rng.uniform(300, 900))
+        got = _finger_pieces(region, z_ref, 150.0, 150.0, params)
+        thin = _thin_parts(region, params.finger_max_width_mm * 0.5 * (150.0 / z_ref))
+        n, lab, st, _ = cv2.connectedComponentsWithStats(thin.view(np.uint8), connectivity=8)
+        keep = st[:, cv2.CC_STAT_AREA] * (z_ref * z_ref) / (150.0 * 150.0) \
+            >= params.min_finger_piece_mm2
+        keep[0] = False
+        assert np.array_equal(got, keep[lab])
+
+
+def test_regrow_fingers_returns_a_new_mask():
+    intr = MSRA_INTRINSICS
+    hand, arm, _ = synthetic_hand_mask(intr, 450.0)
+    depth = scene_depth(intr, hand, arm, 450.0)
+    seg = segment_hand(depth, intr)
+    assert seg.found
+    before = seg.mask.copy()
+    out = regrow_fingers(seg, depth, intr, SegmentationParams())
+    assert out.mask is not seg.mask
+    assert np.array_equal(seg.mask, before)
+    # It only adds pixels.
+    assert np.all(out.mask >= seg.mask)
+
+
+def test_regrow_fingers_stays_in_the_disc_and_on_the_hand_side_of_the_wrist():
+    """Regrowth into a flat band of depth: only within the reach and before the wrist line."""
+    intr = Intrinsics(width=320, height=240, fx=290.0, fy=290.0, cx=160.0, cy=120.0)
+    params = SegmentationParams()
+    rng = np.random.default_rng(8)
+    for _ in range(20):
+        z = float(rng.uniform(350, 800))
+        depth = np.full((240, 320), z, np.float32)
+        mask = np.zeros((240, 320), bool)
+        cu, cv_ = (float(x) for x in rng.uniform(60, 180, 2))
+        mask[int(cv_) - 5:int(cv_) + 6, int(cu) - 5:int(cu) + 6] = True
+        ang = float(rng.uniform(0, 2 * np.pi))
+        fdir = np.array([np.cos(ang), np.sin(ang)], np.float32)
+        wrist = np.array([cu, cv_], np.float32) + 12.0 * fdir
+        seg = HandSegment(found=True, mask=mask, depth_ref_mm=z, wrist_uv=wrist,
+                          forearm_dir_uv=fdir, palm_center_uv=np.array([cu, cv_], np.float32))
+        out = regrow_fingers(seg, depth, intr, params)
+        reach = params.regrow_reach_mm * intr.fx / z
+        vv, uu = np.nonzero(out.mask & ~mask)
+        assert vv.size > 0
+        assert np.all(np.hypot(uu - cu, vv - cv_) <= reach + 1.0)
+        assert np.all((uu - wrist[0]) * fdir[0] + (vv - wrist[1]) * fdir[1] <= 1.0)
+        # Nearly all the band pixels of the disc on the hand side are added.
+        dd = np.hypot(*np.meshgrid(np.arange(320) - cu, np.arange(240) - cv_))
+        side = (np.arange(320)[None, :] - wrist[0]) * fdir[0] + \
+            (np.arange(240)[:, None] - wrist[1]) * fdir[1]
+        want = (dd <= reach - 1.0) & (side <= -1.0)
+        assert np.all(out.mask[want])
+
+
+def test_the_same_frame_gives_the_same_segment_twice():
+    intr = MSRA_INTRINSICS
+    hand, arm, _ = synthetic_hand_mask(intr, 450.0)
+    depth = scene_depth(intr, hand, arm, 450.0)
+    a, b = segment_hand(depth, intr), segment_hand(depth.copy(), intr)
+    assert a.found and b.found
+    assert np.array_equal(a.mask, b.mask)
+    assert np.array_equal(a.palm_center_uv, b.palm_center_uv)

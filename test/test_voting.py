@@ -99,3 +99,151 @@ def test_distance_weighting_changes_the_estimate(tiny_models_dir, test_frames):
     assert plain.refined.any()
     np.testing.assert_array_equal(plain.refined, weighted.refined)
     assert not np.allclose(plain.joints_mm[plain.refined], weighted.joints_mm[plain.refined])
+
+
+class _GenericForest:
+    """Hides the CompactForest type, so predict_offsets takes the generic lazy traversal."""
+
+    def __init__(self, forest):
+        self._forest = forest
+
+    def predict_lazy(self, feature_fn, n_samples=1):
+        return self._forest.predict_lazy(feature_fn, n_samples)
+
+    def __getattr__(self, name):
+        return getattr(self._forest, name)
+
+
+def test_batched_traversal_equals_generic_lazy_traversal(tiny_models_dir, test_frames):
+    model = VotingForest.load(tiny_models_dir)
+    generic = VotingForest.load(tiny_models_dir)
+    generic.forest_ = _GenericForest(generic.forest_)
+    from ihpe_ros.features import prepare_feature_image
+
+    rng = np.random.default_rng(5)
+    for frame in test_frames[:4]:
+        depth = frame.depth_mm.astype(np.float32)
+        image = prepare_feature_image(depth, frame.mask)
+        h, w = depth.shape
+        v, u = np.nonzero(frame.mask)
+        # Hand pixels, image corners and edges, and very near pixels (probes far outside).
+        pixels = np.concatenate([np.column_stack([u, v])[::7],
+                                 [[0, 0], [w - 1, h - 1], [0, h - 1], [w - 1, 0], [w // 2, 0]]])
+        z = depth[pixels[:, 1], pixels[:, 0]].copy()
+        z[z <= 0] = 400.0
+        for pixel_depth in (z, rng.uniform(0.5, 40.0, len(z)).astype(np.float32)):
+            fast = model.predict_offsets(image, pixels, pixel_depth, frame.intrinsics.fx)
+            slow = generic.predict_offsets(image, pixels, pixel_depth, frame.intrinsics.fx)
+            np.testing.assert_array_equal(fast, slow)
+    assert model.predict_offsets(image, pixels[:0], z[:0], frame.intrinsics.fx).shape == (0, 3)
+
+
+def _reference_vote(forest, depth, mask, intrinsics, pose, update, params):
+    """Algorithm 3 written joint by joint (the straightforward loop), for comparison."""
+    from ihpe_ros.features import prepare_feature_image
+
+    pose = np.asarray(pose, dtype=np.float64)
+    joints = pose.astype(np.float32)
+    refined = np.zeros(21, bool)
+    votes = np.zeros(21, np.int64)
+    spread = np.zeros(21, np.float32)
+    update = np.unique(update)
+    search = 2.0 * params.radius_mm
+    uvz = intrinsics.project(pose[update])
+    reach = search * intrinsics.fx / np.maximum(uvz[:, 2], 1.0)
+    h, w = depth.shape
+    u0 = int(max(0, np.floor((uvz[:, 0] - reach).min())))
+    u1 = int(min(w, np.ceil((uvz[:, 0] + reach).max()) + 1))
+    v0 = int(max(0, np.floor((uvz[:, 1] - reach).min())))
+    v1 = int(min(h, np.ceil((uvz[:, 1] + reach).max()) + 1))
+    vv, uu = np.nonzero(mask[v0:v1, u0:u1] & (depth[v0:v1, u0:u1] > 0))
+    pixels = np.column_stack([uu + u0, vv + v0])
+    z = depth[pixels[:, 1], pixels[:, 0]].astype(np.float64)
+    points = intrinsics.unproject(np.column_stack([pixels.astype(np.float64), z]))
+    distances = np.linalg.norm(points[:, None, :] - pose[None], axis=2)
+    nearest = np.argmin(distances, axis=1)
+    distance = distances[np.arange(len(points)), nearest]
+    image = prepare_feature_image(depth, mask)
+    for joint in update:
+        own = np.flatnonzero((nearest == joint) & (distance < search))
+        inside = own[distance[own] < params.radius_mm]
+        if inside.size < params.min_votes:
+            inside = own
+        if inside.size < params.min_votes:
+            continue
+        chosen = inside[np.argsort(distance[inside], kind='stable')[:params.max_voters]]
+        offsets = forest.predict_offsets(image, pixels[chosen], z[chosen].astype(np.float32),
+                                         intrinsics.fx)
+        ballots = points[chosen] + offsets
+        joints[joint] = ballots.mean(axis=0)
+        refined[joint] = True
+        votes[joint] = chosen.size
+        spread[joint] = np.sqrt(np.mean(np.sum((ballots - ballots.mean(axis=0)) ** 2, axis=1)))
+    return joints, refined, votes, spread
+
+
+@pytest.mark.parametrize('params', [VotingParams(), VotingParams(radius_mm=6.0, max_voters=5),
+                                    VotingParams(min_votes=40)])
+def test_vote_joints_equals_the_joint_by_joint_algorithm(tiny_models_dir, test_frames, params):
+    model = VotingForest.load(tiny_models_dir)
+    rng = np.random.default_rng(11)
+    checked = 0
+    for frame in test_frames:
+        update = _stretched_updates(frame)
+        if update.size == 0:
+            continue
+        pose = frame.joints_mm.astype(np.float64) + rng.normal(0.0, 3.0, (21, 3))
+        depth = frame.depth_mm.astype(np.float32)
+        got = vote_joints(model, depth, frame.mask, frame.intrinsics, pose, update, params)
+        joints, refined, votes, spread = _reference_vote(model, depth, frame.mask,
+                                                         frame.intrinsics, pose, update, params)
+        np.testing.assert_array_equal(got.refined, refined)
+        np.testing.assert_array_equal(got.votes, votes)
+        np.testing.assert_allclose(got.joints_mm, joints, rtol=0, atol=1e-3)
+        np.testing.assert_allclose(got.spread_mm, spread, rtol=0, atol=1e-3)
+        assert np.all(got.votes <= params.max_voters)
+        checked += int(refined.any())
+    if params.min_votes <= params.max_voters:
+        assert checked >= 3
+
+
+def test_vote_joints_prepares_the_feature_image_itself(tiny_models_dir, test_frames):
+    from ihpe_ros.features import prepare_feature_image
+
+    model = VotingForest.load(tiny_models_dir)
+    frame = next(f for f in test_frames if f.stretched.any())
+    depth = frame.depth_mm.astype(np.float32)
+    args = (model, depth, frame.mask, frame.intrinsics, frame.joints_mm.astype(np.float64),
+            _stretched_updates(frame), VotingParams())
+    own = vote_joints(*args)
+    given = vote_joints(*args, prepare_feature_image(depth, frame.mask))
+    assert own.refined.any()
+    for a, b in zip((own.joints_mm, own.refined, own.votes, own.spread_mm),
+                    (given.joints_mm, given.refined, given.votes, given.spread_mm)):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_shift_along_fingers_moves_only_refined_joints_by_the_given_distance():
+    from ihpe_ros.joints import FINGER_JOINTS
+    from ihpe_ros.voting import shift_along_fingers
+
+    joints = np.zeros((21, 3), np.float32)
+    joints[:, 2] = 500.0
+    for finger, chain in enumerate(FINGER_JOINTS):
+        joints[chain, 0] = 20.0 * finger
+        joints[chain, 1] = -25.0 * np.arange(4)            # each finger points along -y
+    refined = np.zeros(21, bool)
+    refined[FINGER_JOINTS[0, 1:]] = True                  # index PIP, DIP, TIP
+    refined[FINGER_JOINTS[4, 3]] = True                   # thumb TIP only
+    out = shift_along_fingers(joints, refined, (1.0, 2.0, 3.0), (0.0, 0.0, 2.0), 250.0)
+    assert out.dtype == joints.dtype
+    pixel_mm = 500.0 / 250.0
+    expected_index = np.array([1.0, 2.0, 3.0 + 2.0 * pixel_mm])
+    np.testing.assert_allclose(joints[FINGER_JOINTS[0, 1:], 1] - out[FINGER_JOINTS[0, 1:], 1],
+                               expected_index, atol=1e-4)
+    np.testing.assert_allclose(out[FINGER_JOINTS[0, 1:]][:, [0, 2]],
+                               joints[FINGER_JOINTS[0, 1:]][:, [0, 2]])
+    assert joints[FINGER_JOINTS[4, 3], 1] - out[FINGER_JOINTS[4, 3], 1] == pytest.approx(7.0)
+    untouched = ~refined
+    np.testing.assert_array_equal(out[untouched], joints[untouched])
+    np.testing.assert_array_equal(shift_along_fingers(joints, refined, (0.0, 0.0, 0.0)), joints)

@@ -10,8 +10,9 @@ import time
 
 from ihpe_ros.commands import add_synthetic_view_arguments
 
-HELP = ('Train a model: "baseline" (cascaded hierarchical regression) or "voting" '
-        '(neighbour-pixel voting forest), on synthetic, MSRA15 or ICVL data.')
+HELP = ('Train a model: "baseline" (cascaded hierarchical regression), "voting" '
+        '(neighbour-pixel voting forest) or "fingers" (stretched-finger verifier), on synthetic, '
+        'MSRA15 or ICVL data.')
 
 _EPILOG = """\
 examples:
@@ -22,6 +23,8 @@ examples:
   ihpe-ros train baseline --format icvl --data /data/icvl/Training/Depth \\
       --label-file labels.txt --out icvl_model/
   ihpe-ros train voting --format synthetic --subjects 0-7 --frames-per-gesture 20 --out models/
+  ihpe-ros train fingers --format synthetic --subjects 0-7 --frames-per-gesture 8 \
+      --models models/ --out models/      # needs the baseline in --models
 """
 
 
@@ -106,6 +109,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     vote.add_argument('--forest', default='extra', choices=('extra', 'random'),
                       help='ExtraTrees (default) or RandomForest')
     vote.set_defaults(train=_train_voting)
+    verify = kinds.add_parser('fingers', help='stretched-finger verifier (extension of Sec. 3.1)',
+                              description='Train the forest that accepts or rejects the loose '
+                                          'stretched-finger candidates (ihpe_ros.finger_verifier)'
+                                          '; runs the baseline from --models on every frame.',
+                              epilog=_EPILOG,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_data_arguments(verify)
+    verify.add_argument('--models', metavar='DIR', default=None,
+                        help='folder with the baseline cascade and voting forest (default: the '
+                             'shipped models)')
+    verify.add_argument('--trees', type=int, default=32, help='trees (default 32)')
+    verify.add_argument('--max-depth', type=int, default=14, help='tree depth (default 14)')
+    verify.add_argument('--threshold', type=float, default=0.5,
+                        help='lowest score that adds a candidate the thresholds reject '
+                             '(default 0.5)')
+    verify.set_defaults(train=_train_fingers)
 
 
 def _counted(frames, total: int, desc: str):
@@ -243,6 +262,86 @@ def _train_voting(args) -> int:
     npz, _ = model.save(args.out, extra_manifest=manifest)
     print(f'wrote {npz} ({npz.stat().st_size / 1e6:.1f} MB) from {model.n_training_samples_} '
           f'pixels of {model.n_training_frames_} frames after {train_s:.0f} s')
+    return 0
+
+
+def _detection_with_and_without(tracker, verifier, frames) -> dict:
+    """Stretched-finger precision/recall of the tracker with ``verifier`` and with thresholds."""
+    import numpy as np
+
+    out = {'n_frames': len(frames)}
+    for key, use in (('verifier', verifier), ('thresholds', None)):   # the tracker's own rule
+        tracker.verifier = use
+        counts = np.zeros(3, int)
+        for frame in frames:
+            result = tracker.track_mm(frame.depth_mm.astype(np.float32), frame.intrinsics)
+            truth, found = np.asarray(frame.stretched, bool), result.stretched
+            counts += [np.sum(truth & found), np.sum(~truth & found), np.sum(truth & ~found)]
+        tp, fp, fn = (int(c) for c in counts)
+        out[key] = {'precision': tp / max(1, tp + fp), 'recall': tp / max(1, tp + fn),
+                    'tp': tp, 'fp': fp, 'fn': fn}
+    return out
+
+
+def _train_fingers(args) -> int:
+    from ihpe_ros.errors import IhpeError
+    from ihpe_ros.finger_verifier import (
+        CANDIDATE_PARAMS,
+        FEATURE_NAMES,
+        train_finger_verifier,
+        verifier_samples,
+    )
+    from ihpe_ros.tracker import HandTracker
+
+    subjects = parse_subjects(args.subjects)
+    if args.test_subject is not None:
+        subjects = [s for s in subjects if s != args.test_subject]
+    tracker = HandTracker(args.models)
+    frames, total = _frames(args, subjects, args.frames_per_gesture, args.seed)
+    labelled = (f for f in _counted(frames, total, 'frames')
+                if f.joints_mm is not None and f.layout.name == 'msra')
+
+    def pipeline(frame):
+        return tracker.finger_candidates(frame.depth_mm.astype('float32'), frame.intrinsics,
+                                         CANDIDATE_PARAMS)
+
+    t0 = time.perf_counter()
+    x, y, n_frames = verifier_samples(labelled, pipeline)
+    try:
+        verifier = train_finger_verifier(x, y, threshold=args.threshold, n_trees=args.trees,
+                                         max_depth=args.max_depth, random_state=args.seed)
+    except ValueError as err:
+        raise IhpeError(f'cannot train the finger verifier: {err}') from err
+    train_s = time.perf_counter() - t0
+    held_out = {}
+    if args.test_subject is not None:
+        test, n_test = _frames(args, [args.test_subject], args.test_frames_per_gesture,
+                               args.seed + 1000)
+        held_out = _detection_with_and_without(tracker, verifier,
+                                               list(_counted(test, n_test, 'held-out frames')))
+        held_out['subject'] = args.test_subject
+        for key in ('verifier', 'thresholds'):
+            print(f'held-out subject {args.test_subject}, {key}: stretched-finger precision '
+                  f'{held_out[key]["precision"]:.3f}, recall {held_out[key]["recall"]:.3f}')
+    manifest = {
+        'command': 'ihpe-ros train ' + ' '.join(sys.argv[2:]) if len(sys.argv) > 2 else '',
+        'held_out': held_out,
+        'training_data': {'format': args.format, 'data': args.data, 'subjects': subjects,
+                          'frames_per_gesture': args.frames_per_gesture
+                          if args.format == 'synthetic' else None, 'scene': args.scene,
+                          'cameras': args.cameras, 'seed': args.seed, 'n_frames': n_frames,
+                          'n_candidates': int(len(y)),
+                          'positive_fraction': float(y.mean()) if len(y) else 0.0,
+                          'baseline': str(tracker.model_dir)},
+        'forest': {'type': 'scikit-learn RandomForestRegressor on 0/1 labels',
+                   'trees': args.trees, 'max_depth': args.max_depth,
+                   'min_samples_leaf': 5, 'max_features': 0.5},
+        'n_features': len(FEATURE_NAMES),
+        'training_wall_s': train_s,
+    }
+    npz, _ = verifier.save(args.out, extra_manifest=manifest)
+    print(f'wrote {npz} ({npz.stat().st_size / 1e3:.0f} kB) from {len(y)} candidates of '
+          f'{n_frames} frames ({100 * float(y.mean()):.0f} % positive) after {train_s:.0f} s')
     return 0
 
 

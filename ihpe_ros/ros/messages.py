@@ -109,40 +109,61 @@ class RosbagsFactory:
             from ihpe_ros.bagio import jazzy_typestore
             typestore = jazzy_typestore()
         self.typestore = typestore
+        #: typename -> (class, ((field, constant default or None, default maker or None), ...))
+        self._specs: dict[str, tuple[type, tuple]] = {}
 
     def cls(self, typename: str) -> type:
         return self.typestore.types[typename]
 
-    def _default(self, desc: tuple) -> Any:
+    def _default_maker(self, desc: tuple) -> tuple[Any, Any]:
+        """``(constant, None)`` for an immutable default, ``(None, maker)`` for a fresh one."""
         from rosbags.typesys.store import Nodetype
         kind, rest = desc
         if kind == Nodetype.BASE:
             name = rest[0]
             if name == 'string' or name == 'wstring':
-                return ''
+                return '', None
             if name == 'bool':
-                return False
+                return False, None
             if name.startswith('float'):
-                return 0.0
-            return 0
+                return 0.0, None
+            return 0, None
         if kind == Nodetype.NAME:
-            return self.new(rest)
+            return None, lambda: self.new(rest)
         inner, size = rest
         if inner[0] == Nodetype.BASE and inner[1][0] not in ('string', 'wstring'):
             dtype = _NUMPY_TYPES.get(inner[1][0], np.float64)
-            return np.zeros(size if kind == Nodetype.ARRAY else 0, dtype=dtype)
+            length = size if kind == Nodetype.ARRAY else 0
+            return None, lambda: np.zeros(length, dtype=dtype)
         if kind == Nodetype.ARRAY:
-            return [self._default(inner) for _ in range(size)]
-        return []
+            makers = [self._default_maker(inner) for _ in range(size)]
+            return None, lambda: [c if m is None else m() for c, m in makers]
+        return None, list
+
+    def _default(self, desc: tuple) -> Any:
+        constant, maker = self._default_maker(desc)
+        return constant if maker is None else maker()
+
+    def _spec(self, typename: str) -> tuple[type, tuple]:
+        spec = self._specs.get(typename)
+        if spec is None:
+            _, fielddefs = self.typestore.fielddefs[typename]
+            spec = (self.typestore.types[typename],
+                    tuple((name, *self._default_maker(desc)) for name, desc in fielddefs))
+            self._specs[typename] = spec
+        return spec
 
     def new(self, typename: str, **fields: Any) -> Any:
-        _, fielddefs = self.typestore.fielddefs[typename]
+        cls, spec = self._spec(typename)
         values = {}
-        for name, desc in fielddefs:
-            values[name] = fields.pop(name) if name in fields else self._default(desc)
+        for name, constant, maker in spec:
+            if name in fields:
+                values[name] = fields.pop(name)
+            else:
+                values[name] = constant if maker is None else maker()
         if fields:
             raise TypeError(f'{typename} has no fields {sorted(fields)}')
-        return self.typestore.types[typename](**values)
+        return cls(**values)
 
     def uint8_array(self, data: bytes) -> np.ndarray:
         return np.frombuffer(bytes(data), dtype=np.uint8)
@@ -215,83 +236,100 @@ class Stamp:
 
 def header(factory: MessageFactory, stamp: Stamp) -> Any:
     """A ``std_msgs/Header`` with ``stamp``'s time and frame."""
-    time = factory.new('builtin_interfaces/msg/Time', sec=stamp.sec, nanosec=stamp.nanosec)
-    return factory.new('std_msgs/msg/Header', stamp=time, frame_id=stamp.frame_id)
+    time = factory.cls('builtin_interfaces/msg/Time')(sec=stamp.sec, nanosec=stamp.nanosec)
+    return factory.cls('std_msgs/msg/Header')(stamp=time, frame_id=stamp.frame_id)
 
 
-def _point(factory: MessageFactory, xyz_m: np.ndarray) -> Any:
-    return factory.new('geometry_msgs/msg/Point', x=float(xyz_m[0]), y=float(xyz_m[1]),
-                       z=float(xyz_m[2]))
+# Messages whose every field is set are made by calling their class directly (the same for rclpy
+# and rosbags, and much cheaper than ``factory.new``); coordinates come as Python floats.
+def _points(factory: MessageFactory, xyz_m: list) -> list:
+    point = factory.cls('geometry_msgs/msg/Point')
+    return [point(x=x, y=y, z=z) for x, y, z in xyz_m]
 
 
-def _pose(factory: MessageFactory, xyz_m: np.ndarray) -> Any:
-    quat = factory.new('geometry_msgs/msg/Quaternion', x=0.0, y=0.0, z=0.0, w=1.0)
-    return factory.new('geometry_msgs/msg/Pose', position=_point(factory, xyz_m),
-                       orientation=quat)
+def _poses(factory: MessageFactory, xyz_m: list) -> list:
+    point = factory.cls('geometry_msgs/msg/Point')
+    quat = factory.cls('geometry_msgs/msg/Quaternion')
+    pose = factory.cls('geometry_msgs/msg/Pose')
+    return [pose(position=point(x=x, y=y, z=z), orientation=quat(x=0.0, y=0.0, z=0.0, w=1.0))
+            for x, y, z in xyz_m]
 
 
-def _color(factory: MessageFactory, rgba: tuple) -> Any:
-    r, g, b, a = (float(c) for c in rgba)
-    return factory.new('std_msgs/msg/ColorRGBA', r=r, g=g, b=b, a=a)
+def _colors(factory: MessageFactory, rgba: tuple) -> list:
+    color = factory.cls('std_msgs/msg/ColorRGBA')
+    return [color(r=r, g=g, b=b, a=a) for r, g, b, a in rgba]
 
 
 def _vector(factory: MessageFactory, x: float, y: float, z: float) -> Any:
-    return factory.new('geometry_msgs/msg/Vector3', x=float(x), y=float(y), z=float(z))
+    return factory.cls('geometry_msgs/msg/Vector3')(x=float(x), y=float(y), z=float(z))
 
 
-def _joints_m(result: TrackResult) -> np.ndarray:
-    return np.asarray(result.joints_mm, dtype=np.float64).reshape(NUM_JOINTS, 3) / 1000.0
+def _joints_m(result: TrackResult) -> list:
+    """The 21 joints as ``[[x, y, z], ...]`` Python floats, metres."""
+    return (np.asarray(result.joints_mm, dtype=np.float64).reshape(NUM_JOINTS, 3)
+            / 1000.0).tolist()
+
+
+_ORIGIN = ((0.0, 0.0, 0.0),)
+_WHITE = ((1.0, 1.0, 1.0, 1.0),)
+_STRETCHED = tuple(float(c) for c in STRETCHED_RGBA)
+_FOLDED = tuple(float(c) for c in FOLDED_RGBA)
+_NONE = _FOLDED[:3] + (0.0,)
+#: Bone endpoints in LINE_LIST order and their colours (a colour per finger).
+_BONE_JOINTS = tuple(int(j) for pair in BONES for j in pair)
+_BONE_RGBA = tuple(tuple(float(c) for c in FINGER_RGB[k // 4] + (1.0,))
+                   for k in range(len(BONES)) for _ in range(2))
 
 
 def joints_pose_array(factory: MessageFactory, stamp: Stamp, result: TrackResult) -> Any:
     """``hand/joints``: a PoseArray of 21 poses in metres, or empty when no hand."""
-    poses = [_pose(factory, p) for p in _joints_m(result)] if result.hand else []
+    poses = _poses(factory, _joints_m(result)) if result.hand else []
     return factory.new('geometry_msgs/msg/PoseArray', header=header(factory, stamp), poses=poses)
 
 
 def fingertip_markers(factory: MessageFactory, stamp: Stamp, result: TrackResult) -> Any:
     """``hand/fingertips``: 5 SPHERE markers, encoding as in the module docstring table."""
-    joints = _joints_m(result)
-    stretched = np.asarray(result.stretched, dtype=bool).reshape(-1)
+    if result.hand:
+        joints = _joints_m(result)
+        stretched = np.asarray(result.stretched, dtype=bool).reshape(-1).tolist()
     markers = []
     for finger, name in enumerate(FINGER_NAMES):
         if result.hand:
             on = bool(stretched[finger])
             state, action = ('stretched' if on else 'folded'), ADD
             size = STRETCHED_SCALE_M if on else FOLDED_SCALE_M
-            rgba = STRETCHED_RGBA if on else FOLDED_RGBA
+            rgba = _STRETCHED if on else _FOLDED
             tip = joints[FINGERTIPS[finger]]
         else:
             state, action, size = 'none', DELETE, FOLDED_SCALE_M
-            rgba, tip = FOLDED_RGBA[:3] + (0.0,), np.zeros(3)
+            rgba, tip = _NONE, _ORIGIN[0]
         markers.append(factory.new(
             'visualization_msgs/msg/Marker', header=header(factory, stamp), ns=FINGERTIP_NS,
-            id=finger, type=SPHERE, action=action, pose=_pose(factory, tip),
-            scale=_vector(factory, size, size, size), color=_color(factory, rgba),
+            id=finger, type=SPHERE, action=action, pose=_poses(factory, (tip,))[0],
+            scale=_vector(factory, size, size, size), color=_colors(factory, (rgba,))[0],
             text=f'{name}:{state}'))
     return factory.new('visualization_msgs/msg/MarkerArray', markers=markers)
 
 
 def skeleton_markers(factory: MessageFactory, stamp: Stamp, result: TrackResult) -> Any:
     """``hand/skeleton``: LINE_LIST of bones (id 0) and SPHERE_LIST of joints (id 1)."""
-    joints = _joints_m(result)
     action = ADD if result.hand else DELETE
     if result.hand:
-        bone_points = [_point(factory, joints[j]) for pair in BONES for j in pair]
-        bone_colors = [_color(factory, FINGER_RGB[k // 4] + (1.0,))
-                       for k in range(len(BONES)) for _ in range(2)]
-        joint_points = [_point(factory, p) for p in joints]
+        joints = _joints_m(result)
+        bone_points = _points(factory, [joints[j] for j in _BONE_JOINTS])
+        bone_colors = _colors(factory, _BONE_RGBA)
+        joint_points = _points(factory, joints)
     else:
         bone_points, bone_colors, joint_points = [], [], []
     bones = factory.new(
         'visualization_msgs/msg/Marker', header=header(factory, stamp), ns=SKELETON_NS, id=0,
-        type=LINE_LIST, action=action, pose=_pose(factory, np.zeros(3)),
-        scale=_vector(factory, 0.005, 0.0, 0.0), color=_color(factory, (1.0, 1.0, 1.0, 1.0)),
+        type=LINE_LIST, action=action, pose=_poses(factory, _ORIGIN)[0],
+        scale=_vector(factory, 0.005, 0.0, 0.0), color=_colors(factory, _WHITE)[0],
         points=bone_points, colors=bone_colors, text='bones')
     spheres = factory.new(
         'visualization_msgs/msg/Marker', header=header(factory, stamp), ns=SKELETON_NS, id=1,
-        type=SPHERE_LIST, action=action, pose=_pose(factory, np.zeros(3)),
-        scale=_vector(factory, 0.01, 0.01, 0.01), color=_color(factory, (1.0, 1.0, 1.0, 1.0)),
+        type=SPHERE_LIST, action=action, pose=_poses(factory, _ORIGIN)[0],
+        scale=_vector(factory, 0.01, 0.01, 0.01), color=_colors(factory, _WHITE)[0],
         points=joint_points, text='joints')
     return factory.new('visualization_msgs/msg/MarkerArray', markers=[bones, spheres])
 

@@ -67,6 +67,7 @@ class TrackerConfig:
     min_depth_m: float = 0.15
     max_depth_m: float = 1.2
     refine: bool = True
+    verify_fingers: bool = True
     vote_radius_mm: float = 10.0
 
 
@@ -112,7 +113,8 @@ def default_tracker_factory(config: TrackerConfig) -> Any:
     settings = tracking.TrackerConfig(
         segmentation=SegmentationParams(min_depth_mm=1000.0 * config.min_depth_m,
                                         max_depth_mm=1000.0 * config.max_depth_m),
-        voting=VotingParams(radius_mm=config.vote_radius_mm), refine=config.refine)
+        voting=VotingParams(radius_mm=config.vote_radius_mm), refine=config.refine,
+        verify_fingers=config.verify_fingers)
     return tracking.HandTracker(model_dir=config.model_dir or None, config=settings)
 
 

@@ -73,6 +73,8 @@ PARAMETERS: dict[str, tuple[Any, str, tuple | None, bool]] = {
     'max_depth_m': (1.2, 'Farthest depth where the hand is looked for, m', (0.1, 10.0), True),
     'refine': (True, 'Refine the stretched-out fingers by neighbour-pixel voting (IHPE); '
                'false gives the cascade baseline only', None, True),
+    'verify_fingers': (True, 'Let the learned verifier accept or reject stretched-finger '
+                       'candidates (false: the detector thresholds alone)', None, True),
     'vote_radius_mm': (10.0, 'Pixels closer than this to a joint of a stretched finger vote '
                        'for it, mm', (2.0, 50.0), True),
     'model_dir': ('', 'Tracker model folder; empty: the models shipped with the package',
@@ -160,7 +162,8 @@ class TrackerNode(Node):
             smoothing_d_cutoff=float(values['smoothing_d_cutoff']),
             model_dir=str(values['model_dir']),
             min_depth_m=float(values['min_depth_m']), max_depth_m=float(values['max_depth_m']),
-            refine=bool(values['refine']), vote_radius_mm=float(values['vote_radius_mm']))
+            refine=bool(values['refine']), verify_fingers=bool(values['verify_fingers']),
+            vote_radius_mm=float(values['vote_radius_mm']))
 
     def _log_rejection(self, reason: str, text: str) -> None:
         now = time.monotonic()

@@ -85,7 +85,8 @@ def _messages(typestore, intr: Intrinsics, depth: np.ndarray, stamp_ns: int):
 def write_sequence_bag(out_dir: Path, name: str, kind: str, seed: int, storage: str = 'mcap',
                        compression: bool = True, intrinsics: Intrinsics = BAG_INTRINSICS,
                        fps: float = 30.0, seconds: float = 3.5, subject: int = 0,
-                       scene: bool = True, noise: bool = True) -> Path:
+                       scene: bool = True, noise: bool = True,
+                       distance_mm: float = 450.0, yaw_deg: float | None = None) -> Path:
     """Render a scripted motion and write it as a rosbag2 folder with its sidecars.
 
     Parameters
@@ -105,6 +106,10 @@ def write_sequence_bag(out_dir: Path, name: str, kind: str, seed: int, storage: 
         Hand shape, 0 … 8.
     scene, noise : bool
         Torso/table behind the hand; sensor effects.
+    distance_mm : float
+        Depth of the palm centre at the start, mm.
+    yaw_deg : float, optional
+        Mean yaw of the hand (:func:`ihpe_ros.synth.sequences.script_sequence`).
 
     Returns
     -------
@@ -126,7 +131,8 @@ def write_sequence_bag(out_dir: Path, name: str, kind: str, seed: int, storage: 
     out_dir.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), KINDS.index(kind), 0xBA6]))
     shape = subject_shape(subject)
-    frames, events = script_sequence(kind, shape, seconds, fps, rng)
+    frames, events = script_sequence(kind, shape, seconds, fps, rng, distance_mm,
+                                     yaw_deg)
     typestore = get_typestore(Stores.ROS2_JAZZY)
     sensor = SensorModel() if noise else SensorModel.off()
     period_ns = int(round(1e9 / fps))

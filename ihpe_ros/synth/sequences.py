@@ -112,8 +112,8 @@ def _wave_keys(shape: HandShape, seconds: float, rng: np.random.Generator):
 
 
 def script_sequence(kind: str, shape: HandShape, seconds: float, fps: float,
-                    rng: np.random.Generator, distance_mm: float = 450.0
-                    ) -> tuple[list[SequenceFrame], list[dict]]:
+                    rng: np.random.Generator, distance_mm: float = 450.0,
+                    yaw_deg: float | None = None) -> tuple[list[SequenceFrame], list[dict]]:
     """Frames and phase events of a scripted motion.
 
     Parameters
@@ -124,6 +124,10 @@ def script_sequence(kind: str, shape: HandShape, seconds: float, fps: float,
     rng : numpy Generator
     distance_mm : float
         Depth of the palm centre, mm.
+    yaw_deg : float, optional
+        Mean yaw of the hand about the camera's vertical, degrees (0: palm towards the camera;
+        drawn within +-20 of it). Default 25 for click and zoom (the hand turned a little, as
+        when pointing at a screen beside the camera), 0 for the wave.
 
     Returns
     -------
@@ -136,7 +140,9 @@ def script_sequence(kind: str, shape: HandShape, seconds: float, fps: float,
     keys, events = {'click': _click_keys, 'zoom': _zoom_keys, 'wave': _wave_keys}[kind](
         shape, seconds, rng)
     n = int(round(seconds * fps))
-    yaw0 = rng.uniform(-20.0, 20.0) + (0.0 if kind == 'wave' else 25.0)
+    if yaw_deg is None:
+        yaw_deg = 0.0 if kind == 'wave' else 25.0
+    yaw0 = rng.uniform(-20.0, 20.0) + float(yaw_deg)
     pitch0 = rng.uniform(10.0, 30.0)     # hand held out towards the camera (see sample_view)
     roll0 = rng.uniform(-15.0, 15.0)
     centre0 = np.array([rng.uniform(-40.0, 40.0), rng.uniform(-20.0, 30.0), distance_mm])
