@@ -84,14 +84,15 @@ class CompactForest:
         leaf = self.children_left < 0
         for name in ('children_left', 'children_right'):
             child = getattr(self, name)
-            if np.any(child < -1) or np.any(child >= n) or np.any((child < 0) != leaf):
+            bad = n and (int(child.min()) < -1 or int(child.max()) >= n)
+            if bad or not np.array_equal(child < 0, leaf):
                 raise ValueError(f'forest {name} must hold node ids below {n}, -1 exactly at '
                                  'the leaves')
         if np.any(self.roots < 0) or np.any(self.roots >= max(n, 1)):
             raise ValueError(f'forest roots must be node ids below {n}')
-        if np.any(self.leaf_index[leaf] < 0) or np.any(self.leaf_index[~leaf] >= 0):
+        if not np.array_equal(self.leaf_index >= 0, leaf):
             raise ValueError('forest leaf_index must be >= 0 exactly at the leaves')
-        if leaf.any() and self.leaf_index[leaf].max() >= self.values.shape[0]:
+        if n and int(self.leaf_index.max()) >= self.values.shape[0]:
             raise ValueError('forest leaf_index points past the values array')
         # Traversal arrays: leaves loop onto themselves, so a fixed number of steps suffices.
         # int32 (not intp): a shipped cascade has millions of nodes, and these tables are most
@@ -110,8 +111,6 @@ class CompactForest:
         # Trees sorted by group, equal counts: average by a reshape.
         self._regular = bool(np.all(np.diff(self.tree_group) >= 0) and np.all(counts == counts[0]))
         self._leaf_rows = self.leaf_index.astype(np.int32)
-        # float16 -> float32 is exact: convert once, not per prediction.
-        self._values32 = self.values.astype(np.float32, copy=False)
         self._n_groups = self.n_groups
 
     # ------------------------------------------------------------------ construction
@@ -311,7 +310,10 @@ class CompactForest:
 
     def _finish(self, node: np.ndarray, n_samples: int) -> np.ndarray:
         """Average the leaf values of the final nodes: (n_samples * n_trees,) -> (N, G * O)."""
-        leaf_values = self._values32.take(self._leaf_rows.take(node), axis=0)
+        # float16 -> float32 is exact; converting only the leaves reached keeps one copy of
+        # the values in memory.
+        leaf_values = self.values.take(self._leaf_rows.take(node), axis=0).astype(
+            np.float32, copy=False)
         g, o = self._n_groups, self.values.shape[1]
         if self._regular:
             leaf_values = leaf_values.reshape(n_samples, g, self.n_trees // g, o)
