@@ -350,8 +350,9 @@ def compare_sklearn(tracker: Any, frames: list, large_batch: int = 4096) -> dict
 def compare_peer(frames: list, results: list, gate_mm: float = 40.0) -> dict:
     """Stretched-fingertip error of the tracker and of the convex-hull peer on the same frames.
 
-    Frames where the tracker found a hand (the peer gets the tracker's mask) and fingers the
-    ground truth marks stretched count. Both methods are scored by one rule
+    Frames where the tracker found a hand count (the peer gets the tracker's mask); errors and
+    recall are over the fingers the ground truth marks stretched, precision over every tip
+    reported, in frames with and without stretched fingers. Both methods are scored by one rule
     (:func:`ihpe_ros.convex_hull_peer.match_tips_one_to_one`): the tips each reports as stretched
     (the tracker: the tip joints of the fingers it flags; the peer: all its tips) are paired one
     to one with the true stretched tips, nearest first, within ``gate_mm``. Per method: the mean
@@ -376,8 +377,7 @@ def compare_peer(frames: list, results: list, gate_mm: float = 40.0) -> dict:
             continue
         truth = np.asarray(frame.joints_mm, dtype=np.float64)[tips]
         wanted = np.asarray(frame.stretched, dtype=bool)
-        if not wanted.any():
-            continue
+        # Frames without a stretched finger count too: every tip reported there is false.
         t0 = time.perf_counter()
         found = convex_hull_fingertips(result.mask, frame.depth_mm, frame.intrinsics)
         peer_ms.append((time.perf_counter() - t0) * 1e3)
@@ -548,6 +548,9 @@ def run_bench(model_dir: str | Path | None = None, frames: int = 100, seed: int 
         report['peer_stretched_tip_mm'] = peer['peer_mean_mm']
         report['tracker_stretched_tip_recall'] = peer['tracker_recall']
         report['peer_stretched_tip_recall'] = peer['peer_recall']
+        report['stretched_tip_protocol'] = (
+            'tips reported as stretched paired one to one with the true stretched tips, nearest '
+            f'first, within {peer["gate_mm"]:.0f} mm; mean error of the pairs (see recall)')
         if sklearn:
             say('scikit-learn predict vs CompactForest on the same samples')
             report['sklearn'] = compare_sklearn(tracker, frames_320)

@@ -181,6 +181,7 @@ def match_tips_one_to_one(tips_mm: np.ndarray, truth_mm: np.ndarray,
     if len(tips) == 0 or len(truth) == 0:
         return TipMatch(errors, len(tips))
     dist = np.linalg.norm(truth[:, None, :] - tips[None, :, :], axis=2)     # (M, K)
+    dist[~np.isfinite(dist)] = np.inf       # a NaN tip pairs with nothing (and counts false)
     truth_free, tip_free = np.ones(len(truth), bool), np.ones(len(tips), bool)
     for flat in np.argsort(dist, axis=None, kind='stable'):
         row, col = divmod(int(flat), len(tips))

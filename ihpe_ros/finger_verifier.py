@@ -72,6 +72,7 @@ def candidate_features(detected: list[DetectedFinger],
     Returns
     -------
     ndarray of shape (len(detected), len(FEATURE_NAMES)), float32
+        A row is NaN where a candidate has no (or malformed) ``features``.
     """
     base = np.asarray(baseline_joints_mm, np.float64).reshape(-1, 3)
     chains = base[FINGER_JOINTS]                                        # (5, 4, 3)
@@ -79,6 +80,9 @@ def candidate_features(detected: list[DetectedFinger],
     straightness = np.linalg.norm(chains[:, -1] - chains[:, 0], axis=1) / np.maximum(bones, 1e-6)
     rows = np.zeros((len(detected), len(FEATURE_NAMES)), np.float32)
     for row, finger in zip(rows, detected):
+        if finger.features is None or len(finger.features) != len(CANDIDATE_FEATURES):
+            row[:] = np.nan           # not from the detector: never accepted by score
+            continue
         tip_d = np.linalg.norm(base[FINGERTIPS] - finger.joints_mm[3], axis=1)
         root_d = np.linalg.norm(chains[:, 0] - finger.joints_mm[0], axis=1)
         nearest = int(np.argmin(tip_d))
@@ -115,11 +119,14 @@ class FingerVerifier:
     manifest: dict = field(default_factory=dict)
 
     def scores(self, detected: list[DetectedFinger], baseline_joints_mm: np.ndarray) -> np.ndarray:
-        """``(len(detected),)`` float32 scores in [0, 1]."""
+        """``(len(detected),)`` float32 scores in [0, 1] (0 for candidates without features)."""
         if not detected:
             return np.zeros(0, np.float32)
         x = candidate_features(detected, baseline_joints_mm)[:, self.columns]
-        return self.forest.predict(x)[:, 0].astype(np.float32)
+        score = self.forest.predict(np.nan_to_num(x))[:, 0].astype(np.float32)
+        # A candidate the features cannot describe (missing, NaN, inf) scores 0.
+        score[~np.all(np.isfinite(x), axis=1)] = 0.0
+        return score
 
     def keep(self, detected: list[DetectedFinger], baseline_joints_mm: np.ndarray,
              thresholds: FingerParams | None = None) -> list[DetectedFinger]:

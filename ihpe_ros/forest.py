@@ -312,8 +312,11 @@ class CompactForest:
         """Average the leaf values of the final nodes: (n_samples * n_trees,) -> (N, G * O)."""
         # float16 -> float32 is exact; converting only the leaves reached keeps one copy of
         # the values in memory.
-        leaf_values = self.values.take(self._leaf_rows.take(node), axis=0).astype(
-            np.float32, copy=False)
+        rows = self._leaf_rows.take(node)
+        if rows.size and rows.min() < 0:
+            raise ValueError(f'a traversal of {self.max_depth} levels ended on an inner node: '
+                             'the forest is deeper than its recorded max_depth')
+        leaf_values = self.values.take(rows, axis=0).astype(np.float32, copy=False)
         g, o = self._n_groups, self.values.shape[1]
         if self._regular:
             leaf_values = leaf_values.reshape(n_samples, g, self.n_trees // g, o)

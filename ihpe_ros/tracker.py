@@ -178,7 +178,8 @@ class HandTracker:
         An already loaded voting forest.
     verifier : FingerVerifier, optional
         An already loaded finger verifier; by default read from ``model_dir`` when it holds
-        one, else the detector's thresholds decide alone.
+        one, else the detector's thresholds decide alone (so a tracker built from a ``cascade``
+        and ``voting`` without ``model_dir`` has no verifier unless one is given here).
     """
 
     def __init__(self, model_dir: str | Path | None = None, config: TrackerConfig | None = None,
@@ -214,8 +215,8 @@ class HandTracker:
                           params: FingerParams) -> tuple[list, np.ndarray] | None:
         """The steps of :meth:`track_mm` up to finger detection, for training a verifier.
 
-        Decimation, segmentation and the baseline as in :meth:`track_mm`, then the detector
-        with ``params`` (no verifier, no naming).
+        Decimation, segmentation and the baseline exactly as in :meth:`track_mm` (the same
+        code), then the detector with ``params`` (no verifier, no naming).
 
         Parameters
         ----------
@@ -230,25 +231,48 @@ class HandTracker:
             The candidates (camera frame, so they compare with labels at full resolution) and
             the baseline joints, mm; None without a hand.
         """
-        depth_mm = np.asarray(depth_mm)
-        if depth_mm.ndim != 2 or depth_mm.shape != (intrinsics.height, intrinsics.width):
+        prepared, _ = self._segment_and_baseline(depth_mm, intrinsics, {})
+        if prepared is None:
             return None
-        factor = decimation_factor(intrinsics.width, self.config.max_width)
+        depth, intr, segment, baseline = prepared
+        detected = detect_stretched_fingers(segment.mask, depth, intr, params,
+                                            segment.palm_center_uv)
+        return detected, baseline
+
+    def _segment_and_baseline(self, depth_mm: np.ndarray, intrinsics: Intrinsics,
+                              timings: dict[str, float]) -> tuple[tuple | None, str]:
+        """Validate, decimate and clean the image, segment the hand and run the cascade.
+
+        Returns ``((depth_mm, intrinsics, segment, baseline), '')`` in the processed image's
+        resolution (float32 mm, 0 invalid; clamped (21, 3) mm), or ``(None, reason)``. Fills
+        ``timings`` with 'segmentation' and 'cascade' (ms).
+        """
+        config = self.config
+        t0 = time.perf_counter()
+        depth_mm = np.asarray(depth_mm)
+        if depth_mm.ndim != 2 or depth_mm.size == 0:
+            return None, f'bad depth image shape {depth_mm.shape}'
+        if depth_mm.shape != (intrinsics.height, intrinsics.width):
+            return None, (f'image is {depth_mm.shape[1]}x{depth_mm.shape[0]} but the camera '
+                          f'info says {intrinsics.width}x{intrinsics.height}')
+        factor = decimation_factor(intrinsics.width, config.max_width)
         if factor > 1:
             depth_mm, intrinsics = decimate(depth_mm, intrinsics, factor)
         depth_mm = depth_mm.astype(np.float32, copy=True)
         depth_mm[~np.isfinite(depth_mm) | (depth_mm < 0)] = 0.0
-        segment = segment_hand(depth_mm, intrinsics, self.config.segmentation)
+
+        segment = segment_hand(depth_mm, intrinsics, config.segmentation)
+        t1 = time.perf_counter()
+        timings['segmentation'] = (t1 - t0) * 1e3
         if not segment.found:
-            return None
+            return None, segment.reason
+
         baseline = self.cascade.predict(depth_mm, intrinsics, segment=segment)
-        if not np.all(np.isfinite(baseline)):
-            return None
-        baseline = clamp_to_frustum(baseline, intrinsics, self.config.near_mm,
-                                    self.config.far_mm)
-        detected = detect_stretched_fingers(segment.mask, depth_mm, intrinsics, params,
-                                            segment.palm_center_uv)
-        return detected, baseline
+        timings['cascade'] = (time.perf_counter() - t1) * 1e3
+        if baseline.shape != (NUM_JOINTS, 3) or not np.all(np.isfinite(baseline)):
+            return None, 'the cascade gave no finite estimate'
+        baseline = clamp_to_frustum(baseline, intrinsics, config.near_mm, config.far_mm)
+        return (depth_mm, intrinsics, segment, baseline), ''
 
     def track_mm(self, depth_mm: np.ndarray, intrinsics: Intrinsics,
                  refine: bool | None = None) -> TrackResult:
@@ -271,32 +295,13 @@ class HandTracker:
         refine = config.refine if refine is None else refine
         timings: dict[str, float] = {}
         t0 = time.perf_counter()
-        depth_mm = np.asarray(depth_mm)
-        if depth_mm.ndim != 2 or depth_mm.size == 0:
-            return TrackResult.no_hand(f'bad depth image shape {depth_mm.shape}')
-        if depth_mm.shape != (intrinsics.height, intrinsics.width):
-            return TrackResult.no_hand(
-                f'image is {depth_mm.shape[1]}x{depth_mm.shape[0]} but the camera info says '
-                f'{intrinsics.width}x{intrinsics.height}')
-        full_shape = depth_mm.shape
-        factor = decimation_factor(intrinsics.width, config.max_width)
-        if factor > 1:
-            depth_mm, intrinsics = decimate(depth_mm, intrinsics, factor)
-        depth_mm = depth_mm.astype(np.float32, copy=True)
-        depth_mm[~np.isfinite(depth_mm) | (depth_mm < 0)] = 0.0
-
-        segment = segment_hand(depth_mm, intrinsics, config.segmentation)
-        t1 = time.perf_counter()
-        timings['segmentation'] = (t1 - t0) * 1e3
-        if not segment.found:
-            return TrackResult.no_hand(segment.reason, timings)
-
-        baseline = self.cascade.predict(depth_mm, intrinsics, segment=segment)
+        full_shape = np.shape(depth_mm)
+        prepared, reason = self._segment_and_baseline(depth_mm, intrinsics, timings)
+        if prepared is None:
+            return TrackResult.no_hand(reason, timings)
+        depth_mm, intrinsics, segment, baseline = prepared
+        factor = decimation_factor(full_shape[1], config.max_width)
         t2 = time.perf_counter()
-        timings['cascade'] = (t2 - t1) * 1e3
-        if baseline.shape != (NUM_JOINTS, 3) or not np.all(np.isfinite(baseline)):
-            return TrackResult.no_hand('the cascade gave no finite estimate', timings)
-        baseline = clamp_to_frustum(baseline, intrinsics, config.near_mm, config.far_mm)
 
         joints = baseline.copy()
         refined = np.zeros(NUM_JOINTS, bool)

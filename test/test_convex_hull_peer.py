@@ -48,3 +48,7 @@ def test_one_to_one_matching_pairs_each_tip_once_within_the_gate():
     assert match_tips_to_truth(tips[:1], truth[:2]).tolist() == [1.0, 29.0]
     empty = match_tips_one_to_one(np.zeros((0, 3)), truth)
     assert np.isnan(empty.errors_mm).all() and empty.false_tips == 0
+    # A NaN tip pairs with nothing and counts as false.
+    nan_tip = match_tips_one_to_one(np.array([[np.nan, 0.0, 400.0], [1.0, 0.0, 400.0]]),
+                                    truth[:1])
+    assert nan_tip.errors_mm.tolist() == [1.0] and nan_tip.false_tips == 1

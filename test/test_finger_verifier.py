@@ -112,15 +112,26 @@ def test_a_tampered_manifest_is_a_model_file_error(tmp_path):
 
 def test_keep_thresholds_and_orders_by_score():
     x, y = _separable(400, 4)
-    verifier = train_finger_verifier(x, y, n_trees=4, max_depth=6, threshold=0.5)
+    verifier = train_finger_verifier(x, y, n_trees=8, max_depth=6, threshold=0.5)
     hand = _straight_hand()
-    candidates = [_candidate(hand[FINGER_JOINTS[k]]) for k in range(5)]
-    kept = verifier.keep(candidates, hand)
+    candidates = []
+    for k, level in enumerate((-2.0, 2.0, -1.0, 1.5, 0.5)):      # feature 0 decides the label
+        finger = _candidate(hand[FINGER_JOINTS[k]])
+        finger.features = np.zeros(len(CANDIDATE_FEATURES), np.float32)
+        finger.features[0] = level
+        candidates.append(finger)
     score = verifier.scores(candidates, hand)
-    assert len(kept) == int(np.sum(score >= 0.5))
-    kept_scores = [score[next(i for i, c in enumerate(candidates) if c is f)] for f in kept]
-    assert kept_scores == sorted(kept_scores, reverse=True)
+    assert score[1] > 0.5 > score[0] and score[3] > 0.5 > score[2]
+    kept = [next(i for i, c in enumerate(candidates) if c is f)
+            for f in verifier.keep(candidates, hand)]
+    assert kept == sorted(np.flatnonzero(score >= 0.5).tolist(), key=lambda i: -score[i])
+    assert 0 not in kept and 1 in kept
     assert verifier.keep([], hand) == []
+    # A candidate without features scores 0 and is never kept by score.
+    bare = _candidate(hand[FINGER_JOINTS[0]])
+    bare.features = None
+    assert verifier.scores([bare], hand).tolist() == [0.0]
+    assert verifier.keep([bare], hand) == []
 
 
 def test_candidates_passing_the_thresholds_are_kept_whatever_their_score():

@@ -160,3 +160,14 @@ def test_saved_arrays_leave_out_the_left_children_of_depth_first_trees():
     kept = swapped.to_arrays()
     assert 'children_left' in kept
     np.testing.assert_array_equal(CompactForest.from_arrays(kept).children_left, left)
+
+
+def test_a_forest_deeper_than_its_recorded_depth_is_an_error_not_a_wrong_answer():
+    X, y = _data()
+    forest, used = CompactForest.from_sklearn(train_forest(X, y, n_trees=2, max_depth=8,
+                                                           max_features=10))
+    arrays = forest.to_arrays()
+    arrays['meta'] = np.array([forest.n_features, forest.max_depth - 2], np.int64)
+    shallow = CompactForest.from_arrays(arrays)
+    with pytest.raises(ValueError, match='deeper than its recorded max_depth'):
+        shallow.predict(X[:20, used])

@@ -23,7 +23,7 @@ examples:
   ihpe-ros train baseline --format icvl --data /data/icvl/Training/Depth \\
       --label-file labels.txt --out icvl_model/
   ihpe-ros train voting --format synthetic --subjects 0-7 --frames-per-gesture 20 --out models/
-  ihpe-ros train fingers --format synthetic --subjects 0-7 --frames-per-gesture 8 \
+  ihpe-ros train fingers --format synthetic --subjects 0-7 --frames-per-gesture 14 \\
       --models models/ --out models/      # needs the baseline in --models
 """
 

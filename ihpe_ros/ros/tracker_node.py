@@ -73,8 +73,8 @@ PARAMETERS: dict[str, tuple[Any, str, tuple | None, bool]] = {
     'max_depth_m': (1.2, 'Farthest depth where the hand is looked for, m', (0.1, 10.0), True),
     'refine': (True, 'Refine the stretched-out fingers by neighbour-pixel voting (IHPE); '
                'false gives the cascade baseline only', None, True),
-    'verify_fingers': (True, 'Let the learned verifier accept or reject stretched-finger '
-                       'candidates (false: the detector thresholds alone)', None, True),
+    'verify_fingers': (True, 'Let the learned verifier add stretched-finger candidates the '
+                       'detector thresholds reject (false: the thresholds alone)', None, True),
     'vote_radius_mm': (10.0, 'Pixels closer than this to a joint of a stretched finger vote '
                        'for it, mm', (2.0, 50.0), True),
     'model_dir': ('', 'Tracker model folder; empty: the models shipped with the package',
