@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from ihpe_ros.errors import ModelFileError
+from ihpe_ros.experiment import detection_scores
 from ihpe_ros.finger_verifier import (
     BASELINE_FEATURES,
     CANDIDATE_PARAMS,
@@ -166,12 +167,12 @@ def test_samples_are_labelled_by_distance_to_true_stretched_tips(test_frames):
 
 
 def _detection_counts(tracker: HandTracker, frames) -> np.ndarray:
-    counts = np.zeros(3, int)           # true positives, false positives, false negatives
-    for frame in frames:
-        result = tracker.track_mm(frame.depth_mm.astype(np.float32), frame.intrinsics)
-        truth, found = frame.stretched, result.stretched
-        counts += [np.sum(truth & found), np.sum(~truth & found), np.sum(truth & ~found)]
-    return counts
+    """(true positives, false positives, false negatives) of stretched-finger detection."""
+    truth = np.array([frame.stretched for frame in frames])
+    found = np.array([tracker.track_mm(frame.depth_mm.astype(np.float32),
+                                       frame.intrinsics).stretched for frame in frames])
+    scores = detection_scores(truth, found)
+    return np.array([scores['tp'], scores['fp'], scores['fn']])
 
 
 def test_the_shipped_verifier_finds_more_stretched_fingers_than_the_thresholds():

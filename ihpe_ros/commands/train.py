@@ -267,19 +267,22 @@ def _train_voting(args) -> int:
 
 def _detection_with_and_without(tracker, verifier, frames) -> dict:
     """Stretched-finger precision/recall of the tracker with ``verifier`` and with thresholds."""
+    from dataclasses import replace
+
     import numpy as np
 
+    from ihpe_ros.experiment import detection_scores
+    from ihpe_ros.tracker import HandTracker
+
+    truth = np.array([np.asarray(f.stretched, bool) for f in frames]).reshape(-1, 5)
     out = {'n_frames': len(frames)}
-    for key, use in (('verifier', verifier), ('thresholds', None)):   # the tracker's own rule
-        tracker.verifier = use
-        counts = np.zeros(3, int)
-        for frame in frames:
-            result = tracker.track_mm(frame.depth_mm.astype(np.float32), frame.intrinsics)
-            truth, found = np.asarray(frame.stretched, bool), result.stretched
-            counts += [np.sum(truth & found), np.sum(~truth & found), np.sum(truth & ~found)]
-        tp, fp, fn = (int(c) for c in counts)
-        out[key] = {'precision': tp / max(1, tp + fp), 'recall': tp / max(1, tp + fn),
-                    'tp': tp, 'fp': fp, 'fn': fn}
+    for key, verify in (('verifier', True), ('thresholds', False)):
+        variant = HandTracker(cascade=tracker.cascade, voting=tracker.voting, verifier=verifier,
+                              config=replace(tracker.config, verify_fingers=verify))
+        detected = np.array([variant.track_mm(f.depth_mm.astype(np.float32),
+                                              f.intrinsics).stretched for f in frames])
+        scores = detection_scores(truth, detected.reshape(-1, 5))
+        out[key] = {k: scores[k] for k in ('precision', 'recall', 'tp', 'fp', 'fn')}
     return out
 
 
