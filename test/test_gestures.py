@@ -116,3 +116,27 @@ def test_gestures_node_wiring():
     node.fingertips_callback(object())  # garbage is contained
     assert node.set_parameters([type(node.get_parameter('press_mm'))('press_mm', value=60.0)]
                                )[0].successful is False
+
+
+def test_zoom_survives_a_few_frames_without_the_pair_and_no_more():
+    two = np.array([True, False, False, False, True])
+    thumb_only = np.array([False, False, False, False, True])
+    spreads = [60, 60, 90, None, None, 120, 120]
+    frames = [tips(33 * k, stretched=two if s else thumb_only, spread_mm=s or 50)
+              for k, s in enumerate(spreads)]
+    events = run(frames)
+    # No event while the index is missed; afterwards the zoom goes on from the same start.
+    assert [(t, round(e.scale, 2)) for t, e in events] == [(66, 1.5), (165, 2.0), (198, 2.0)]
+    # Four missed frames (one more than the default grace of 3) end it: it starts again.
+    spreads = [60, 60, 90, None, None, None, None, 120, 120, 120]
+    frames = [tips(33 * k, stretched=two if s else thumb_only, spread_mm=s or 50)
+              for k, s in enumerate(spreads)]
+    assert [round(e.scale, 2) for _, e in run(frames)] == [1.5, 1.0]
+    # With no grace, one missed frame ends it.
+    det = GestureDetector(GestureConfig(zoom_grace_frames=0))
+    events = [e for f in [tips(33 * k, stretched=two if s else thumb_only, spread_mm=s or 50)
+                          for k, s in enumerate([60, 60, 90, None, 120, 120])]
+              for e in det.update(f)]
+    assert [round(e.scale, 2) for e in events] == [1.5]
+    with pytest.raises(ValueError, match='zoom_grace_frames'):
+        GestureConfig(zoom_grace_frames=-1)

@@ -13,7 +13,10 @@ stamp of the frame that confirmed it); no new click until released (hysteresis).
 while exactly that pair is stretched and the other three fingers are folded (so an open hand or a
 wave is no zoom). The zoom starts after the pair has been held ``zoom_min_frames`` frames (default
 2); its start spread ``d0`` is taken then; every following frame with the pose held emits
-``scale = d / d0``. It ends when the pose changes or the hand is lost. No zoom during a pinch.
+``scale = d / d0``. A frame where the pair is not seen stretched (the tracker misses a finger
+now and then) emits nothing but keeps the zoom for up to ``zoom_grace_frames`` such frames in a
+row (default 3, 100 ms at 30 Hz); after more, or when the other pair is seen, a pinch starts or
+the hand is lost, the zoom ends. No zoom during a pinch.
 
 Published by the gestures node (and ``ihpe-ros replay --gestures``), stamped with the fingertips'
 header (the input depth image's stamp and frame):
@@ -79,14 +82,16 @@ class GestureConfig:
     min_hold_ms: float = 60.0
     zoom_min_frames: int = 2
     zoom_min_spread_mm: float = 20.0
+    zoom_grace_frames: int = 3
 
     def __post_init__(self) -> None:
         if not 0 < self.press_mm < self.release_mm:
             raise ValueError(f'need 0 < press_mm < release_mm, got {self.press_mm!r}, '
                              f'{self.release_mm!r}')
-        if self.min_hold_frames < 1 or self.zoom_min_frames < 1 or self.min_hold_ms < 0:
+        if (self.min_hold_frames < 1 or self.zoom_min_frames < 1 or self.min_hold_ms < 0
+                or self.zoom_grace_frames < 0):
             raise ValueError('min_hold_frames and zoom_min_frames must be >= 1, '
-                             'min_hold_ms >= 0')
+                             'min_hold_ms and zoom_grace_frames >= 0')
 
 
 def decode_fingertips(marker_array: Any) -> Fingertips | None:
@@ -134,6 +139,7 @@ class GestureDetector:
         self._zoom_pair: tuple[int, int] | None = None
         self._zoom_frames = 0
         self._zoom_d0 = 0.0
+        self._zoom_missed = 0
 
     def _zoom_pair_of(self, stretched: np.ndarray) -> tuple[int, int] | None:
         for pair in ZOOM_PAIRS:
@@ -164,8 +170,13 @@ class GestureDetector:
                 events.append(ClickEvent(tips.stamp_ns, tips.frame_id, (thumb + index) / 2))
         else:
             self._pinch_frames = 0
-        pair = None if (self.pressed or self._pinch_frames) else self._zoom_pair_of(
-            np.asarray(tips.stretched, bool))
+        pinching = bool(self.pressed or self._pinch_frames)
+        pair = None if pinching else self._zoom_pair_of(np.asarray(tips.stretched, bool))
+        if (pair is None and not pinching and self._zoom_pair is not None
+                and self._zoom_missed < cfg.zoom_grace_frames):
+            self._zoom_missed += 1          # the pair not seen this frame: hold, emit nothing
+            return events
+        self._zoom_missed = 0
         if pair is None or pair != self._zoom_pair:
             self._zoom_pair, self._zoom_frames = pair, 0
         if pair is not None:
