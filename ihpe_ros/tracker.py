@@ -234,7 +234,7 @@ class HandTracker:
         prepared, _ = self._segment_and_baseline(depth_mm, intrinsics, {})
         if prepared is None:
             return None
-        depth, intr, segment, baseline = prepared
+        depth, intr, segment, baseline, _ = prepared
         detected = detect_stretched_fingers(segment.mask, depth, intr, params,
                                             segment.palm_center_uv)
         return detected, baseline
@@ -243,8 +243,9 @@ class HandTracker:
                               timings: dict[str, float]) -> tuple[tuple | None, str]:
         """Validate, decimate and clean the image, segment the hand and run the cascade.
 
-        Returns ``((depth_mm, intrinsics, segment, baseline), '')`` in the processed image's
-        resolution (float32 mm, 0 invalid; clamped (21, 3) mm), or ``(None, reason)``. Fills
+        Returns ``((depth_mm, intrinsics, segment, baseline, factor), '')`` in the processed
+        image's resolution (float32 mm, 0 invalid; clamped (21, 3) mm; ``factor`` the
+        decimation applied), or ``(None, reason)``. Fills
         ``timings`` with 'segmentation' and 'cascade' (ms).
         """
         config = self.config
@@ -272,7 +273,7 @@ class HandTracker:
         if baseline.shape != (NUM_JOINTS, 3) or not np.all(np.isfinite(baseline)):
             return None, 'the cascade gave no finite estimate'
         baseline = clamp_to_frustum(baseline, intrinsics, config.near_mm, config.far_mm)
-        return (depth_mm, intrinsics, segment, baseline), ''
+        return (depth_mm, intrinsics, segment, baseline, factor), ''
 
     def track_mm(self, depth_mm: np.ndarray, intrinsics: Intrinsics,
                  refine: bool | None = None) -> TrackResult:
@@ -299,8 +300,7 @@ class HandTracker:
         prepared, reason = self._segment_and_baseline(depth_mm, intrinsics, timings)
         if prepared is None:
             return TrackResult.no_hand(reason, timings)
-        depth_mm, intrinsics, segment, baseline = prepared
-        factor = decimation_factor(full_shape[1], config.max_width)
+        depth_mm, intrinsics, segment, baseline, factor = prepared
         t2 = time.perf_counter()
 
         joints = baseline.copy()
@@ -308,14 +308,12 @@ class HandTracker:
         spread = np.zeros(NUM_JOINTS, np.float32)
         stretched = np.zeros(NUM_FINGERS, bool)
         if refine:
-            if self.verifier is not None and config.verify_fingers:
-                detected = detect_stretched_fingers(segment.mask, depth_mm, intrinsics,
-                                                    self.verifier.candidate_params,
-                                                    segment.palm_center_uv)
+            verify = self.verifier is not None and config.verify_fingers
+            params = self.verifier.candidate_params if verify else config.fingers
+            detected = detect_stretched_fingers(segment.mask, depth_mm, intrinsics, params,
+                                                segment.palm_center_uv)
+            if verify:
                 detected = self.verifier.keep(detected, baseline, config.fingers)
-            else:
-                detected = detect_stretched_fingers(segment.mask, depth_mm, intrinsics,
-                                                    config.fingers, segment.palm_center_uv)
             assigned = assign_fingers(detected, baseline) if detected else {}
             t3 = time.perf_counter()
             timings['finger_detection'] = (t3 - t2) * 1e3
