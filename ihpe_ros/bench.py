@@ -440,7 +440,8 @@ try:  # ru_maxrss survives exec (it would count the parent); VmHWM is this proce
         kb = [int(l.split()[1]) for l in fh if l.startswith("VmHWM:")][0]
 except (OSError, IndexError, ValueError):
     pass
-print(json.dumps({"frames": s.frames, "hands": s.hands, "wall_s": s.wall_s, "maxrss_kb": kb,
+print(json.dumps({"frames": s.frames, "hands": s.hands, "wall_s": s.wall_s,
+                  "setup_s": s.setup_s, "maxrss_kb": kb,
                   "rejected": dict(s.rejected), "first_error": tracker.first_error}))
 '''
 
@@ -449,8 +450,11 @@ def bench_replay(model_dir: Path, seed: int, seconds: float, workdir: Path,
                  threads: int = 1) -> dict:
     """Write a sample 'click' bag and replay it in a child process (like ``ihpe-ros replay``).
 
-    Returns frames, hands, wall time, ``fps`` (frames / replay wall time, bag read and write
-    included, interpreter start and imports not) and the child's peak RSS (MB).
+    Returns frames, hands, wall time, the setup part of it (opening the bag, building the
+    message types), ``fps`` (frames per second after the setup: reading, decoding, tracking,
+    encoding and writing every frame and finalising the output bag), ``fps_wall`` (frames /
+    the whole replay call, setup included; interpreter start, imports and model load not) and
+    the child's peak RSS (MB).
     """
     from ihpe_ros.synth import write_sequence_bag
 
@@ -467,8 +471,11 @@ def bench_replay(model_dir: Path, seed: int, seconds: float, workdir: Path,
         return {'error': proc.stderr.strip().splitlines()[-1:] or ['replay failed'],
                 'fps': math.nan, 'peak_rss_mb': math.nan}
     child = json.loads(proc.stdout.strip().splitlines()[-1])
+    loop_s = child['wall_s'] - child['setup_s']
     return {'frames': child['frames'], 'hands': child['hands'], 'wall_s': child['wall_s'],
-            'fps': child['frames'] / child['wall_s'] if child['wall_s'] > 0 else math.nan,
+            'setup_s': child['setup_s'],
+            'fps': child['frames'] / loop_s if loop_s > 0 else math.nan,
+            'fps_wall': child['frames'] / child['wall_s'] if child['wall_s'] > 0 else math.nan,
             'peak_rss_mb': child['maxrss_kb'] / 1024.0, 'rejected': child['rejected'],
             'first_tracker_error': child['first_error']}
 
@@ -564,9 +571,10 @@ def run_bench(model_dir: str | Path | None = None, frames: int = 100, seed: int 
             replay = bench_replay(model_dir, seed, replay_seconds, Path(tmp), threads)
         report['replay'] = replay
         report['replay_fps'] = replay['fps']
+        report['replay_fps_wall'] = replay.get('fps_wall', math.nan)
         report['peak_rss_mb'] = replay['peak_rss_mb']
     else:
-        report['replay_fps'] = math.nan
+        report['replay_fps'] = report['replay_fps_wall'] = math.nan
         report['peak_rss_mb'] = _peak_rss_mb()
     report['bench_process_peak_rss_mb'] = _peak_rss_mb()
     return report
@@ -635,8 +643,10 @@ def format_report(report: dict) -> str:
         if 'error' in rp:
             lines.append(f"replay failed: {rp['error']}")
         else:
-            lines.append(f"replay: {rp['frames']} frames in {rp['wall_s']:.2f} s = "
-                         f"{_fmt(rp['fps'], '.1f')} frames/s (bag read + write), hands "
+            lines.append(f"replay: {rp['frames']} frames, {_fmt(rp['fps'], '.1f')} frames/s "
+                         f"(bag read, decode, track, encode, write); {rp['wall_s']:.2f} s with "
+                         f"{rp['setup_s']:.2f} s of setup (opening the bag) = "
+                         f"{_fmt(rp['fps_wall'], '.1f')} frames/s over the whole call; hands "
                          f"{rp['hands']}, peak RSS of the replay process "
                          f"{_fmt(rp['peak_rss_mb'], '.0f')} MB")
             if rp.get('first_tracker_error'):

@@ -145,7 +145,7 @@ def read_feature_image(feature_image: np.ndarray, u: np.ndarray, v: np.ndarray,
         vi = np.floor(np.asarray(v, dtype=np.float32) + np.float32(0.5))
         inside = (ui >= 0) & (ui < w) & (vi >= 0) & (vi < h)
         flat = np.where(inside, vi * w + ui, 0).astype(np.intp)
-        values = feature_image.reshape(-1)[flat]
+        values = feature_image.reshape(-1).take(flat)
         return np.where(inside, values, np.float32(BACKGROUND_MM)).astype(np.float32, copy=False)
     hp, wp = feature_image.shape
     # floor(x + 0.5) + 1 for the border, clipped into the border: truncation is floor there.
@@ -153,7 +153,7 @@ def read_feature_image(feature_image: np.ndarray, u: np.ndarray, v: np.ndarray,
     vi = np.clip(np.asarray(v, dtype=np.float32) + np.float32(1.5), 0, hp - 1).astype(np.intp)
     vi *= wp
     vi += ui
-    return feature_image.reshape(-1)[vi]
+    return feature_image.reshape(-1).take(vi)
 
 
 def pixel_features(feature_image: np.ndarray, pixels_uv: np.ndarray, depth_at_pixels: np.ndarray,
@@ -285,10 +285,10 @@ def pose_indexed_features(feature_image: np.ndarray, intrinsics: Intrinsics,
         c, s = np.float32(np.cos(angles[0])), np.float32(np.sin(angles[0]))
         ox = offsets[..., 0]
         oy = offsets[..., 1]
-        u = (ox * c - oy * s) * kx_j[0][joint][:, None] + u0_j[0][joint][:, None]
-        v = (ox * s + oy * c) * ky_j[0][joint][:, None] + v0_j[0][joint][:, None]
+        u = (ox * c - oy * s) * kx_j[0].take(joint)[:, None] + u0_j[0].take(joint)[:, None]
+        v = (ox * s + oy * c) * ky_j[0].take(joint)[:, None] + v0_j[0].take(joint)[:, None]
         reads = read_feature_image(feature_image, u, v, padded=True)
-        second = np.where(use_ref_depth, z_j[0][joint], reads[:, 1])
+        second = np.where(use_ref_depth, z_j[0].take(joint), reads[:, 1])
         return (reads[:, 0] - second)[None].astype(np.float32, copy=False)
     if sample_idx is None:
         c = np.cos(angles).astype(np.float32)[:, None, None]

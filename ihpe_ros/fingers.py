@@ -19,6 +19,7 @@ detector works at any resolution and distance.
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -140,6 +141,17 @@ CANDIDATE_FEATURES = ('visible_length_mm', 'width_mm', 'width_near_tip_mm', 'wid
                       'tip_minus_palm_depth_mm', 'candidates', 'rank', 'px_per_mm')
 
 
+#: ``_PERMUTATIONS[d]``: every ordered choice of ``d`` of the five fingers, ``(P, d)`` intp, in
+#: ``itertools.permutations`` order (a constant table of :func:`assign_fingers`).
+def _permutations(d: int) -> np.ndarray:
+    table = np.array(list(itertools.permutations(range(5), d)), np.intp)
+    table.flags.writeable = False
+    return table
+
+
+_PERMUTATIONS = tuple(_permutations(d) for d in range(6))
+
+
 @dataclass(frozen=True)
 class _BoxView:
     """The hand's bounding box as the per-finger geometry sees it (box pixel coordinates)."""
@@ -185,13 +197,6 @@ def meets_thresholds(finger: DetectedFinger, params: FingerParams) -> bool:
             and f['tip_cos'] >= float(np.cos(np.deg2rad(params.max_tip_angle_deg))))
 
 
-def _width_across(contour: np.ndarray, tip: int, arc: int, axis: np.ndarray) -> float:
-    """Distance across the finger axis between the contour points ``arc`` beside ``tip``."""
-    n = contour.shape[0]
-    across = contour[(tip - arc) % n] - contour[(tip + arc) % n]
-    return abs(float(across[0] * -axis[1] + across[1] * axis[0]))
-
-
 def _median(values: np.ndarray) -> float:
     """Median of a non-empty 1-D array (``np.median``'s value, without its overhead)."""
     n = values.size
@@ -201,6 +206,7 @@ def _median(values: np.ndarray) -> float:
 
 
 def _local_depth(depth: np.ndarray, valid: np.ndarray, uv: np.ndarray, half: int) -> float:
+    """Median valid depth in the window of half-size ``half`` (then 2, 4 times it) at ``uv``."""
     h, w = depth.shape
     u, v = int(round(float(uv[0]))), int(round(float(uv[1])))
     for k in (half, 2 * half, 4 * half):
@@ -212,38 +218,6 @@ def _local_depth(depth: np.ndarray, valid: np.ndarray, uv: np.ndarray, half: int
         if win.size:
             return _median(win)
     return float('nan')
-
-
-def _inside(mask: np.ndarray, uv: np.ndarray, search: int) -> np.ndarray:
-    """``uv`` if it is on the mask, else the nearest mask pixel within ``search`` pixels."""
-    h, w = mask.shape
-    u, v = int(round(float(uv[0]))), int(round(float(uv[1])))
-    if 0 <= u < w and 0 <= v < h and mask[v, u]:
-        return uv
-    y0, y1 = max(0, v - search), min(h, v + search + 1)
-    x0, x1 = max(0, u - search), min(w, u + search + 1)
-    if y0 >= y1 or x0 >= x1:
-        return uv
-    yy, xx = np.nonzero(mask[y0:y1, x0:x1])
-    if yy.size == 0:
-        return uv
-    d2 = (xx + x0 - uv[0]) ** 2 + (yy + y0 - uv[1]) ** 2
-    k = int(np.argmin(d2))
-    return np.array([xx[k] + x0, yy[k] + y0], np.float64)
-
-
-def _root_on_palm_circle(tip: np.ndarray, axis: np.ndarray, c: np.ndarray,
-                         radius: float) -> np.ndarray | None:
-    """Where the finger axis from ``tip`` (unit ``axis``) enters the circle ``(c, radius)``."""
-    w = tip - c
-    b = float(w[0] * axis[0] + w[1] * axis[1])
-    disc = b * b - (float(w[0] * w[0] + w[1] * w[1]) - radius * radius)
-    if disc < 0:
-        return None
-    t = -b - np.sqrt(disc)
-    if t <= 0:
-        return None
-    return tip + axis * t
 
 
 def detect_stretched_fingers(mask: np.ndarray, depth_mm: np.ndarray, intrinsics: Intrinsics,
@@ -271,12 +245,14 @@ def detect_stretched_fingers(mask: np.ndarray, depth_mm: np.ndarray, intrinsics:
         Farthest tips first, at most ``params.max_fingers``; empty for an empty mask.
     """
     m = np.ascontiguousarray(mask, dtype=bool)
-    if m.ndim != 2 or not m.any():
+    if m.ndim != 2 or m.size == 0:
         return []
     # Work on the mask's bounding box (plus a margin): local pixel coordinates until the end.
-    ys, xs = np.nonzero(m.any(axis=1))[0], np.nonzero(m.any(axis=0))[0]
-    bx0, by0 = max(0, int(xs[0]) - 1), max(0, int(ys[0]) - 1)
-    box = (slice(by0, int(ys[-1]) + 2), slice(bx0, int(xs[-1]) + 2))
+    x0, y0, bw, bh = cv2.boundingRect(m.view(np.uint8))
+    if bw == 0 or bh == 0:
+        return []
+    bx0, by0 = max(0, x0 - 1), max(0, y0 - 1)
+    box = (slice(by0, y0 + bh + 1), slice(bx0, x0 + bw + 1))
     boff = np.array([bx0, by0], np.float64)
     m = np.ascontiguousarray(m[box])
     m8 = m.view(np.uint8)
@@ -284,11 +260,14 @@ def detect_stretched_fingers(mask: np.ndarray, depth_mm: np.ndarray, intrinsics:
     if depth.shape[:2] != mask.shape[:2]:
         return []
     d = np.asarray(depth[box], dtype=np.float32)
-    with np.errstate(invalid='ignore'):
-        valid = m & (d > 0) & np.isfinite(d)
-    if not valid.any():
+    # Finite and positive: NaN fails the first test, +inf the second.
+    valid = d > 0
+    valid &= d < np.float32(np.inf)
+    valid &= m
+    on_hand = d[valid]
+    if on_hand.size == 0:
         return []
-    z_ref = _median(d[valid])
+    z_ref = _median(on_hand)
     f_mean = 0.5 * (float(intrinsics.fx) + float(intrinsics.fy))
     px_per_mm = f_mean / z_ref
     c_dt, r_px = palm_from_mask(m8)
@@ -296,7 +275,7 @@ def detect_stretched_fingers(mask: np.ndarray, depth_mm: np.ndarray, intrinsics:
         c = c_dt.astype(np.float64)
     else:
         c = np.asarray(palm_center_uv, np.float64).reshape(2) - boff
-    if not np.all(np.isfinite(c)) or r_px <= 0:
+    if not (math.isfinite(c[0]) and math.isfinite(c[1])) or r_px <= 0:
         return []
 
     contours, _ = cv2.findContours(m8.copy(), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
@@ -306,23 +285,29 @@ def detect_stretched_fingers(mask: np.ndarray, depth_mm: np.ndarray, intrinsics:
     n = cont.shape[0]
     if n < 12:
         return []
-    seg = np.hypot(*(np.roll(cont, -1, axis=0) - cont).T)
-    step_px = max(float(seg.mean()), 1e-6)
+    # The contour's columns wrapped by a quarter of its length at both ends: ``ring[q + i - k]``
+    # is point ``i - k`` (mod n) for shifts ``|k| <= q``, as np.roll gives them.
+    q = n // 4
+    ring_u = np.concatenate((cont[-q:, 0], cont[:, 0], cont[:q, 0]))
+    ring_v = np.concatenate((cont[-q:, 1], cont[:, 1], cont[:q, 1]))
+    cu, cv_ = ring_u[q:q + n], ring_v[q:q + n]
+    step_px = max(float(np.hypot(ring_u[q + 1:q + 1 + n] - cu,
+                                 ring_v[q + 1:q + 1 + n] - cv_).mean()), 1e-6)
 
     def arc_idx(mm: float) -> int:
         return max(1, int(round(mm * px_per_mm / step_px)))
 
-    ks = [min(arc_idx(params.curvature_step_mm * f), n // 4) for f in (1.0, 1.5)]
-    dist = np.hypot(cont[:, 0] - c[0], cont[:, 1] - c[1])
+    ks = [min(arc_idx(params.curvature_step_mm * f), q) for f in (1.0, 1.5)]
+    dist = np.hypot(cu - c[0], cv_ - c[1])
     thresh = max(params.tip_min_dist_r * r_px, params.tip_min_dist_mm * px_per_mm)
     nms = arc_idx(params.nms_arc_mm)
     is_max = dist >= _sliding_max(dist, nms) - 1e-3
     # k-curvature at two scales (thick fingertips need the longer arc): the sharper counts.
     cosang = np.full(n, -1.0)
     for k in ks:
-        a = np.roll(cont, k, axis=0) - cont
-        b = np.roll(cont, -k, axis=0) - cont
-        cosk = np.sum(a * b, axis=1) / np.maximum(np.hypot(*a.T) * np.hypot(*b.T), 1e-9)
+        au, av = ring_u[q - k:q - k + n] - cu, ring_v[q - k:q - k + n] - cv_
+        bu, bv = ring_u[q + k:q + k + n] - cu, ring_v[q + k:q + k + n] - cv_
+        cosk = (au * bu + av * bv) / np.maximum(np.hypot(au, av) * np.hypot(bu, bv), 1e-9)
         cosang = np.maximum(cosang, cosk)
     sharp = cosang >= np.cos(np.deg2rad(params.max_tip_angle_deg))
     cand = np.flatnonzero(is_max & sharp & (dist >= thresh))
@@ -334,90 +319,254 @@ def detect_stretched_fingers(mask: np.ndarray, depth_mm: np.ndarray, intrinsics:
     if cand.size == 0:
         return []
     # Plateaus give neighbouring maxima: keep the farthest within the NMS arc.
-    order = cand[np.argsort(-dist[cand], kind='stable')]
+    order = cand[np.argsort(-dist[cand], kind='stable')].tolist()
     kept: list[int] = []
     for i in order:
         if all(min(abs(i - j), n - abs(i - j)) > nms for j in kept):
-            kept.append(int(i))
+            kept.append(i)
 
+    # Every kept tip at once: the valleys beside it, its base, axis and width.
+    tips = np.array(kept, np.intp)                                           # (K,)
     max_arc = min(arc_idx(params.max_finger_arc_mm), n // 2 - 1)
-    fr = np.cumsum((0.0,) + tuple(params.segment_fractions))
+    offs = np.arange(1, max_arc + 1)
+    left = dist[(tips[:, None] - offs[None, :]) % n]                          # (K, A)
+    right = dist[(tips[:, None] + offs[None, :]) % n]
+    jl = np.argmin(left, axis=1)
+    jr = np.argmin(right, axis=1)
+    valley = np.minimum(left[np.arange(tips.size), jl], right[np.arange(tips.size), jr])
+    j = np.minimum(jl, jr) + 1
+    tip_c = cont[tips]
+    base = 0.5 * (cont[(tips - j) % n] + cont[(tips + j) % n])
+    axis = base - tip_c
+    vis_len = np.hypot(axis[:, 0], axis[:, 1])
+    ok = (j >= 2) & (vis_len >= 1e-6)
+    axis[ok] /= vis_len[ok, None]
+    width_px = _widths_across(cont, tips, np.maximum(1, j // 2), axis)
+    ok &= ~(vis_len / px_per_mm < params.min_finger_length_mm)
+    width_mm = width_px / px_per_mm
+    ok &= (params.min_finger_width_mm <= width_mm) & (width_mm <= params.max_finger_width_mm)
+    # (The first finger is kept even with max_fingers < 1, as the detector always did.)
+    chosen = np.flatnonzero(ok)[:max(int(params.max_fingers), 1)]
+    if chosen.size == 0:
+        return []
+
+    # Cumulative fractions 0, a, a + b, a + b + c (the sums np.cumsum makes), over the total.
+    fr = [0.0]
+    for part in params.segment_fractions:
+        fr.append(fr[-1] + float(part))
     view = _BoxView(mask=m, depth=d, valid=valid, offset=boff, z_ref=z_ref, f_mean=f_mean,
-                    palm_uv=c, palm_r_px=float(r_px), fractions=fr / fr[-1],
+                    palm_uv=c, palm_r_px=float(r_px), fractions=np.array(fr) / fr[-1],
                     intrinsics=intrinsics)
     palm_z = _local_depth(d, valid, c, max(2, int(round(0.5 * r_px))))
     palm_z = z_ref if not np.isfinite(palm_z) else palm_z
-    fingers: list[DetectedFinger] = []
-    for rank, i in enumerate(kept):
-        offs = np.arange(1, max_arc + 1)
-        left = dist[(i - offs) % n]
-        right = dist[(i + offs) % n]
-        jl = int(np.argmin(left)) + 1
-        jr = int(np.argmin(right)) + 1
-        j = min(jl, jr)
-        if j < 2:
-            continue
-        tip_c = cont[i]
-        pl, pr = cont[(i - j) % n], cont[(i + j) % n]
-        base = 0.5 * (pl + pr)
-        axis = base - tip_c
-        vis_len = float(np.hypot(*axis))
-        if vis_len < 1e-6:
-            continue
-        axis /= vis_len
-        # Width: the contour pair half-way down, measured across the finger axis.
-        width_px = _width_across(cont, i, max(1, j // 2), axis)
-        if vis_len / px_per_mm < params.min_finger_length_mm:
-            continue
-        if not (params.min_finger_width_mm <= width_px / px_per_mm <= params.max_finger_width_mm):
-            continue
-        finger = _finger_along_axis(tip_c, base, axis, vis_len, width_px, view, params)
-        widths = [_width_across(cont, i, max(1, jj), axis) for jj in (j // 4, (3 * j) // 4)]
-        tip_z, root_z = float(finger.joints_mm[3, 2]), float(finger.joints_mm[0, 2])
-        finger.features = np.array([
-            vis_len / px_per_mm, width_px / px_per_mm, widths[0] / px_per_mm,
-            widths[1] / px_per_mm, dist[i] / px_per_mm, dist[i] / r_px, cosang[i],
-            min(float(left[jl - 1]), float(right[jr - 1])) / max(float(dist[i]), 1e-6),
-            r_px / px_per_mm, float(np.linalg.norm(finger.joints_mm[3] - finger.joints_mm[0])),
-            tip_z - root_z, tip_z - palm_z, len(kept), rank, px_per_mm], np.float32)
-        fingers.append(finger)
-        if len(fingers) >= params.max_fingers:
-            break
+    ax = axis[chosen]
+    fingers = _fingers_along_axes(tip_c[chosen], base[chosen], ax, vis_len[chosen],
+                                  width_px[chosen], view, params)
+    narrow = _widths_across(cont, tips[chosen], np.maximum(1, j[chosen] // 4), ax)
+    broad = _widths_across(cont, tips[chosen], np.maximum(1, (3 * j[chosen]) // 4), ax)
+    at = tips[chosen]
+    tip_z = np.array([f.joints_mm[3, 2] for f in fingers], np.float64)
+    root_z = np.array([f.joints_mm[0, 2] for f in fingers], np.float64)
+    features = np.empty((chosen.size, len(CANDIDATE_FEATURES)), np.float64)
+    features[:, 0] = vis_len[chosen] / px_per_mm
+    features[:, 1] = width_px[chosen] / px_per_mm
+    features[:, 2] = narrow / px_per_mm
+    features[:, 3] = broad / px_per_mm
+    features[:, 4] = dist[at] / px_per_mm
+    features[:, 5] = dist[at] / r_px
+    features[:, 6] = cosang[at]
+    features[:, 7] = valley[chosen] / np.maximum(dist[at], 1e-6)
+    features[:, 8] = r_px / px_per_mm
+    features[:, 9] = [_norm(f.joints_mm[3] - f.joints_mm[0]) for f in fingers]
+    features[:, 10] = tip_z - root_z
+    features[:, 11] = tip_z - palm_z
+    features[:, 12] = len(kept)
+    features[:, 13] = chosen
+    features[:, 14] = px_per_mm
+    for finger, row in zip(fingers, features.astype(np.float32)):
+        finger.features = row
     return fingers
 
 
-def _finger_along_axis(tip_c: np.ndarray, base: np.ndarray, axis: np.ndarray, vis_len: float,
-                       width_px: float, box: _BoxView, params: FingerParams) -> DetectedFinger:
-    """One finger from its contour tip and base (box pixels): joints in the image and in 3D.
+def _norm(x: np.ndarray) -> float:
+    """``float(np.linalg.norm(x))`` of a 1-D array: the square root of ``x.dot(x)``."""
+    return float(np.sqrt(x.dot(x)))
+
+
+def _widths_across(contour: np.ndarray, tips: np.ndarray, arcs: np.ndarray,
+                   axes: np.ndarray) -> np.ndarray:
+    """Distance across each finger axis between the contour points ``arc`` beside its tip.
+
+    Parameters
+    ----------
+    contour : ndarray of shape (N, 2), float64
+    tips, arcs : ndarray of shape (K,), int
+        Contour indices of the tips and arc lengths (contour points) on either side.
+    axes : ndarray of shape (K, 2), float64
+        Unit finger axes.
+
+    Returns
+    -------
+    ndarray of shape (K,), float64, pixels
+    """
+    n = contour.shape[0]
+    across = contour[(tips - arcs) % n] - contour[(tips + arcs) % n]
+    return np.abs(across[:, 0] * -axes[:, 1] + across[:, 1] * axes[:, 0])
+
+
+def _local_depths(box: _BoxView, uv: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """:func:`_local_depth` of ``(P, 2)`` points with ``(P,)`` half-sizes, one pass for all.
+
+    Every window is read at the largest half-size, the pixels outside a point's own window,
+    outside the box or without valid depth left out; a point whose window holds no valid pixel
+    goes through :func:`_local_depth` (which then widens it).
+    """
+    h, w = box.depth.shape
+    top = int(half.max())
+    r = np.arange(-top, top + 1)
+    rows = np.rint(uv[:, 1]).astype(np.intp)[:, None] + r                   # (P, S)
+    cols = np.rint(uv[:, 0]).astype(np.intp)[:, None] + r
+    near = np.abs(r) <= half[:, None]
+    row_ok = near & (rows >= 0) & (rows < h)
+    col_ok = near & (cols >= 0) & (cols < w)
+    rows = np.minimum(np.maximum(rows, 0), h - 1)[:, :, None]
+    cols = np.minimum(np.maximum(cols, 0), w - 1)[:, None, :]
+    take = row_ok[:, :, None] & col_ok[:, None, :]
+    take &= box.valid[rows, cols]
+    window = np.where(take, box.depth[rows, cols], np.float32(np.inf)).reshape(len(uv), -1)
+    window.sort(axis=1)
+    count = take.reshape(len(uv), -1).sum(axis=1)
+    at = np.arange(len(uv))
+    lo = window[at, np.maximum(count - 1, 0) // 2].astype(np.float64)
+    hi = window[at, count // 2].astype(np.float64)
+    out = 0.5 * (lo + hi)
+    for p in np.flatnonzero(count == 0).tolist():
+        out[p] = _local_depth(box.depth, box.valid, uv[p], int(half[p]))
+    return out
+
+
+def _inside_many(mask: np.ndarray, uv: np.ndarray, search: np.ndarray) -> np.ndarray:
+    """Move points off the mask to the nearest mask pixel, all points in one pass.
+
+    Parameters
+    ----------
+    mask : ndarray of shape (H, W), bool
+    uv : ndarray of shape (P, 2), float64
+        Points, pixels; a point is on the mask when its rounded pixel is.
+    search : ndarray of shape (P,), int
+        Half-size of the square window searched around each point off the mask, pixels.
+
+    Returns
+    -------
+    ndarray of shape (P, 2), float64
+        Each point on the mask as it is; one off it moves to the nearest mask pixel of its
+        window (the first in row-major order among equally near ones), or stays where it is
+        when the window holds none.
+    """
+    h, w = mask.shape
+    iu = np.rint(uv[:, 0]).astype(np.intp)
+    iv = np.rint(uv[:, 1]).astype(np.intp)
+    on = (iu >= 0) & (iu < w) & (iv >= 0) & (iv < h)
+    on[on] = mask[iv[on], iu[on]]
+    out = uv.copy()
+    off = np.flatnonzero(~on)
+    if off.size == 0:
+        return out
+    iu, iv, s = iu[off], iv[off], search[off]
+    top = int(s.max())
+    r = np.arange(-top, top + 1)
+    rows = iv[:, None] + r[None, :]                                          # (Q, S)
+    cols = iu[:, None] + r[None, :]
+    near = np.abs(r)[None, :] <= s[:, None]
+    row_ok = near & (rows >= 0) & (rows < h)
+    col_ok = near & (cols >= 0) & (cols < w)
+    rows_c = np.minimum(np.maximum(rows, 0), h - 1)
+    cols_c = np.minimum(np.maximum(cols, 0), w - 1)
+    hit = row_ok[:, :, None] & col_ok[:, None, :]
+    hit &= mask[rows_c[:, :, None], cols_c[:, None, :]]
+    # Squared distances, float64, from the (unrounded) point to each window pixel.
+    du = (cols - uv[off, 0:1]) ** 2
+    dv = (rows - uv[off, 1:2]) ** 2
+    d2 = np.where(hit, du[:, None, :] + dv[:, :, None], np.inf).reshape(off.size, -1)
+    best = np.argmin(d2, axis=1)
+    found = hit.reshape(off.size, -1)[np.arange(off.size), best]
+    size = 2 * top + 1
+    at = np.arange(off.size)
+    moved = off[found]
+    out[moved, 0] = cols[at, best % size][found]
+    out[moved, 1] = rows[at, best // size][found]
+    return out
+
+
+def _fingers_along_axes(tip_c: np.ndarray, base: np.ndarray, axis: np.ndarray,
+                        vis_len: np.ndarray, width_px: np.ndarray, box: _BoxView,
+                        params: FingerParams) -> list[DetectedFinger]:
+    """``F`` fingers from their contour tips and bases (box pixels): joints in 2D and 3D.
 
     The tip joint sits half a finger width inside the contour tip; the root on the palm circle
     (or ``root_extension`` beyond the base); PIP and DIP at ``segment_fractions`` between, each
     pulled inside the mask and lifted to 3D with a local median depth plus half the width.
+
+    Parameters
+    ----------
+    tip_c, base, axis : ndarray of shape (F, 2), float64
+        Contour tips, base midpoints and unit axes (tip -> base), box pixels.
+    vis_len, width_px : ndarray of shape (F,), float64
+        Visible lengths and widths, pixels.
+    box : _BoxView
+    params : FingerParams
+
+    Returns
+    -------
+    list of F DetectedFinger (``features`` not filled in)
     """
-    tip = tip_c + axis * min(0.5 * width_px, 0.5 * vis_len)
-    root = _root_on_palm_circle(tip, axis, box.palm_uv, params.root_radius_r * box.palm_r_px)
-    if root is None or float(np.sum((root - tip) * axis)) < float(np.sum((base - tip) * axis)):
-        root = base + axis * params.root_extension * vis_len
-    uv = tip[None, :] * box.fractions[:, None] + root[None, :] * (1.0 - box.fractions[:, None])
-    search = max(2, int(round(width_px)))
-    uv = np.stack([_inside(box.mask, p, search) for p in uv])
-    half = max(params.depth_window_px, int(round(0.25 * width_px)))
-    zs = np.array([_local_depth(box.depth, box.valid, p, half) for p in uv])
-    if not np.all(np.isfinite(zs)):
-        zs = np.where(np.isfinite(zs), zs, box.z_ref)
-    width_mm = width_px * _median(zs) / box.f_mean
-    zs = zs + 0.5 * width_mm
-    length_mm = float(np.hypot(*(uv[3] - uv[0]))) * _median(zs) / box.f_mean
+    f_count = tip_c.shape[0]
+    tip = tip_c + axis * np.minimum(0.5 * width_px, 0.5 * vis_len)[:, None]
+    # Where the axis from the tip enters the palm circle (of root_radius_r palm radii) ...
+    radius = params.root_radius_r * box.palm_r_px
+    wv = tip - box.palm_uv
+    b = wv[:, 0] * axis[:, 0] + wv[:, 1] * axis[:, 1]
+    disc = b * b - ((wv[:, 0] * wv[:, 0] + wv[:, 1] * wv[:, 1]) - radius * radius)
+    hit = disc >= 0
+    t = np.where(hit, -b - np.sqrt(np.where(hit, disc, 0.0)), 0.0)
+    hit &= t > 0
+    root = tip + axis * t[:, None]
+    # ... unless it misses it or meets it before the finger's base.
+    along_root = (root - tip) * axis
+    along_base = (base - tip) * axis
+    short = ~hit | (along_root[:, 0] + along_root[:, 1] < along_base[:, 0] + along_base[:, 1])
+    root[short] = (base + axis * params.root_extension * vis_len[:, None])[short]
+    fr = box.fractions[None, :, None]
+    uv = tip[:, None, :] * fr + root[:, None, :] * (1.0 - fr)                 # (F, 4, 2)
+    # Pull the joints inside the mask.
+    search = np.maximum(2, np.rint(width_px).astype(np.intp))
+    uv = _inside_many(box.mask, uv.reshape(-1, 2), np.repeat(search, 4)).reshape(f_count, 4, 2)
+    half = np.maximum(params.depth_window_px, np.rint(0.25 * width_px).astype(np.intp))
+    zs = _local_depths(box, uv.reshape(-1, 2), np.repeat(half, 4)).reshape(f_count, 4)
+    zs = np.where(np.isfinite(zs), zs, box.z_ref)
+    width_mm = width_px * _median4(zs) / box.f_mean
+    zs = zs + 0.5 * width_mm[:, None]
+    d30 = uv[:, 3] - uv[:, 0]
+    length_mm = np.hypot(d30[:, 0], d30[:, 1]) * _median4(zs) / box.f_mean
     uv = uv + box.offset
     intr = box.intrinsics
-    xyz = np.stack([(uv[:, 0] - intr.cx) * zs / intr.fx, (uv[:, 1] - intr.cy) * zs / intr.fy, zs],
-                   axis=1)
-    return DetectedFinger(
-        tip_uv=uv[3].astype(np.float32), root_uv=uv[0].astype(np.float32),
-        joints_uv=uv.astype(np.float32), joints_mm=xyz.astype(np.float32),
-        width_mm=float(width_mm), length_mm=length_mm,
-        contour_tip_uv=(tip_c + box.offset).astype(np.float32),
-        base_uv=(base + box.offset).astype(np.float32))
+    xyz = np.empty((f_count, 4, 3))
+    xyz[:, :, 0] = (uv[:, :, 0] - intr.cx) * zs / intr.fx
+    xyz[:, :, 1] = (uv[:, :, 1] - intr.cy) * zs / intr.fy
+    xyz[:, :, 2] = zs
+    uv32, xyz32 = uv.astype(np.float32), xyz.astype(np.float32)
+    tips32 = (tip_c + box.offset).astype(np.float32)
+    bases32 = (base + box.offset).astype(np.float32)
+    return [DetectedFinger(
+        tip_uv=uv32[k, 3].copy(), root_uv=uv32[k, 0].copy(), joints_uv=uv32[k],
+        joints_mm=xyz32[k], width_mm=float(width_mm[k]), length_mm=float(length_mm[k]),
+        contour_tip_uv=tips32[k], base_uv=bases32[k]) for k in range(f_count)]
+
+
+def _median4(values: np.ndarray) -> np.ndarray:
+    """Row medians of an ``(F, 4)`` float64 array, as :func:`_median` computes each."""
+    part = np.sort(values, axis=1)
+    return 0.5 * (part[:, 1] + part[:, 2])
 
 
 def assign_fingers(detected: list[DetectedFinger],
@@ -443,7 +592,7 @@ def assign_fingers(detected: list[DetectedFinger],
     dj = np.stack([np.asarray(f.joints_mm, np.float64) for f in det])  # (D, 4, 3)
     cost = np.sum((dj[:, None] - base[None]) ** 2, axis=(2, 3))  # (D, 5)
     cost = np.where(np.isfinite(cost), cost, 1e18)
-    perms = np.array(list(itertools.permutations(range(5), len(det))), np.intp)
+    perms = _PERMUTATIONS[len(det)]
     totals = cost[np.arange(len(det))[None, :], perms].sum(axis=1)
     best = perms[int(np.argmin(totals))]
     return {int(f): det[i] for i, f in enumerate(best)}

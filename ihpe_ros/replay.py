@@ -59,13 +59,23 @@ class ReplaySummary:
     written: dict = field(default_factory=dict)
     problems: list = field(default_factory=list)
     wall_s: float = 0.0
+    setup_s: float = 0.0
     interrupted: bool = False
     overlay_files: int = 0
     video: str | None = None
 
     @property
     def rate_hz(self) -> float:
+        """Frames per second of the whole call (``wall_s``: setup included)."""
         return self.frames / self.wall_s if self.wall_s > 0 else 0.0
+
+    @property
+    def throughput_hz(self) -> float:
+        """Frames per second once set up: reading, decoding, tracking, encoding and writing
+        every frame, and finalising the output bag (``wall_s - setup_s``; the setup -- opening
+        the input bag, building the message types, loading the models -- is paid once)."""
+        loop_s = self.wall_s - self.setup_s
+        return self.frames / loop_s if loop_s > 0 else 0.0
 
     def text(self) -> str:
         """Human-readable summary (several lines)."""
@@ -76,7 +86,8 @@ class ReplaySummary:
             f'  depth topic {self.depth_topic}, camera_info topic {self.info_topic}',
             f'  frames: {self.frames}, processed: {self.processed}, hands found: {self.hands}, '
             f'rejected: {sum(self.rejected.values())} ({rej})',
-            f'  {self.wall_s:.1f} s, {self.rate_hz:.1f} frames/s',
+            f'  {self.wall_s:.1f} s, {self.rate_hz:.1f} frames/s ({self.setup_s:.2f} s of setup; '
+            f'{self.throughput_hz:.1f} frames/s after it)',
         ]
         if self.clicks or self.zooms:
             lines.append(f'  gestures: {self.clicks} clicks, {self.zooms} zoom messages')
@@ -223,6 +234,7 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
         if info is not None:
             _prime_camera_info(source, info, core)
         detector = GestureDetector() if gestures else None
+        summary.setup_s = time.perf_counter() - start
         overlays = _Overlays(Path(overlay_dir)) if overlay_dir is not None else None
         total = source.message_count(depth)
         wanted = {depth} | ({info} if info else set())

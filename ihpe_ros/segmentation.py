@@ -239,6 +239,22 @@ def _as_depth(depth_mm: np.ndarray) -> np.ndarray:
 
 
 _KERNEL3 = np.ones((3, 3), np.uint8)
+_SQUARES = tuple(np.ones((2 * r + 1, 2 * r + 1), np.uint8) for r in range(8))
+
+
+def _square(radius: int) -> np.ndarray:
+    """The square structuring element of side ``2 radius + 1`` (shared for small radii)."""
+    if radius < len(_SQUARES):
+        return _SQUARES[radius]
+    return np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
+
+
+def _disk(k: int) -> np.ndarray:
+    """OpenCV's elliptic structuring element of radius ``k`` (side ``2 k + 1``)."""
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * k + 1, 2 * k + 1))
+
+
+_DISKS = tuple(_disk(k) for k in range(32))
 _SMOOTH3 = np.ones(3) / 3.0
 
 
@@ -252,9 +268,19 @@ def _median(x: np.ndarray):
     return (p[k - 1] + p[k]) / 2
 
 
+def _median64(x: np.ndarray) -> float:
+    """``float(np.median(x.astype(np.float64)))`` of a non-empty 1-D float32 array."""
+    n = x.size
+    k = n // 2
+    if n % 2:
+        return float(np.partition(x, k)[k])
+    p = np.partition(x, (k - 1, k))
+    return (float(p[k - 1]) + float(p[k])) / 2
+
+
 def _mean(x: np.ndarray):
     """``x.mean()`` of a non-empty 1-D array (the same float64 value), without its overhead."""
-    return x.sum() / x.size
+    return np.add.reduce(x) / x.size
 
 
 def _bool_u8(mask: np.ndarray) -> np.ndarray:
@@ -266,7 +292,7 @@ def _bool_u8(mask: np.ndarray) -> np.ndarray:
 
 def _nonzero(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``np.nonzero`` of a 2-D mask (rows, columns; row-major order), int32, a few times faster."""
-    pts = cv2.findNonZero(_bool_u8(mask))
+    pts = cv2.findNonZero(mask.view(np.uint8) if mask.dtype == np.bool_ else mask)
     if pts is None or pts.size == 0:
         e = np.zeros(0, np.int32)
         return e, e
@@ -305,6 +331,8 @@ def palm_from_mask(mask: np.ndarray) -> tuple[np.ndarray, float]:
 
 def _border_contact(region: np.ndarray, sl: tuple[slice, slice], shape: tuple[int, int]) -> int:
     h, w = shape
+    if sl[0].start > 0 and sl[1].start > 0 and sl[0].stop < h and sl[1].stop < w:
+        return 0
     n = 0
     if sl[0].start == 0:
         n += int(np.count_nonzero(region[0, :]))
@@ -323,13 +351,31 @@ def _grown_crop(mask: np.ndarray, sl: tuple[slice, slice], radius: int) -> np.nd
     y0, y1 = max(0, sl[0].start - radius), min(h, sl[0].stop + radius)
     x0, x1 = max(0, sl[1].start - radius), min(w, sl[1].stop + radius)
     sub = np.ascontiguousarray(mask[y0:y1, x0:x1]).view(np.uint8)
-    k = np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
-    grown = cv2.dilate(sub, k).view(bool)
+    grown = cv2.dilate(sub, _square(radius)).view(bool)
     return grown[sl[0].start - y0:sl[0].stop - y0, sl[1].start - x0:sl[1].stop - x0]
 
 
-def _drop_big_structures(fg: np.ndarray, dz: np.ndarray, f: float,
-                         params: SegmentationParams) -> tuple[np.ndarray, np.ndarray | None]:
+def _grown_crops(mask: np.ndarray, sl: tuple[slice, slice],
+                 radius: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(_grown_crop(mask, sl, 1), _grown_crop(mask, sl, radius))`` with one crop.
+
+    For ``radius >= 1`` the second is the first grown by ``radius - 1`` more: square dilations
+    compose, and within a box the intermediate pixel of any two lies in the box.
+    """
+    if radius < 1:
+        return _grown_crop(mask, sl, 1), _grown_crop(mask, sl, radius)
+    h, w = mask.shape
+    y0, y1 = max(0, sl[0].start - radius), min(h, sl[0].stop + radius)
+    x0, x1 = max(0, sl[1].start - radius), min(w, sl[1].stop + radius)
+    sub = np.ascontiguousarray(mask[y0:y1, x0:x1]).view(np.uint8)
+    g1 = cv2.dilate(sub, _KERNEL3)
+    gr = g1 if radius == 1 else cv2.dilate(g1, _square(radius - 1))
+    ys, xs = slice(sl[0].start - y0, sl[0].stop - y0), slice(sl[1].start - x0, sl[1].stop - x0)
+    return g1[ys, xs].view(bool), gr[ys, xs].view(bool)
+
+
+def _drop_big_structures(fg: np.ndarray, dz: np.ndarray, f: float, params: SegmentationParams,
+                         z_max: float | None = None) -> tuple[np.ndarray, np.ndarray | None]:
     """Remove the parts of ``fg`` wider than a palm (torso, head, table, wall).
 
     A morphological opening whose disk has a metric radius (``structure_radius_mm`` at each
@@ -344,6 +390,9 @@ def _drop_big_structures(fg: np.ndarray, dz: np.ndarray, f: float,
     f : float
         Focal length, pixels.
     params : SegmentationParams
+    z_max : float, optional
+        An upper bound on the depths of ``fg``, mm (their maximum when None). It only sets the
+        least radius of the candidate centres, so any upper bound gives the same result.
 
     Returns
     -------
@@ -354,15 +403,15 @@ def _drop_big_structures(fg: np.ndarray, dz: np.ndarray, f: float,
         return fg, None
     fg8 = fg.view(np.uint8)
     dt = cv2.distanceTransform(fg8, cv2.DIST_L2, 3)
-    _, dt_max, _, _ = cv2.minMaxLoc(dt)
-    _, z_max, _, _ = cv2.minMaxLoc(dz, mask=fg8)
+    if z_max is None:
+        _, z_max, _, _ = cv2.minMaxLoc(dz, mask=fg8)
     # The radius at each pixel, float32 as numpy computes it; the farthest pixel has the least.
     rf = np.float32(params.structure_radius_mm * f)
     one = np.float32(1.0)
     r_lo = rf / max(np.float32(z_max), one)
-    if not dt_max >= r_lo:
+    cand = np.flatnonzero(dt >= r_lo)
+    if cand.size == 0:
         return fg, None
-    cand = np.flatnonzero(dt.ravel() >= r_lo)
     r_c = rf / np.maximum(dz.ravel()[cand], one)
     is_c = dt.ravel()[cand] >= r_c
     centres = cand[is_c]
@@ -376,33 +425,54 @@ def _drop_big_structures(fg: np.ndarray, dz: np.ndarray, f: float,
     # centres grown by that much (a shortest chamfer path stays in its ends' box, so the
     # distances in it are those of the whole image).
     h, w = fg.shape
-    cy, cx = np.divmod(centres, w)
+    cx = centres % w
     m = int((float(r_c.max()) + 1.0) / 0.955) + 2
-    y0, y1 = max(0, int(cy.min()) - m), min(h, int(cy.max()) + m + 1)
+    # (The centres are in row-major order: the first and the last give the rows.)
+    y0, y1 = max(0, int(centres[0]) // w - m), min(h, int(centres[-1]) // w + m + 1)
     x0, x1 = max(0, int(cx.min()) - m), min(w, int(cx.max()) + m + 1)
     rh, rw = y1 - y0, x1 - x0
-    src = np.ones((rh, rw), np.uint8)
-    c_roi = (cy - y0) * rw + (cx - x0)
-    src.ravel()[c_roi] = 0
-    blob_f = np.ascontiguousarray(blob[y0:y1, x0:x1]).ravel()
+    src = np.ones(h * w, np.uint8)
+    src[centres] = 0
+    src = np.ascontiguousarray(src.reshape(h, w)[y0:y1, x0:x1])
+    is_c = src == 0
+    blob_r = np.ascontiguousarray(blob[y0:y1, x0:x1])
+    blob_f = blob_r.ravel()
     dc, near_lab = cv2.distanceTransformWithLabels(src, cv2.DIST_L2, 3,
                                                    labelType=cv2.DIST_LABEL_PIXEL)
-    lab_c = near_lab.ravel()[c_roi].astype(np.intp)
-    n_lab = int(lab_c.max()) + 1
-    lab_blob = np.zeros(n_lab, np.int32)
-    lab_thr = np.zeros(n_lab, np.float32)
-    lab_blob[lab_c] = blob_f[c_roi]
+    # The centres' labels and blobs, in the same (row-major) order as ``r_c``.
+    lab_c = near_lab[is_c].astype(np.intp)
+    blob_c = blob_r[is_c]
     # Each pixel within its nearest centre's radius (+1 px: chamfer distances leave a rim).
-    lab_thr[lab_c] = r_c + one
-    dc_f, lab_f = dc.ravel(), near_lab.ravel()
-    fg_f = np.ascontiguousarray(fg8[y0:y1, x0:x1]).ravel()
-    near = np.flatnonzero(fg_f & (dc_f <= lab_thr.max()))
-    nl = lab_f[near].astype(np.intp)
-    near = near[(dc_f[near] <= lab_thr[nl]) & (lab_blob[nl] == blob_f[near])]
+    thr_c = r_c + one
+    thr_lo, thr_hi = float(thr_c.min()), float(thr_c.max())
+    fg_r = fg8[y0:y1, x0:x1]
+    b_lo, b_hi = int(blob_c.min()), int(blob_c.max())
+    if b_lo == b_hi:
+        # One blob holds all the centres: the blob test is an image comparison, and within the
+        # least radius of the nearest centre the radius test holds whatever centre it is.
+        in_blob = cv2.bitwise_and(cv2.compare(blob_r, b_lo, cv2.CMP_EQ), fg_r)
+        big_r = cv2.bitwise_and(cv2.compare(dc, thr_lo, cv2.CMP_LE), in_blob)
+        rest = cv2.bitwise_and(cv2.compare(dc, thr_hi, cv2.CMP_LE), in_blob)
+        rest = np.flatnonzero(cv2.subtract(rest, big_r).view(bool))
+        if rest.size:
+            lab_thr = np.zeros(int(lab_c.max()) + 1, np.float32)
+            lab_thr[lab_c] = thr_c
+            nl = near_lab.ravel()[rest].astype(np.intp)
+            big_r.ravel()[rest[dc.ravel()[rest] <= lab_thr[nl]]] = 1
+    else:
+        n_lab = int(lab_c.max()) + 1
+        lab_blob = np.zeros(n_lab, np.int32)
+        lab_thr = np.zeros(n_lab, np.float32)
+        lab_blob[lab_c] = blob_c
+        lab_thr[lab_c] = thr_c
+        near8 = cv2.bitwise_and(cv2.compare(dc, thr_hi, cv2.CMP_LE), fg_r)
+        near = np.flatnonzero(near8.view(bool))
+        nl = near_lab.ravel()[near].astype(np.intp)
+        near = near[(dc.ravel()[near] <= lab_thr[nl]) & (lab_blob[nl] == blob_f[near])]
+        big_r = np.zeros((rh, rw), np.uint8)
+        big_r.ravel()[near] = 1
     big = np.zeros(fg.shape, bool)
-    big_roi = np.zeros(rh * rw, bool)
-    big_roi[near] = True
-    big[y0:y1, x0:x1] = big_roi.reshape(rh, rw)
+    big[y0:y1, x0:x1] = big_r.view(bool)
     return fg & ~big, big
 
 
@@ -413,42 +483,54 @@ def _hand_region(comp: np.ndarray, dc: np.ndarray, near: float, sl: tuple[slice,
 
     ``big`` (full working image, or None) marks the removed large structures; a piece mostly
     within ``fringe_px`` of them is their rim. Returns ``(near_mm, sl, comp, band, hand,
-    band_mm)``: the band is tightened until the piece holding the blob's nearest pixels is at
-    most ``max_hand_area_mm2``.
+    band_mm, touch)``: the band is tightened until the piece holding the blob's nearest pixels
+    is at most ``max_hand_area_mm2``; ``touch`` is ``big`` grown by one pixel on the box ``sl``
+    (None without ``big``). The band is ``comp`` itself (the same object) when it is the whole
+    blob.
     """
     band_mm = params.hand_depth_band_mm
-    fringe = None
+    fringe = touch = None
     f_mean = 0.5 * (fx + fy)
+    n_comp = cv2.countNonZero(comp.view(np.uint8))
     for _ in range(params.band_tightening_steps + 1):
         band = comp & (dc <= near + band_mm)
-        n, lab = cv2.connectedComponents(band.view(np.uint8), connectivity=8)
-        if n <= 1:
-            return None
-        # The pieces of the band, nearest first (ties: first in row-major order).
-        z_min, order = _pieces_by_depth(lab, n, dc)
+        band8 = band.view(np.uint8)
+        if cv2.countNonZero(band8) == n_comp:
+            # The band is the whole blob, one piece: ``comp`` itself is returned as the band
+            # (callers test ``band is comp``).
+            band, lab = comp, None
+            z_min, order = [0.0, cv2.minMaxLoc(dc, mask=band8)[0]], [1]
+        else:
+            n, lab = cv2.connectedComponents(band8, connectivity=8)
+            if n <= 1:
+                return None
+            # The pieces of the band, nearest first (ties: first in row-major order).
+            z_min, order = _pieces_by_depth(lab, n, dc)
         order = order[:params.max_band_pieces]
         too_big = False
         near_cut = near + 0.1 * band_mm
         for k in order:
-            piece = lab == k
-            z = dc[piece].astype(np.float64)
-            area = float(np.sum(z * z)) / (fx * fy)
+            piece = comp if lab is None else lab == k
+            z32 = dc[piece]
+            z = z32.astype(np.float64)
+            area = float(np.add.reduce(z * z)) / (fx * fy)
             if area < params.min_hand_area_mm2:
                 continue
             if area > params.max_hand_area_mm2:
                 too_big = too_big or bool(np.any(z <= near_cut))
                 continue
-            z_ref = float(_median(z))
-            contact_mm = _border_contact(piece, sl, shape) * z_ref / f_mean
+            contact = _border_contact(piece, sl, shape)
+            contact_mm = contact * _median64(z32) / f_mean if contact else 0.0
             if contact_mm > params.max_border_contact_mm:
                 continue
             if big is not None:
                 if fringe is None:
-                    fringe = _grown_crop(big, sl, params.fringe_px)
+                    touch, fringe = _grown_crops(big, sl, params.fringe_px)
                 if np.count_nonzero(piece & fringe) > params.max_fringe_fraction * z.size:
                     # The rim left over from a removed large structure (a torso's edge).
                     continue
-            return float(z_min[k]), sl, comp, band, piece, band_mm + near - float(z_min[k])
+            return (float(z_min[k]), sl, comp, band, piece, band_mm + near - float(z_min[k]),
+                    touch)
         if not too_big:
             return None
         band_mm *= params.band_tightening
@@ -500,7 +582,7 @@ def _finger_area(region: np.ndarray, dc: np.ndarray, edge: np.ndarray, fx: float
 def _thin_parts(region: np.ndarray, radius_px: float) -> np.ndarray:
     """Pixels of ``region`` removed by an opening with a disk of the given radius (fingers)."""
     k = max(1, int(round(radius_px)))
-    disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * k + 1, 2 * k + 1))
+    disk = _DISKS[k] if k < len(_DISKS) else _disk(k)
     r8 = region.view(np.uint8)
     opened = cv2.morphologyEx(r8, cv2.MORPH_OPEN, disk)
     return cv2.subtract(r8, opened).view(bool)
@@ -549,12 +631,19 @@ def _reanchor_on_fingers(comp, dc, band, hand, near, fx, fy, params, z_ref=None)
     ``z_ref`` is the median depth of ``hand`` (computed when None). Returns ``(band, hand, near,
     far)`` around the fingers' depth, or None to keep the band.
     """
+    if band is comp:
+        # The band is the whole blob: nothing lies beyond it.
+        return None
     ext = comp & (dc <= near + params.arm_depth_band_mm)
-    if not (ext & ~band).any():
+    n_beyond = np.count_nonzero(ext & ~band)
+    if n_beyond == 0:
         return None
     if z_ref is None:
         z_ref = float(_median(dc[hand]))
     mm2 = (z_ref * z_ref) / (fx * fy)
+    if float(n_beyond) * mm2 < params.min_finger_area_mm2:
+        # Too little beyond the band for the fingers there to move it (they are a part of it).
+        return None
     thin = _finger_pieces(ext, z_ref, fx, fy, params)
     thin_in = float(np.count_nonzero(thin & hand)) * mm2
     outside = thin & ~band
@@ -586,9 +675,22 @@ def _exit_point(hand: np.ndarray, comp: np.ndarray, band: np.ndarray, sl: tuple[
     taken as exits. With ``fingers_uv`` (centroid of the finger-like parts) the exit farthest
     from it is the forearm, else the widest.
     """
+    exits = _exit_candidates(hand, comp, band, sl, shape, px_per_mm, params, touch)
+    return None if exits is None else _pick_exit(exits, fingers_uv)
+
+
+def _exit_candidates(hand: np.ndarray, comp: np.ndarray, band: np.ndarray,
+                     sl: tuple[slice, slice], shape: tuple[int, int], px_per_mm: float,
+                     params: SegmentationParams, touch: np.ndarray | None = None):
+    """The exits of :func:`_exit_point` wide enough for a forearm, or None.
+
+    Returns ``(cu, cv, width_px)``, float64 centroids (crop coordinates) and int pixel counts.
+    """
     h, w = shape
-    beyond = (comp & ~band).view(np.uint8)
-    exits = cv2.dilate(beyond, _KERNEL3).view(bool) & hand
+    if band is comp:
+        exits = np.zeros_like(hand)
+    else:
+        exits = cv2.dilate((comp & ~band).view(np.uint8), _KERNEL3).view(bool) & hand
     if touch is not None:
         exits |= touch & hand
     if sl[0].start == 0:
@@ -601,7 +703,7 @@ def _exit_point(hand: np.ndarray, comp: np.ndarray, band: np.ndarray, sl: tuple[
         exits[:, -1] |= hand[:, -1]
     if not exits.any():
         return None
-    grown = cv2.dilate(exits.view(np.uint8), np.ones((5, 5), np.uint8))
+    grown = cv2.dilate(exits.view(np.uint8), _SQUARES[2])
     ne, elab = cv2.connectedComponents(grown, connectivity=8)
     ev, eu = _nonzero(exits)
     el = elab[ev, eu]
@@ -612,8 +714,14 @@ def _exit_point(hand: np.ndarray, comp: np.ndarray, band: np.ndarray, sl: tuple[
         return None
     cu = np.bincount(el, weights=eu, minlength=ne)[ok] / counts[ok]
     cv_ = np.bincount(el, weights=ev, minlength=ne)[ok] / counts[ok]
+    return cu, cv_, counts[ok]
+
+
+def _pick_exit(exits, fingers_uv: np.ndarray | None) -> np.ndarray:
+    """The forearm's exit among :func:`_exit_candidates`: away from the fingers, else widest."""
+    cu, cv_, width = exits
     if fingers_uv is None:
-        g = int(np.argmax(counts[ok]))
+        g = int(np.argmax(width))
     else:
         # The forearm leaves on the side away from the fingers.
         g = int(np.argmax(np.hypot(cu - fingers_uv[0], cv_ - fingers_uv[1])))
@@ -671,8 +779,11 @@ def _wrist_cut(hand: np.ndarray, exit_uv, px_per_mm: float, params: Segmentation
     axis /= norm
     t = (exit_uv[0] - uu) * axis[0] + (exit_uv[1] - vv) * axis[1]
     keep = t >= float(t.max()) - params.palm_search_mm * px_per_mm
-    distal = np.zeros_like(hand_u8)
-    distal[vv[keep], uu[keep]] = 1
+    if keep.all():
+        distal = hand_u8
+    else:
+        distal = np.zeros_like(hand_u8)
+        distal[vv[keep], uu[keep]] = 1
     palm_uv, r_px = palm_from_mask(distal)
     fdir = exit_uv - palm_uv
     fnorm = math.hypot(fdir[0], fdir[1])
@@ -737,21 +848,26 @@ def regrow_fingers(segment: HandSegment, depth_mm: np.ndarray, intrinsics: Intri
 
 
 def _regrow_into(grown: np.ndarray, z_ref: float, palm_uv: np.ndarray, wrist_uv, forearm_dir_uv,
-                 depth_mm: np.ndarray, intrinsics: Intrinsics,
-                 params: SegmentationParams) -> bool:
+                 depth_mm: np.ndarray, intrinsics: Intrinsics, params: SegmentationParams,
+                 piece_box: tuple[int, int, int, int] | None = None) -> bool:
     """:func:`regrow_fingers` on the mask ``grown`` (float32 ``depth_mm``), in place.
 
     The disc and the wrist's half-plane are drawn (1/16 pixel precision), so pixels within
     about a pixel of their edges may differ from the exact geometric tests. Returns False
-    where :func:`regrow_fingers` returns the segment unchanged.
+    where :func:`regrow_fingers` returns the segment unchanged. ``piece_box`` ``(x0, y0, x1,
+    y1)``, when given, is the box of ``grown``'s pixels, which then form one 8-connected piece
+    holding the pixel at ``palm_uv``.
     """
     h, w = depth_mm.shape
     reach_px = params.regrow_reach_mm * 0.5 * (intrinsics.fx + intrinsics.fy) / max(z_ref, 1.0)
-    cu, cv = (float(c) for c in palm_uv)
+    cu, cv = float(palm_uv[0]), float(palm_uv[1])
     u0, u1 = max(0, int(cu - reach_px)), min(w, int(cu + reach_px) + 1)
     v0, v1 = max(0, int(cv - reach_px)), min(h, int(cv + reach_px) + 1)
     if u1 <= u0 or v1 <= v0:
         return False
+    # The whole (connected) mask within the disc's box: it stays one piece there.
+    whole = piece_box is not None and (u0 <= piece_box[0] and v0 <= piece_box[1]
+                                       and piece_box[2] <= u1 and piece_box[3] <= v1)
     d = depth_mm[v0:v1, u0:u1]
     mask = grown[v0:v1, u0:u1]
     # The depth band (0/255; NaN is out; bounds rounded to float32 as numpy compares them).
@@ -763,13 +879,12 @@ def _regrow_into(grown: np.ndarray, z_ref: float, palm_uv: np.ndarray, wrist_uv,
         return False
     mask = mask[by:by + bh, bx:bx + bw]
     u0, v0 = u0 + bx, v0 + by
-    u1, v1 = u0 + bw, v0 + bh
     # The disc and the hand side of the wrist, drawn (1/16 pixel precision).
     keep = np.zeros((bh, bw), np.uint8)
     cv2.circle(keep, (int(round((cu - u0) * 16)), int(round((cv - v0) * 16))),
                int(reach_px * 16), 1, -1, cv2.LINE_8, 4)
     if forearm_dir_uv is not None and wrist_uv is not None:
-        fu_, fv_ = (float(c) for c in forearm_dir_uv)
+        fu_, fv_ = float(forearm_dir_uv[0]), float(forearm_dir_uv[1])
         wu, wv = float(wrist_uv[0]) - u0, float(wrist_uv[1]) - v0
         big_l = 2.0 * (bw + bh + abs(wu) + abs(wv))
         # The forearm side: the wrist line's two far ends, pushed along the forearm.
@@ -777,29 +892,33 @@ def _regrow_into(grown: np.ndarray, z_ref: float, palm_uv: np.ndarray, wrist_uv,
                       [wu + fv_ * big_l + fu_ * big_l, wv - fu_ * big_l + fv_ * big_l],
                       [wu - fv_ * big_l + fu_ * big_l, wv + fu_ * big_l + fv_ * big_l]])
         cv2.fillConvexPoly(keep, np.round(q * 16).astype(np.int32), 0, cv2.LINE_8, 4)
-    band = cv2.bitwise_and(band8[by:by + bh, bx:bx + bw], keep).view(bool)
-    new = band & ~mask
-    if not new.any():
-        return True
-    band |= mask
+    band8 = cv2.bitwise_and(band8[by:by + bh, bx:bx + bw], keep)
+    mask8 = np.ascontiguousarray(mask).view(np.uint8)
+    band8 = cv2.bitwise_or(band8, mask8)
+    if not whole:
+        n_mask = cv2.countNonZero(mask8)
+        if n_mask == 0 or cv2.countNonZero(band8) == n_mask:
+            return True
     # Connectivity across the few-pixel dropout seams that sensors leave at depth steps. The
     # dilated squares of two pixels meet inside the two pixels' bounding box, so cropping to
     # the bounding box of ``band`` does not change which pixels join.
     bridge = max(1, int(round(params.regrow_bridge_mm * intrinsics.fx / max(z_ref, 1.0))))
-    joined = cv2.dilate(band.view(np.uint8), np.ones((2 * bridge + 1, 2 * bridge + 1), np.uint8))
-    n, labels = cv2.connectedComponents(joined, connectivity=8)
-    if n <= 1:
-        return False
-    # The labels under the mask (it is one blob, so nearly always a single one).
-    lab_lo, lab_hi, _, _ = cv2.minMaxLoc(labels, mask=np.ascontiguousarray(mask).view(np.uint8))
-    if lab_lo == lab_hi:
-        add = labels == int(lab_lo)
+    joined = cv2.dilate(band8, _square(bridge))
+    # The part of ``joined`` at the mask's first pixel; when it holds the whole mask (the mask is
+    # one blob, so nearly always), it is the only part that joins.
+    if whole:
+        seed = (int(round(cu)) - u0, int(round(cv)) - v0)
     else:
+        _, _, _, seed = cv2.minMaxLoc(mask8)
+    cv2.floodFill(joined, None, seed, 2, 0, 0, 8)
+    add8 = cv2.compare(joined, 2, cv2.CMP_EQ)
+    if not whole and cv2.countNonZero(cv2.bitwise_and(add8, mask8)) < n_mask:
+        n, labels = cv2.connectedComponents(cv2.compare(joined, 0, cv2.CMP_GT), connectivity=8)
         keep = np.zeros(n, bool)
         keep[labels[mask]] = True
         keep[0] = False
-        add = keep[labels]
-    mask |= add & new
+        add8 = keep[labels].view(np.uint8)
+    mask |= cv2.bitwise_and(add8, band8).view(bool)
     return True
 
 
@@ -861,7 +980,8 @@ def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
     valid = dbig < _BIG_DEPTH
     dmin = cv2.erode(dbig, _KERNEL3)
     fg = valid & ((dbig - dmin) <= params.depth_edge_mm)
-    fg, big = _drop_big_structures(fg, dbig, 0.5 * (fx + fy), params)
+    # (The depths of ``fg`` are at most ``hi32``.)
+    fg, big = _drop_big_structures(fg, dbig, 0.5 * (fx + fy), params, hi32)
     n, labels = cv2.connectedComponents(fg.view(np.uint8), connectivity=8, ltype=cv2.CV_32S)
     if n <= 1:
         return HandSegment.not_found('no valid depth in range')
@@ -869,7 +989,8 @@ def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
     # (Summed over the blob pixels only, in the same order: the same sums.)
     on = np.flatnonzero(fg)
     z_on = dbig.ravel()[on]
-    area_mm2 = np.bincount(labels.ravel()[on], weights=z_on * z_on, minlength=n) / (fx * fy)
+    lab_on = labels.ravel()[on]
+    area_mm2 = np.bincount(lab_on, weights=z_on * z_on, minlength=n) / (fx * fy)
     area_mm2[0] = 0.0
     cands = np.flatnonzero(area_mm2 >= params.min_hand_area_mm2)
     if cands.size == 0:
@@ -878,21 +999,23 @@ def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
     cands = cands[np.argsort(-area_mm2[cands])][:params.max_candidates]
     crops = []
     for lab in cands:
-        eq = labels == lab
-        x0, y0, bw, bh = cv2.boundingRect(eq.view(np.uint8))
-        sl = (slice(y0, y0 + bh), slice(x0, x0 + bw))
-        comp = np.ascontiguousarray(eq[sl])
-        zc = dbig[sl][comp]
+        sel = lab_on == lab
+        zc = z_on[sel]
         kth = min(zc.size - 1, int(zc.size * params.near_percentile / 100.0))
-        near = float(np.partition(zc, kth)[kth])
-        crops.append((near, sl, comp))
+        crops.append((float(np.partition(zc, kth)[kth]), sel, lab))
     # Nearest first; the first hand-like region wins unless one a little behind it has far more
     # fingers (the nearest is a bare arm hanging beside the body, a ball).
     crops.sort(key=lambda c: c[0])
     found = []
-    for near, sl, comp in crops:
+    for near, sel, lab in crops:
         if found and near > found[0][0] + params.prefer_fingers_mm:
             break
+        # The blob's box from its pixels (row-major: the first and the last give its rows).
+        at = on[sel]
+        xs = at % w
+        sl = (slice(int(at[0]) // w, int(at[-1]) // w + 1),
+              slice(int(xs.min()), int(xs.max()) + 1))
+        comp = labels[sl] == lab
         r = _hand_region(comp, dbig[sl], near, sl, (h, w), fx, fy, params, big)
         if r is not None:
             found.append(r)
@@ -908,29 +1031,33 @@ def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
         return HandSegment.not_found(f'no hand-sized blob ({params.min_hand_area_mm2:.0f} to '
                                      f'{params.max_hand_area_mm2:.0f} mm^2 within '
                                      f'{params.hand_depth_band_mm:.0f} mm of its near end)')
-    near, sl, comp, band, hand, band_mm = best
+    near, sl, comp, band, hand, band_mm, touch = best
     y0, x0 = sl[0].start, sl[1].start
     dc = dbig[sl]
     far_mm = near + band_mm
     vv, uu = _nonzero(hand)
-    zz = dc[vv, uu]
+    zz = dc[hand]
     z_ref = float(_median(zz))
     moved = _reanchor_on_fingers(comp, dc, band, hand, near, fx, fy, params, z_ref)
     if moved is not None:
         band, hand, near, far_mm = moved
         vv, uu = _nonzero(hand)
-        zz = dc[vv, uu]
+        zz = dc[hand]
         z_ref = float(_median(zz))
     px_per_mm = 0.5 * (fx + fy) / z_ref
-    fing = _finger_pieces(hand, z_ref, fx, fy, params)
-    fv, fu = _nonzero(fing)
-    fingers_uv = None
-    if fu.size * (z_ref * z_ref) / (fx * fy) >= params.min_finger_area_mm2:
-        fingers_uv = np.array([_mean(fu), _mean(fv)])
-    touch = None if big is None else _grown_crop(big, sl, 1)
-    exit_uv = _exit_point(hand, comp, band, sl, (h, w), px_per_mm, params, touch, fingers_uv)
-    if exit_uv is None:
-        exit_uv = _elongated_end(uu, vv, zz, px_per_mm, params, fingers_uv)
+    exits = _exit_candidates(hand, comp, band, sl, (h, w), px_per_mm, params, touch)
+    if exits is not None and exits[0].size == 1:
+        # One exit: the fingers do not change the choice (they are not looked for).
+        exit_uv = np.array([exits[0][0], exits[1][0]], np.float64)
+    else:
+        fing = _finger_pieces(hand, z_ref, fx, fy, params)
+        fv, fu = _nonzero(fing)
+        fingers_uv = None
+        if fu.size * (z_ref * z_ref) / (fx * fy) >= params.min_finger_area_mm2:
+            fingers_uv = np.array([_mean(fu), _mean(fv)])
+        exit_uv = None if exits is None else _pick_exit(exits, fingers_uv)
+        if exit_uv is None:
+            exit_uv = _elongated_end(uu, vv, zz, px_per_mm, params, fingers_uv)
     palm_uv, r_px, fdir, t_cut = _wrist_cut(hand, exit_uv, px_per_mm, params, (vv, uu))
 
     # Full resolution: the band test inside the (grown) low-resolution hand region, on the box
@@ -962,7 +1089,9 @@ def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
         # of a pixel in it sees its in-band neighbours, all of them within the padded box).
         dbf = np.full(dcf.shape, _BIG_DEPTH, np.float32)
         cv2.copyTo(dcf, inb8, dbf)
-        full8 &= ((dbf - cv2.erode(dbf, _KERNEL3)) <= params.depth_edge_mm).view(np.uint8)
+        step_ok = cv2.compare(cv2.subtract(dbf, cv2.erode(dbf, _KERNEL3)),
+                              float(np.float32(params.depth_edge_mm)), cv2.CMP_LE)
+        full8 = cv2.bitwise_and(full8, step_ok)
     full = full8.view(bool)
     # Geometry back to full-resolution pixel coordinates of the crop.
     scale = float(step)
@@ -993,11 +1122,12 @@ def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
         if lab == 0:
             lab = 1 + int(np.argmax(np.bincount(labels.ravel(), minlength=n)[1:]))
         full = labels == lab
-        on = labels[yy, xx] == lab
-        yy, xx = yy[on], xx[on]
-    zf = dcf[yy, xx].astype(np.float64)
+        yy, xx = _nonzero(full)
+    # (``full`` holds exactly the pixels ``yy, xx``, in the same row-major order.)
+    zf32 = dcf[full]
+    zf = zf32.astype(np.float64)
     fxf, fyf = float(intrinsics.fx), float(intrinsics.fy)
-    hand_area = float(np.sum(zf * zf)) / (fxf * fyf)
+    hand_area = float(np.add.reduce(zf * zf)) / (fxf * fyf)
     if hand_area < params.min_cut_hand_area_mm2:
         return HandSegment.not_found(f'hand after the wrist cut is too small ({hand_area:.0f} '
                                      f'mm^2)')
@@ -1005,19 +1135,21 @@ def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
     center_mm = np.array([_mean((gu - intrinsics.cx) * zf) / fxf,
                           _mean((gv - intrinsics.cy) * zf) / fyf, _mean(zf)], np.float32)
     palm_uv_f, r_f = palm_from_mask(full)
+    bx0, by0, bbw, bbh = cv2.boundingRect(full.view(np.uint8))
     mask = np.zeros((hf, wf), bool)
     mask[gy0:gy1, gx0:gx1] = full
-    z_ref = float(_median(zf))
+    z_ref = _median64(zf32)
     goff = np.array([gx0, gy0], np.float32)
     palm_c = (palm_uv_f + goff).astype(np.float32)
     wrist_uv = None if wrist_g is None else (wrist_g + goff).astype(np.float32)
     fdir32 = None if fdir is None else fdir.astype(np.float32)
     if params.regrow_reach_mm > 0:
         # regrow_fingers, on the new mask in place.
-        _regrow_into(mask, z_ref, palm_c, wrist_uv, fdir32, d_full, intrinsics, params)
+        box = (bx0 + gx0, by0 + gy0, bx0 + gx0 + bbw, by0 + gy0 + bbh)
+        _regrow_into(mask, z_ref, palm_c, wrist_uv, fdir32, d_full, intrinsics, params, box)
     return HandSegment(
         found=True, reason='', mask=mask, center_mm=center_mm,
         center_uv=np.array([_mean(gu), _mean(gv)], np.float32), depth_ref_mm=z_ref,
-        bbox=(int(gu.min()), int(gv.min()), int(gu.max()) + 1, int(gv.max()) + 1),
+        bbox=(bx0 + gx0, by0 + gy0, bx0 + gx0 + bbw, by0 + gy0 + bbh),
         wrist_uv=wrist_uv, forearm_dir_uv=fdir32, palm_center_uv=palm_c,
         palm_radius_px=float(r_f), palm_radius_mm=float(r_f) * z_ref / (0.5 * (fxf + fyf)))

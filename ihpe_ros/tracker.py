@@ -17,7 +17,6 @@ import numpy as np
 
 from ihpe_ros.camera import Intrinsics
 from ihpe_ros.cascade import CascadedHandRegressor
-from ihpe_ros.features import prepare_feature_image
 from ihpe_ros.finger_verifier import MODEL_NAME as VERIFIER_NAME
 from ihpe_ros.finger_verifier import FingerVerifier
 from ihpe_ros.fingers import FingerParams, assign_fingers, detect_stretched_fingers
@@ -259,8 +258,12 @@ class HandTracker:
         factor = decimation_factor(intrinsics.width, config.max_width)
         if factor > 1:
             depth_mm, intrinsics = decimate(depth_mm, intrinsics, factor)
-        depth_mm = depth_mm.astype(np.float32, copy=True)
-        depth_mm[~np.isfinite(depth_mm) | (depth_mm < 0)] = 0.0
+        if np.issubdtype(depth_mm.dtype, np.unsignedinteger):
+            # 16UC1 from a camera: no NaN, inf or negative value to clear.
+            depth_mm = depth_mm.astype(np.float32)
+        else:
+            depth_mm = depth_mm.astype(np.float32, copy=True)
+            depth_mm[~np.isfinite(depth_mm) | (depth_mm < 0)] = 0.0
 
         segment = segment_hand(depth_mm, intrinsics, config.segmentation)
         t1 = time.perf_counter()
@@ -326,9 +329,8 @@ class HandTracker:
                     joints[chain] = candidate
                     update.extend(int(j) for j in chain)
             if update:
-                feature_image = prepare_feature_image(depth_mm, segment.mask)
                 votes = vote_joints(self.voting, depth_mm, segment.mask, intrinsics, joints,
-                                    np.array(update), config.voting, feature_image)
+                                    np.array(update), config.voting)
                 refined = votes.refined
                 joints = shift_along_fingers(
                     votes.joints_mm, refined, config.voting.axial_shift_mm,

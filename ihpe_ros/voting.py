@@ -45,8 +45,8 @@ from ihpe_ros.frames import LabelledFrame
 from ihpe_ros.joints import FINGER_JOINTS, NUM_JOINTS
 from ihpe_ros.model_io import load_model, save_model
 
-__all__ = ['VotingForest', 'VotingParams', 'VoteResult', 'shift_along_fingers', 'vote_joints',
-           'voting_samples']
+__all__ = ['VotingForest', 'VotingParams', 'VoteResult', 'level_order', 'shift_along_fingers',
+           'vote_joints', 'voting_samples']
 
 MODEL_KIND = 'voting'
 MODEL_NAME = 'voting'
@@ -140,16 +140,18 @@ def shift_along_fingers(joints_mm: np.ndarray, refined: np.ndarray,
     out = np.array(joints_mm, copy=True)
     base = np.asarray(shift_mm, np.float64).reshape(3)
     slope = np.asarray(shift_per_px, np.float64).reshape(3)
-    if not (np.any(base) or np.any(slope)) or not np.any(refined):
+    refined = np.asarray(refined, bool)
+    if not (base.any() or slope.any()) or not refined.any():
         return out
     chains = FINGER_JOINTS[:, 1:]                                        # (5, 3) PIP, DIP, TIP
     pose = out[chains].astype(np.float64)                                # (5, 3, 3)
     axis = pose[:, 2] - pose[:, 0]
-    length = np.linalg.norm(axis, axis=1, keepdims=True)
+    # np.linalg.norm(axis, axis=1, keepdims=True), as it computes it.
+    length = np.sqrt(np.add.reduce(axis * axis, axis=1, keepdims=True))
     axis = np.divide(axis, length, out=np.zeros_like(axis), where=length > 1e-6)
     pixel_mm = pose[:, :, 2] / max(float(focal_px), 1e-6)                # (5, 3)
     distance = base[None, :] + slope[None, :] * pixel_mm                 # (5, 3)
-    move = np.asarray(refined, bool)[chains]
+    move = refined[chains]
     moved = pose + axis[:, None, :] * distance[:, :, None]
     out[chains[move]] = moved[move].astype(out.dtype)
     return out
@@ -178,7 +180,7 @@ def _nearest_joints(points: np.ndarray, joints: np.ndarray) -> tuple[np.ndarray,
     # |p - q|^2 = |p|^2 - 2 p.q + |q|^2 in float32 about the joints' mean (one matrix product),
     # then the exact float64 distance to the winner only.
     # (2 q) is exact, so p @ (2 q).T equals 2 (p @ q.T) bit for bit.
-    centre = joints.mean(axis=0)
+    centre = np.add.reduce(joints, axis=0) / joints.shape[0]           # joints.mean(axis=0)
     p = (points - centre).astype(np.float32)
     q = (joints - centre).astype(np.float32)
     squared = p @ (q + q).T
@@ -186,7 +188,8 @@ def _nearest_joints(points: np.ndarray, joints: np.ndarray) -> tuple[np.ndarray,
     nearest = np.argmin(squared, axis=1)
     delta = points - joints[nearest]
     delta *= delta
-    distance = np.sqrt(delta.sum(axis=1))
+    # The row sums (x + y) + z, as delta.sum(axis=1) adds three numbers.
+    distance = np.sqrt(delta[:, 0] + delta[:, 1] + delta[:, 2])
     return nearest, distance
 
 
@@ -371,50 +374,56 @@ class VotingForest:
 
         return self.forest_.predict_lazy(feature_fn, n)
 
-    def _node_table(self) -> tuple[np.ndarray, np.ndarray, float]:
+    def _node_table(self) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray,
+                                   np.ndarray | None, float]:
         """The voting forest as one record per node, built once per (forest, offsets).
+
+        The nodes are renumbered level by level, all trees together, with the two children of
+        a split side by side: the right child is the left child plus one, so a traversal step is
+        ``left + (feature > threshold)``, and the first levels of every tree share a few cache
+        lines.
 
         Returns
         -------
         steps : ndarray of shape (n_nodes, 4), int32
-            ``(threshold, left, right, feature)``: the threshold's float32 bits
-            (``_LEAF_THRESHOLD`` at leaves), the children's node ids (a leaf's children are
-            itself) and the node's offset pair (row of ``probes``; 0 at leaves).
+            ``(threshold, left, feature, leaf)`` by new node id: the threshold's float32 bits
+            (``_LEAF_THRESHOLD`` at leaves), the left child's new id (a leaf's is itself), the
+            node's offset pair (row of ``probes``; 0 at leaves) and 1 at leaves, else 0.
         probes : ndarray of shape (n_features, 4), float32
             ``(du1, dv1, du2, dv2)`` of each offset pair, mm.
+        values : ndarray of shape (n_nodes, n_outputs), float32, or None
+            Leaf values by new node id (0 at splits); None when the forest is not one group of
+            trees (then :meth:`CompactForest.leaf_mean` averages, through ``old_ids``).
+        roots : ndarray of shape (n_trees,), int32
+            New id of each tree's root.
+        old_ids : ndarray of shape (n_nodes,), int32, or None
+            The forest's node id of each new id (None with ``values``).
         reach_mm : float
             Largest absolute offset component, mm.
         """
         key = getattr(self, '_table_key', (None, None))
         if key[0] is not self.forest_ or key[1] is not self.offsets_:
-            forest = self.forest_
-            child, threshold, feature, _ = forest.traversal_arrays()
-            split = forest.children_left >= 0
-            probes = np.ascontiguousarray(np.asarray(self.offsets_, np.float32).reshape(-1, 4))
-            steps = np.zeros((forest.n_nodes, 4), dtype=np.int32)
-            steps[:, 0] = np.where(split, threshold, _LEAF_THRESHOLD).astype(np.float32).view(
-                np.int32)
-            steps[:, 1:3] = child.reshape(-1, 2)
-            steps[:, 3] = feature
-            reach = float(np.abs(probes).max()) if probes.size else 0.0
-            self._table = (steps, probes, reach)
+            self._table = _level_order_table(self.forest_, self.offsets_)
             self._table_key = (self.forest_, self.offsets_)
         return self._table
 
-    def _predict_pixels(self, feature_image: np.ndarray, pixels_uv: np.ndarray,
-                        depth_at_pixels: np.ndarray, focal_px: float) -> np.ndarray:
+    def _predict_pixels(self, feature_image: np.ndarray | None, pixels_uv: np.ndarray,
+                        depth_at_pixels: np.ndarray, focal_px: float,
+                        source: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """:meth:`predict_offsets` of a CompactForest: all trees and voters in one traversal.
 
-        Every (voter, tree) walks down one level per step (leaves loop onto themselves); the
+        Every (tree, voter) walks down one level per step (leaves loop onto themselves); the
         probes read a crop of the feature image around the voters, bordered with background wide
         enough for the longest probe, so no read needs a bounds test. The arithmetic is that of
-        :func:`ihpe_ros.features.read_feature_image` in float32, so the outputs are the same.
+        :func:`ihpe_ros.features.read_feature_image` in float32, and the trees are averaged in
+        their order as :meth:`CompactForest.leaf_mean` does, so the outputs are the same.
+        With ``feature_image`` None, the crop is made from ``source = (depth_mm, mask)`` by
+        :func:`~ihpe_ros.features.prepare_feature_image` (the same values, only where read).
         """
         forest = self.forest_
-        steps, probes, reach_mm = self._node_table()
-        roots = forest.traversal_arrays()[3]
+        steps, probes, values, roots, old_ids, reach_mm = self._node_table()
         n, n_trees = len(pixels_uv), forest.n_trees
-        h, w = feature_image.shape
+        h, w = (feature_image if feature_image is not None else source[0]).shape
         scale = (np.float32(focal_px) / np.maximum(depth_at_pixels, 1.0)).astype(np.float32)
         u0 = pixels_uv[:, 0].astype(np.float32)
         v0 = pixels_uv[:, 1].astype(np.float32)
@@ -430,29 +439,41 @@ class VotingForest:
         crop = np.full((hc, wc), np.float32(BACKGROUND_MM), dtype=np.float32)
         iu0, iu1, iv0, iv1 = max(ulo, 0), min(uhi + 1, w), max(vlo, 0), min(vhi + 1, h)
         if iu1 > iu0 and iv1 > iv0:
-            crop[iv0 - vlo:iv1 - vlo, iu0 - ulo:iu1 - ulo] = feature_image[iv0:iv1, iu0:iu1]
+            if feature_image is not None:
+                inner = feature_image[iv0:iv1, iu0:iu1]
+            else:
+                inner = prepare_feature_image(source[0][iv0:iv1, iu0:iu1],
+                                              source[1][iv0:iv1, iu0:iu1])
+            crop[iv0 - vlo:iv1 - vlo, iu0 - ulo:iu1 - ulo] = inner
         flat = crop.reshape(-1)
         # (u, v) -> u + v * wc - origin, exact in float32 (integers below 2**24).
         to_index = np.array([1.0, wc], dtype=np.float32)
         origin = np.float32(vlo * wc + ulo)
 
+        # Lanes tree-major: lane t * n + i is voter i in tree t.
         k = n * n_trees
-        s = np.repeat(scale, 4 * n_trees).reshape(k, 4)
-        base = np.repeat(np.column_stack([u0, v0, u0, v0]), n_trees, axis=0)  # (K, 4)
-        high = np.tile(np.array([w, h, w, h], np.float32), (k, 1)) if clip else None
-        node = np.broadcast_to(roots.astype(np.int32), (n, n_trees)).reshape(k)
+        per_voter = np.empty((n, 4), dtype=np.float32)
+        per_voter[:] = scale[:, None]
+        s = np.tile(per_voter, (n_trees, 1))                               # (K, 4)
+        per_voter[:, 0::2] = u0[:, None]
+        per_voter[:, 1::2] = v0[:, None]
+        base = np.tile(per_voter, (n_trees, 1))                            # (K, 4)
+        high = np.array([w, h, w, h], np.float32)
+        node = np.repeat(roots, n)
+        step = np.empty((k, 4), dtype=np.int32)
+        threshold = step[:, 0].view(np.float32)
+        left = step[:, 1]
+        pair = step[:, 2]
         probe = np.empty((k, 4), dtype=np.float32)
         pairs = probe.reshape(2 * k, 2)
         index = np.empty(2 * k, dtype=np.float32)
         flat_index = np.empty(2 * k, dtype=np.intp)
         reads = np.empty(2 * k, dtype=np.float32)
-        step = np.empty((k, 4), dtype=np.int32)
-        threshold = step[:, 0].view(np.float32)
         feature = np.empty(k, dtype=np.float32)
         go_right = np.empty(k, dtype=bool)
         for _ in range(forest.max_depth):
             steps.take(node, axis=0, out=step, mode='clip')                # (K, 4)
-            probes.take(step[:, 3], axis=0, out=probe, mode='clip')
+            probes.take(pair, axis=0, out=probe, mode='clip')
             probe *= s
             probe += base
             probe += np.float32(0.5)
@@ -466,8 +487,19 @@ class VotingForest:
             flat.take(flat_index, out=reads, mode='clip')
             np.subtract(reads[0::2], reads[1::2], out=feature)
             np.greater(feature, threshold, out=go_right)
-            node = np.where(go_right, step[:, 2], step[:, 1])
-        return forest.leaf_mean(node, n)
+            np.add(left, go_right, out=node)
+        steps.take(node, axis=0, out=step, mode='clip')
+        if k and int(step[:, 3].min()) == 0:
+            raise ValueError(f'a traversal of {forest.max_depth} levels ended on an inner node: '
+                             'the forest is deeper than its recorded max_depth')
+        if values is None:
+            return forest.leaf_mean(old_ids.take(node.reshape(n_trees, n).T.reshape(-1)), n)
+        # The mean of the trees in their order, as CompactForest.leaf_mean computes it.
+        leaf = values.take(node, axis=0).reshape(n_trees, n, values.shape[1])
+        total = leaf[0].copy()
+        for tree in range(1, n_trees):
+            total += leaf[tree]
+        return total / np.float32(n_trees)
 
     def save(self, directory: str | Path, extra_manifest: dict | None = None) -> tuple[Path, Path]:
         """Write ``voting.npz`` and ``voting.json`` into ``directory``."""
@@ -502,6 +534,7 @@ class VotingForest:
                                  f'{model.forest_.n_features} features')
             if model.forest_.n_outputs != 3:
                 raise ValueError(f'the forest has {model.forest_.n_outputs} outputs, expected 3')
+            model._node_table()     # build the traversal table now, not on the first frame
         except (KeyError, TypeError, ValueError) as err:
             raise ModelFileError(f'voting model in {str(directory)!r} is inconsistent: '
                                  f'{err}') from err
@@ -509,8 +542,75 @@ class VotingForest:
         model.n_training_samples_ = training.get('samples', 0)
         model.n_training_frames_ = training.get('frames', 0)
         model.manifest_ = manifest
-        model._node_table()     # build the traversal table now, not on the first frame
         return model
+
+
+def level_order(forest: CompactForest) -> tuple[np.ndarray, np.ndarray]:
+    """Renumber a forest's nodes level by level, with the children of each split side by side.
+
+    All trees go together: the roots first (new ids ``0 .. n_trees - 1``), then every tree's
+    second level, and so on; the two children of a split get consecutive ids, so a traversal
+    step is ``left + (x > threshold)``, and the first levels of all trees share a few cache lines.
+
+    Parameters
+    ----------
+    forest : CompactForest
+
+    Returns
+    -------
+    old_ids : ndarray of shape (n_nodes,), int64
+        The forest's node id of each new id.
+    left : ndarray of shape (n_nodes,), int64
+        New id of each new node's left child (its right child is the next id); a leaf's is
+        itself.
+    """
+    child = forest.traversal_arrays()[0]
+    split = forest.children_left >= 0
+    n = forest.n_nodes
+    old_ids = np.empty(n, dtype=np.int64)
+    left = np.empty(n, dtype=np.int64)
+    level = np.asarray(forest.roots, dtype=np.int64)
+    old_ids[:level.size] = level
+    first, count = 0, level.size
+    while level.size:
+        inner = split[level]
+        parents = level[inner]
+        ids = np.arange(first, first + level.size)
+        left[ids[inner]] = count + 2 * np.arange(parents.size)
+        left[ids[~inner]] = ids[~inner]
+        kids = np.empty((parents.size, 2), dtype=np.int64)
+        kids[:, 0] = child[2 * parents]
+        kids[:, 1] = child[2 * parents + 1]
+        old_ids[count:count + kids.size] = kids.reshape(-1)
+        first, count = count, count + kids.size
+        level = kids.reshape(-1)
+    if count != n:
+        raise ValueError(f'the forest has {n - count} nodes no root reaches')
+    return old_ids, left
+
+
+def _level_order_table(forest: CompactForest, offsets: np.ndarray) -> tuple:
+    """:meth:`VotingForest._node_table` of ``forest`` and its ``(n_features, 2, 2)`` offsets."""
+    _, threshold, feature, roots = forest.traversal_arrays()
+    old_ids, left = level_order(forest)
+    leaf = forest.children_left[old_ids] < 0
+    probes = np.ascontiguousarray(np.asarray(offsets, np.float32).reshape(-1, 4))
+    steps = np.zeros((forest.n_nodes, 4), dtype=np.int32)
+    steps[:, 0] = np.where(leaf, _LEAF_THRESHOLD, threshold[old_ids]).astype(
+        np.float32).view(np.int32)
+    steps[:, 1] = left
+    steps[:, 2] = np.where(leaf, 0, feature[old_ids])
+    steps[:, 3] = leaf
+    values = None
+    if forest.n_groups == 1:
+        # float16 -> float32 is exact, as in CompactForest.leaf_mean.
+        values = np.zeros((forest.n_nodes, forest.n_outputs), dtype=np.float32)
+        values[leaf] = forest.values[forest.leaf_index[old_ids[leaf]]].astype(np.float32)
+    new_roots = np.arange(len(roots), dtype=np.int32)
+    reach = float(np.abs(probes).max()) if probes.size else 0.0
+    # The forest's node ids are needed only to average through CompactForest.leaf_mean.
+    old_ids = old_ids.astype(np.int32) if values is None else None
+    return steps, probes, values, new_roots, old_ids, reach
 
 
 def vote_joints(forest: VotingForest, depth_mm: np.ndarray, mask: np.ndarray,
@@ -543,13 +643,24 @@ def vote_joints(forest: VotingForest, depth_mm: np.ndarray, mask: np.ndarray,
     refined = np.zeros(NUM_JOINTS, bool)
     votes = np.zeros(NUM_JOINTS, np.int64)
     spread = np.zeros(NUM_JOINTS, np.float32)
-    update = np.unique(np.asarray(update, dtype=np.intp))
+    # The joints to update, sorted and without repeats (np.unique's result, without its cost).
+    votable = np.zeros(NUM_JOINTS, bool)
+    votable[np.asarray(update, dtype=np.intp)] = True
+    update = np.flatnonzero(votable)
     if update.size == 0 or not np.all(np.isfinite(pose)):
         return VoteResult(joints, refined, votes, spread)
 
     # Candidate pixels: the hand pixels in the image box around the joints to update.
     search_mm = 2.0 * params.radius_mm
-    uvz = intrinsics.project(pose[update])
+    at = pose[update]
+    if np.all(at[:, 2] > 0):
+        # Intrinsics.project's arithmetic, without its error-state guard.
+        uvz = np.empty_like(at)
+        uvz[:, 0] = intrinsics.fx * at[:, 0] / at[:, 2] + intrinsics.cx
+        uvz[:, 1] = intrinsics.fy * at[:, 1] / at[:, 2] + intrinsics.cy
+        uvz[:, 2] = at[:, 2]
+    else:
+        uvz = intrinsics.project(at)
     z = np.maximum(uvz[:, 2], 1.0)
     reach_px = search_mm * intrinsics.fx / z
     h, w = depth_mm.shape
@@ -576,8 +687,6 @@ def vote_joints(forest: VotingForest, depth_mm: np.ndarray, mask: np.ndarray,
     np.multiply(vv - intrinsics.cy, z, out=points[:, 1])
     points[:, 1] /= intrinsics.fy
     nearest, nearest_distance = _nearest_joints(points, pose)
-    votable = np.zeros(NUM_JOINTS, bool)
-    votable[update] = True
     candidates = np.flatnonzero(votable[nearest] & (nearest_distance < search_mm))
     if candidates.size == 0:
         return VoteResult(joints, refined, votes, spread)
@@ -587,15 +696,20 @@ def vote_joints(forest: VotingForest, depth_mm: np.ndarray, mask: np.ndarray,
     # are the first of its run.
     cand_joint = nearest[candidates]
     cand_distance = nearest_distance[candidates]
+    near = cand_distance < params.radius_mm
+    own = np.bincount(cand_joint, minlength=NUM_JOINTS)
+    inside = np.bincount(cand_joint[near], minlength=NUM_JOINTS)
+    enough = inside >= params.min_votes
+    take = np.where(enough, inside, np.where(own >= params.min_votes, own, 0))
+    take = np.minimum(take, max(int(params.max_voters), 0))
+    # Only the pixels that can vote are sorted: those inside the radius of a joint with enough
+    # of them, all of a joint without (the others' order does not matter).
+    can = (near | ~enough[cand_joint]) & (take[cand_joint] > 0)
+    candidates, cand_joint, cand_distance = candidates[can], cand_joint[can], cand_distance[can]
     order = np.lexsort((cand_distance, cand_joint))
     candidates, cand_joint = candidates[order], cand_joint[order]
-    own = np.bincount(cand_joint, minlength=NUM_JOINTS)
-    inside = np.bincount(cand_joint[cand_distance[order] < params.radius_mm],
-                         minlength=NUM_JOINTS)
-    take = np.where(inside >= params.min_votes, inside,
-                    np.where(own >= params.min_votes, own, 0))
-    take = np.minimum(take, max(int(params.max_voters), 0))
-    rank = np.arange(candidates.size) - (np.cumsum(own) - own)[cand_joint]
+    run = np.bincount(cand_joint, minlength=NUM_JOINTS)
+    rank = np.arange(candidates.size) - (np.cumsum(run) - run)[cand_joint]
     keep = rank < take[cand_joint]
     voters = candidates[keep]
     if voters.size == 0:
@@ -606,10 +720,16 @@ def vote_joints(forest: VotingForest, depth_mm: np.ndarray, mask: np.ndarray,
 
     voter_pixels = np.column_stack([uu[voters], vv[voters]])
     voter_depth = pixel_depth[voters].astype(np.float32)
-    if feature_image is None:
-        feature_image = _feature_image_around(depth_mm, mask, voter_pixels, voter_depth,
-                                              forest, intrinsics.fx)
-    offsets = forest.predict_offsets(feature_image, voter_pixels, voter_depth, intrinsics.fx)
+    if feature_image is None and isinstance(getattr(forest, 'forest_', None), CompactForest):
+        # The feature image only where the probes land (the crop the traversal reads).
+        offsets = forest._predict_pixels(None, voter_pixels, voter_depth, intrinsics.fx,
+                                         source=(depth_mm, mask))
+    else:
+        if feature_image is None:
+            feature_image = _feature_image_around(depth_mm, mask, voter_pixels, voter_depth,
+                                                  forest, intrinsics.fx)
+        offsets = forest.predict_offsets(feature_image, voter_pixels, voter_depth,
+                                         intrinsics.fx)
     ballots = points[voters] + offsets.astype(np.float64)
     if params.weighting == 'distance':
         weight = np.exp(-0.5 * (nearest_distance[voters] / params.sigma_mm) ** 2)
@@ -619,7 +739,8 @@ def vote_joints(forest: VotingForest, depth_mm: np.ndarray, mask: np.ndarray,
     else:
         estimate = np.add.reduceat(ballots, starts, axis=0) / count[:, None]
     residual = ballots - np.repeat(estimate, count, axis=0)
-    squared = np.sum(residual ** 2, axis=1)
+    residual *= residual
+    squared = residual[:, 0] + residual[:, 1] + residual[:, 2]       # np.sum(r ** 2, axis=1)
     joints[voted] = estimate
     refined[voted] = True
     votes[voted] = count

@@ -48,6 +48,9 @@ def test_every_stage_is_timed_at_both_resolutions(report):
 def test_sklearn_copies_agree_and_replay_saw_every_frame(report):
     assert report['sklearn']['max_abs_diff'] < 1e-3
     assert report['replay']['frames'] == 6          # 0.2 s at 30 frames/s
+    # Frames per second after the setup, and over the whole call: the first is the higher one.
+    assert 0 < report['replay']['setup_s'] < report['replay']['wall_s']
+    assert report['replay_fps'] > report['replay_fps_wall'] > 0
     assert report['peer']['tips'] > 0
 
 

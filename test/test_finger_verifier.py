@@ -222,3 +222,65 @@ def test_train_fingers_command_writes_a_model_the_tracker_loads(tmp_path, tiny_m
     assert held_out['subject'] == '8' and held_out['n_frames'] == 17
     assert 0.0 <= held_out['verifier']['recall'] <= 1.0
     assert HandTracker(tmp_path).verifier is not None
+
+
+def _reference_features(detected, baseline):
+    """candidate_features candidate by candidate (np.linalg.norm per row)."""
+    base = np.asarray(baseline, np.float64).reshape(-1, 3)
+    chains = base[FINGER_JOINTS]
+    bones = np.linalg.norm(np.diff(chains, axis=1), axis=2).sum(axis=1)
+    straightness = np.linalg.norm(chains[:, -1] - chains[:, 0], axis=1) / np.maximum(bones, 1e-6)
+    rows = np.zeros((len(detected), len(FEATURE_NAMES)), np.float32)
+    for row, finger in zip(rows, detected):
+        if finger.features is None or len(finger.features) != len(CANDIDATE_FEATURES):
+            row[:] = np.nan
+            continue
+        tip_d = np.linalg.norm(base[[4, 8, 12, 16, 20]] - finger.joints_mm[3], axis=1)
+        root_d = np.linalg.norm(chains[:, 0] - finger.joints_mm[0], axis=1)
+        nearest = int(np.argmin(tip_d))
+        row[:len(CANDIDATE_FEATURES)] = finger.features
+        row[len(CANDIDATE_FEATURES):] = (tip_d[nearest], root_d.min(), straightness[nearest])
+    return rows
+
+
+def test_fast_scoring_and_keeping_equal_the_plain_forest_and_thresholds():
+    from ihpe_ros.joints import FINGERTIPS
+
+    assert FINGERTIPS.tolist() == [4, 8, 12, 16, 20]
+    x, y = _separable(600, 6)
+    verifier = train_finger_verifier(x, y, n_trees=8, max_depth=10, threshold=0.4)
+    rng = np.random.default_rng(9)
+    hand = _straight_hand()
+    xt, _ = _separable(200, 7)
+    np.testing.assert_array_equal(verifier._predict(xt[:, verifier.columns]),
+                                  verifier.forest.predict(xt[:, verifier.columns]))
+    strict = FingerParams()
+    for trial in range(40):
+        count = int(rng.integers(1, 9))
+        candidates = []
+        for k in range(count):
+            finger = _candidate(hand[FINGER_JOINTS[k % 5]] + rng.normal(0, 15, (4, 3)))
+            finger.features = xt[trial * 5 + k % 5, :len(CANDIDATE_FEATURES)].copy()
+            # Some pass the detector's thresholds whatever the forest says.
+            if rng.random() < 0.4:
+                for name, value in (('visible_length_mm', 60.0), ('width_mm', 15.0),
+                                    ('tip_distance_mm', 90.0), ('tip_distance_r', 3.0),
+                                    ('tip_cos', 0.9)):
+                    finger.features[CANDIDATE_FEATURES.index(name)] = value
+            if rng.random() < 0.1:
+                finger.features = (None if rng.random() < 0.5
+                                   else np.append(finger.features, np.float32(1.0)))
+            elif rng.random() < 0.1:
+                finger.features[int(rng.integers(len(CANDIDATE_FEATURES)))] = np.nan
+            candidates.append(finger)
+        rows = candidate_features(candidates, hand)
+        np.testing.assert_array_equal(rows, _reference_features(candidates, hand))
+        described = np.isfinite(rows[:, verifier.columns]).all(axis=1)
+        want = verifier.forest.predict(np.nan_to_num(rows[:, verifier.columns]))[:, 0]
+        want = np.where(described, want, 0.0).astype(np.float32)
+        np.testing.assert_array_equal(verifier.scores(candidates, hand), want)
+        passes = np.array([meets_thresholds(f, strict) for f in candidates])
+        order = np.lexsort((-want, ~passes))
+        expected = [candidates[i] for i in order if passes[i] or want[i] >= 0.4][:5]
+        got = verifier.keep(candidates, hand, strict)
+        assert [id(f) for f in got] == [id(f) for f in expected]

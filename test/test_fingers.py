@@ -220,3 +220,222 @@ def test_thresholds_applied_to_loose_candidates_match_the_strict_detector(test_f
             agree += any(np.allclose(finger.contour_tip_uv, f.contour_tip_uv) for f in passed)
         assert len(passed) >= len(direct) - 1
     assert strict > 10 and agree >= 0.9 * strict
+
+
+# ------------------------------------------------------------------ the detector, finger by finger
+def _ref_width_across(contour, tip, arc, axis):
+    n = contour.shape[0]
+    across = contour[(tip - arc) % n] - contour[(tip + arc) % n]
+    return abs(float(across[0] * -axis[1] + across[1] * axis[0]))
+
+
+def _ref_inside(mask, uv, search):
+    h, w = mask.shape
+    u, v = int(round(float(uv[0]))), int(round(float(uv[1])))
+    if 0 <= u < w and 0 <= v < h and mask[v, u]:
+        return uv
+    y0, y1 = max(0, v - search), min(h, v + search + 1)
+    x0, x1 = max(0, u - search), min(w, u + search + 1)
+    if y0 >= y1 or x0 >= x1:
+        return uv
+    yy, xx = np.nonzero(mask[y0:y1, x0:x1])
+    if yy.size == 0:
+        return uv
+    d2 = (xx + x0 - uv[0]) ** 2 + (yy + y0 - uv[1]) ** 2
+    k = int(np.argmin(d2))
+    return np.array([xx[k] + x0, yy[k] + y0], np.float64)
+
+
+def _ref_finger(tip_c, base, axis, vis_len, width_px, box, params):
+    """One finger's joints, written point by point (the detector's arithmetic, unvectorised)."""
+    from ihpe_ros.fingers import _local_depth, _median
+
+    tip = tip_c + axis * min(0.5 * width_px, 0.5 * vis_len)
+    radius = params.root_radius_r * box.palm_r_px
+    wv = tip - box.palm_uv
+    b = float(wv[0] * axis[0] + wv[1] * axis[1])
+    disc = b * b - (float(wv[0] * wv[0] + wv[1] * wv[1]) - radius * radius)
+    root = None
+    if disc >= 0 and -b - np.sqrt(disc) > 0:
+        root = tip + axis * (-b - np.sqrt(disc))
+    if root is None or float(np.sum((root - tip) * axis)) < float(np.sum((base - tip) * axis)):
+        root = base + axis * params.root_extension * vis_len
+    uv = tip[None, :] * box.fractions[:, None] + root[None, :] * (1.0 - box.fractions[:, None])
+    search = max(2, int(round(width_px)))
+    uv = np.stack([_ref_inside(box.mask, p, search) for p in uv])
+    half = max(params.depth_window_px, int(round(0.25 * width_px)))
+    zs = np.array([_local_depth(box.depth, box.valid, p, half) for p in uv])
+    zs = np.where(np.isfinite(zs), zs, box.z_ref)
+    width_mm = width_px * _median(zs) / box.f_mean
+    zs = zs + 0.5 * width_mm
+    length_mm = float(np.hypot(*(uv[3] - uv[0]))) * _median(zs) / box.f_mean
+    uv = uv + box.offset
+    intr = box.intrinsics
+    xyz = np.stack([(uv[:, 0] - intr.cx) * zs / intr.fx, (uv[:, 1] - intr.cy) * zs / intr.fy, zs],
+                   axis=1)
+    return DetectedFinger(
+        tip_uv=uv[3].astype(np.float32), root_uv=uv[0].astype(np.float32),
+        joints_uv=uv.astype(np.float32), joints_mm=xyz.astype(np.float32),
+        width_mm=float(width_mm), length_mm=length_mm,
+        contour_tip_uv=(tip_c + box.offset).astype(np.float32),
+        base_uv=(base + box.offset).astype(np.float32))
+
+
+def _reference_detect(mask, depth_mm, intr, params, palm_center_uv=None, forearm_dir_uv=None):
+    """The detector written candidate by candidate (its first, loop form), for comparison."""
+    from ihpe_ros.fingers import _BoxView, _local_depth, _median, _sliding_max
+    from ihpe_ros.segmentation import palm_from_mask
+
+    m = np.ascontiguousarray(mask, dtype=bool)
+    if not m.any():
+        return []
+    ys, xs = np.nonzero(m.any(axis=1))[0], np.nonzero(m.any(axis=0))[0]
+    bx0, by0 = max(0, int(xs[0]) - 1), max(0, int(ys[0]) - 1)
+    box = (slice(by0, int(ys[-1]) + 2), slice(bx0, int(xs[-1]) + 2))
+    boff = np.array([bx0, by0], np.float64)
+    m = np.ascontiguousarray(m[box])
+    m8 = m.view(np.uint8)
+    d = np.asarray(depth_mm[box], dtype=np.float32)
+    with np.errstate(invalid='ignore'):
+        valid = m & (d > 0) & np.isfinite(d)
+    if not valid.any():
+        return []
+    z_ref = _median(d[valid])
+    f_mean = 0.5 * (float(intr.fx) + float(intr.fy))
+    px_per_mm = f_mean / z_ref
+    c_dt, r_px = palm_from_mask(m8)
+    c = (c_dt.astype(np.float64) if palm_center_uv is None
+         else np.asarray(palm_center_uv, np.float64).reshape(2) - boff)
+    if not np.all(np.isfinite(c)) or r_px <= 0:
+        return []
+    contours, _ = cv2.findContours(m8.copy(), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if not contours:
+        return []
+    cont = max(contours, key=len).reshape(-1, 2).astype(np.float64)
+    n = cont.shape[0]
+    if n < 12:
+        return []
+    step_px = max(float(np.hypot(*(np.roll(cont, -1, axis=0) - cont).T).mean()), 1e-6)
+
+    def arc_idx(mm):
+        return max(1, int(round(mm * px_per_mm / step_px)))
+
+    ks = [min(arc_idx(params.curvature_step_mm * f), n // 4) for f in (1.0, 1.5)]
+    dist = np.hypot(cont[:, 0] - c[0], cont[:, 1] - c[1])
+    thresh = max(params.tip_min_dist_r * r_px, params.tip_min_dist_mm * px_per_mm)
+    nms = arc_idx(params.nms_arc_mm)
+    is_max = dist >= _sliding_max(dist, nms) - 1e-3
+    cosang = np.full(n, -1.0)
+    for k in ks:
+        a = np.roll(cont, k, axis=0) - cont
+        b = np.roll(cont, -k, axis=0) - cont
+        cosk = np.sum(a * b, axis=1) / np.maximum(np.hypot(*a.T) * np.hypot(*b.T), 1e-9)
+        cosang = np.maximum(cosang, cosk)
+    sharp = cosang >= np.cos(np.deg2rad(params.max_tip_angle_deg))
+    cand = np.flatnonzero(is_max & sharp & (dist >= thresh))
+    if forearm_dir_uv is not None and cand.size:
+        fd = np.asarray(forearm_dir_uv, np.float64).reshape(2)
+        rel = cont[cand] - c
+        cosf = (rel[:, 0] * fd[0] + rel[:, 1] * fd[1]) / np.maximum(np.hypot(*rel.T), 1e-9)
+        cand = cand[cosf <= params.forearm_max_cos]
+    kept = []
+    for i in cand[np.argsort(-dist[cand], kind='stable')]:
+        if all(min(abs(i - j), n - abs(i - j)) > nms for j in kept):
+            kept.append(int(i))
+    max_arc = min(arc_idx(params.max_finger_arc_mm), n // 2 - 1)
+    fr = np.cumsum((0.0,) + tuple(params.segment_fractions))
+    view = _BoxView(mask=m, depth=d, valid=valid, offset=boff, z_ref=z_ref, f_mean=f_mean,
+                    palm_uv=c, palm_r_px=float(r_px), fractions=fr / fr[-1], intrinsics=intr)
+    palm_z = _local_depth(d, valid, c, max(2, int(round(0.5 * r_px))))
+    palm_z = z_ref if not np.isfinite(palm_z) else palm_z
+    fingers = []
+    for rank, i in enumerate(kept):
+        offs = np.arange(1, max_arc + 1)
+        left, right = dist[(i - offs) % n], dist[(i + offs) % n]
+        jl, jr = int(np.argmin(left)) + 1, int(np.argmin(right)) + 1
+        j = min(jl, jr)
+        if j < 2:
+            continue
+        tip_c = cont[i]
+        base = 0.5 * (cont[(i - j) % n] + cont[(i + j) % n])
+        axis = base - tip_c
+        vis_len = float(np.hypot(*axis))
+        if vis_len < 1e-6:
+            continue
+        axis /= vis_len
+        width_px = _ref_width_across(cont, i, max(1, j // 2), axis)
+        if vis_len / px_per_mm < params.min_finger_length_mm:
+            continue
+        if not (params.min_finger_width_mm <= width_px / px_per_mm <= params.max_finger_width_mm):
+            continue
+        finger = _ref_finger(tip_c, base, axis, vis_len, width_px, view, params)
+        widths = [_ref_width_across(cont, i, max(1, jj), axis) for jj in (j // 4, (3 * j) // 4)]
+        tip_z, root_z = float(finger.joints_mm[3, 2]), float(finger.joints_mm[0, 2])
+        finger.features = np.array([
+            vis_len / px_per_mm, width_px / px_per_mm, widths[0] / px_per_mm,
+            widths[1] / px_per_mm, dist[i] / px_per_mm, dist[i] / r_px, cosang[i],
+            min(float(left[jl - 1]), float(right[jr - 1])) / max(float(dist[i]), 1e-6),
+            r_px / px_per_mm, float(np.linalg.norm(finger.joints_mm[3] - finger.joints_mm[0])),
+            tip_z - root_z, tip_z - palm_z, len(kept), rank, px_per_mm], np.float32)
+        fingers.append(finger)
+        if len(fingers) >= params.max_fingers:
+            break
+    return fingers
+
+
+_FINGER_FIELDS = ('tip_uv', 'root_uv', 'joints_uv', 'joints_mm', 'width_mm', 'length_mm',
+                  'contour_tip_uv', 'base_uv', 'features')
+
+
+def test_detector_equals_the_candidate_by_candidate_algorithm(test_frames):
+    from ihpe_ros.finger_verifier import CANDIDATE_PARAMS
+    from ihpe_ros.segmentation import segment_hand
+
+    rng = np.random.default_rng(3)
+    compared = 0
+    for k, frame in enumerate(test_frames):
+        depth = frame.depth_mm.astype(np.float32)
+        if k % 3 == 0:                       # holes and NaN on the hand
+            depth = depth.copy()
+            holes = frame.mask & (rng.random(depth.shape) < 0.15)
+            depth[holes] = np.where(rng.random(int(holes.sum())) < 0.5, 0.0, np.nan)
+        segment = segment_hand(depth, frame.intrinsics)
+        mask = segment.mask if segment.found else frame.mask
+        palm = segment.palm_center_uv if segment.found else None
+        forearm = segment.forearm_dir_uv if k % 2 else None
+        for params in (FingerParams(), CANDIDATE_PARAMS, FingerParams(max_fingers=2)):
+            got = detect_stretched_fingers(mask, depth, frame.intrinsics, params, palm, forearm)
+            want = _reference_detect(mask, depth, frame.intrinsics, params, palm, forearm)
+            assert len(got) == len(want)
+            for a, b in zip(got, want):
+                for name in _FINGER_FIELDS:
+                    np.testing.assert_array_equal(getattr(a, name), getattr(b, name), name)
+            compared += len(got)
+    assert compared > 50
+
+
+def test_window_helpers_equal_the_point_by_point_ones():
+    from ihpe_ros.fingers import _BoxView, _inside_many, _local_depth, _local_depths
+
+    rng = np.random.default_rng(8)
+    mask, _ = hand_mask(MSRA_INTRINSICS, 450.0)
+    depth = depth_for(mask, 450.0) + rng.normal(0, 2, mask.shape).astype(np.float32)
+    depth[rng.random(mask.shape) < 0.3] = np.nan
+    valid = mask & (depth > 0) & np.isfinite(depth)
+    box = _BoxView(mask=mask, depth=depth, valid=valid, offset=np.zeros(2), z_ref=450.0,
+                   f_mean=241.0, palm_uv=np.zeros(2), palm_r_px=10.0,
+                   fractions=np.linspace(0, 1, 4), intrinsics=MSRA_INTRINSICS)
+    h, w = mask.shape
+    # Points on and off the hand, on the borders and outside the image, some at half pixels.
+    uv = np.concatenate([rng.uniform(-20, [w + 20, h + 20], (300, 2)),
+                         np.round(rng.uniform(0, [w, h], (60, 2))) + 0.5,
+                         [[-1, -1], [w, h], [-3.5, 10], [w - 0.5, h + 2.5]]])
+    half = rng.integers(1, 6, len(uv))
+    want = np.array([_local_depth(depth, valid, p, int(s)) for p, s in zip(uv, half)])
+    np.testing.assert_array_equal(_local_depths(box, uv, half), want)
+    same = np.full(len(uv), 3)
+    np.testing.assert_array_equal(
+        _local_depths(box, uv, same), [_local_depth(depth, valid, p, 3) for p in uv])
+    search = rng.integers(2, 9, len(uv))
+    want = np.stack([_ref_inside(mask, p.copy(), int(s)) for p, s in zip(uv, search)])
+    np.testing.assert_array_equal(_inside_many(mask, uv, search), want)

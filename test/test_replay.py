@@ -105,6 +105,9 @@ def test_replay_one_output_per_frame(tmp_path, storage):
     assert out['/diagnostics'][-1][1].status[0].values
     assert not list(tmp_path.glob('.out.partial*'))
     assert 'frames: 6' in summary.text()
+    # The setup (opening the bag) is part of the call, and the rate after it is the higher one.
+    assert 0 < summary.setup_s < summary.wall_s
+    assert summary.throughput_hz > summary.rate_hz > 0
 
 
 def test_replay_bad_frames_counted_and_continues(tmp_path):

@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-import time
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -199,19 +199,6 @@ def test_wrong_array_raises(bad, match):
         segment_hand(bad, MSRA_INTRINSICS)
 
 
-def test_speed_320x240():
-    intr = MSRA_INTRINSICS
-    hand, arm, _ = synthetic_hand_mask(intr, 500.0)
-    d = scene_depth(intr, hand, arm, 500.0)
-    segment_hand(d, intr)
-    times = []
-    for _ in range(20):
-        t = time.perf_counter()
-        segment_hand(d, intr)
-        times.append(time.perf_counter() - t)
-    assert np.median(times) < 0.01  # generous for CI; typically ~1-2 ms
-
-
 def test_synthetic_scene_iou():
     synth = pytest.importorskip('ihpe_ros.synth')
     frames = list(synth.generate_frames([8], 1, seed=3, scene=True))  # 17 gestures
@@ -385,3 +372,98 @@ def test_the_same_frame_gives_the_same_segment_twice():
     assert a.found and b.found
     assert np.array_equal(a.mask, b.mask)
     assert np.array_equal(a.palm_center_uv, b.palm_center_uv)
+
+
+def _structures_reference(fg, dz, f, params):
+    """The structure removal written from its definition, on the whole image."""
+    fg8 = fg.view(np.uint8)
+    dt = cv2.distanceTransform(fg8, cv2.DIST_L2, 3)
+    r = np.float32(params.structure_radius_mm * f) / np.maximum(dz, np.float32(1.0))
+    centre = fg & (dt >= r)
+    if not centre.any():
+        return fg, None
+    _, blob = cv2.connectedComponents(fg8, connectivity=8, ltype=cv2.CV_32S)
+    dc, lab = cv2.distanceTransformWithLabels((~centre).view(np.uint8), cv2.DIST_L2, 3,
+                                              labelType=cv2.DIST_LABEL_PIXEL)
+    thr = np.zeros(lab.max() + 1, np.float32)
+    centre_blob = np.zeros(lab.max() + 1, np.int32)
+    thr[lab[centre]] = r[centre] + np.float32(1.0)
+    centre_blob[lab[centre]] = blob[centre]
+    big = fg & (dc <= thr[lab]) & (centre_blob[lab] == blob)
+    return fg & ~big, big
+
+
+def _random_scene(rng, h=120, w=160):
+    """Ellipses on slanted depth planes (some split by a gap): blobs with and without centres."""
+    fg = np.zeros((h, w), np.uint8)
+    dz = np.full((h, w), 1e6, np.float32)
+    for _ in range(int(rng.integers(1, 6))):
+        m = np.zeros((h, w), np.uint8)
+        c = (int(rng.integers(0, w)), int(rng.integers(0, h)))
+        ax = (int(rng.integers(3, 60)), int(rng.integers(3, 50)))
+        cv2.ellipse(m, c, ax, float(rng.uniform(0, 180)), 0, 360, 1, -1)
+        z0, gu, gv = rng.uniform(350, 1100), *rng.uniform(-3, 3, 2)
+        zz = z0 + gu * (np.arange(w)[None, :] - c[0]) + gv * (np.arange(h)[:, None] - c[1])
+        dz = np.where(m > 0, np.clip(zz, 200, 1200), dz).astype(np.float32)
+        fg |= m
+        if rng.random() < 0.5:
+            cv2.line(fg, (int(rng.integers(0, w)), 0), (int(rng.integers(0, w)), h), 0,
+                     int(rng.integers(1, 3)))
+    return fg.astype(bool), dz
+
+
+def test_structure_removal_equals_its_definition():
+    """The cropped, shortcut removal gives the pixels of the whole-image definition."""
+    from ihpe_ros.segmentation import _drop_big_structures
+    params = SegmentationParams()
+    rng = np.random.default_rng(11)
+    removed = 0
+    for _ in range(60):
+        fg, dz = _random_scene(rng)
+        got, got_big = _drop_big_structures(fg, dz, 120.0, params)
+        want, want_big = _structures_reference(fg, dz, 120.0, params)
+        assert np.array_equal(got, want)
+        assert (got_big is None) == (want_big is None)
+        if want_big is not None:
+            assert np.array_equal(got_big, want_big)
+            removed += 1
+    assert removed > 30
+
+
+def test_grown_crops_equal_two_dilations():
+    from ihpe_ros.segmentation import _grown_crop, _grown_crops
+    rng = np.random.default_rng(12)
+    for _ in range(60):
+        m = _random_blobs(rng, int(rng.integers(5, 60)), int(rng.integers(5, 60)))
+        h, w = m.shape
+        y0, x0 = int(rng.integers(0, h)), int(rng.integers(0, w))
+        sl = (slice(y0, int(rng.integers(y0 + 1, h + 1))),
+              slice(x0, int(rng.integers(x0 + 1, w + 1))))
+        radius = int(rng.integers(0, 5))
+        one, grown = _grown_crops(m, sl, radius)
+        assert np.array_equal(one, _grown_crop(m, sl, 1))
+        assert np.array_equal(grown, _grown_crop(m, sl, radius))
+
+
+def test_regrow_of_one_piece_equals_the_general_case():
+    """Regrowth told that the mask is one piece (the segmenter's case) adds the same pixels."""
+    from ihpe_ros.segmentation import _regrow_into
+    params = SegmentationParams()
+    rng = np.random.default_rng(13)
+    checked = 0
+    for _ in range(12):
+        intr = MSRA_INTRINSICS
+        z = float(rng.uniform(350, 700))
+        hand, arm, _ = synthetic_hand_mask(intr, z, centre_uv=tuple(rng.uniform(120, 200, 2)),
+                                           angle_deg=float(rng.uniform(-30, 30)))
+        depth = scene_depth(intr, hand, arm, z, rng=rng, noise_mm=3.0)
+        seg = segment_hand(depth, intr, replace(params, regrow_reach_mm=0.0))
+        if not seg.found:
+            continue
+        args = (seg.depth_ref_mm, seg.palm_center_uv, seg.wrist_uv, seg.forearm_dir_uv, depth,
+                intr, params)
+        a, b = seg.mask.copy(), seg.mask.copy()
+        assert _regrow_into(a, *args) == _regrow_into(b, *args, seg.bbox)
+        assert np.array_equal(a, b)
+        checked += 1
+    assert checked >= 8

@@ -332,6 +332,14 @@ def test_zoom_spread_grows_and_shrinks():
     assert spread[0] < spread[len(spread) // 2] > spread[-1]
     assert np.abs(np.diff(spread)).max() < 10     # smooth at 30 Hz
     assert [e['event'] for e in events][:2] == ['spread_start', 'spread_end']
+    # The zoom gesture's precondition holds in every frame: index and thumb stretched, with
+    # margin (the flexion stays well under the stretched rule's limit), the other three folded.
+    from ihpe_ros.synth.poses import STRETCH_FLEX_DEG, stretched_from_angles
+    for f in frames:
+        assert stretched_from_angles(f.pose.angles_deg).tolist() == [True, False, False, False,
+                                                                     True]
+        index_flex = np.abs(f.pose.angles_deg[0, [0, 2, 3]]).sum()
+        assert index_flex < 0.5 * STRETCH_FLEX_DEG
 
 
 def test_msra_round_trip(tmp_path):

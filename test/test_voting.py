@@ -247,3 +247,20 @@ def test_shift_along_fingers_moves_only_refined_joints_by_the_given_distance():
     untouched = ~refined
     np.testing.assert_array_equal(out[untouched], joints[untouched])
     np.testing.assert_array_equal(shift_along_fingers(joints, refined, (0.0, 0.0, 0.0)), joints)
+
+
+def test_level_order_numbers_every_node_once_with_the_children_side_by_side(tiny_models_dir):
+    from ihpe_ros.voting import level_order
+
+    forest = VotingForest.load(tiny_models_dir).forest_
+    old_ids, left = level_order(forest)
+    n = forest.n_nodes
+    np.testing.assert_array_equal(np.sort(old_ids), np.arange(n))
+    np.testing.assert_array_equal(old_ids[:forest.n_trees], forest.roots)
+    split = forest.children_left[old_ids] >= 0
+    np.testing.assert_array_equal(old_ids[left[split]], forest.children_left[old_ids[split]])
+    np.testing.assert_array_equal(old_ids[left[split] + 1],
+                                  forest.children_right[old_ids[split]])
+    np.testing.assert_array_equal(left[~split], np.flatnonzero(~split))
+    # Level by level: a node's children come after it.
+    assert np.all(left[split] > np.flatnonzero(split))

@@ -56,6 +56,8 @@ def _interp_keys(t: float, keys: list[tuple[float, np.ndarray]]) -> np.ndarray:
 
 # Relaxed (partly folded) middle, ring and little fingers for pointing-style gestures.
 _RELAXED = np.array([[60.0, 0.0, 80.0, 50.0], [65.0, 0.0, 85.0, 55.0], [70.0, 0.0, 90.0, 60.0]])
+# Middle, ring and little folded into the palm (the MSRA templates' folded finger).
+_FOLDED = np.array([[80.0, 0.0, 100.0, 60.0]] * 3)
 
 
 def _click_keys(shape: HandShape, seconds: float, rng: np.random.Generator):
@@ -85,15 +87,16 @@ def _click_keys(shape: HandShape, seconds: float, rng: np.random.Generator):
 
 
 def _zoom_keys(shape: HandShape, seconds: float, rng: np.random.Generator):
-    # Index and thumb stay stretched out (the stretched rule holds all along); only the spread
-    # between them changes.
+    # Index and thumb stay straight (well inside the stretched rule all along) and the other
+    # three fingers folded, as the zoom gesture asks; the spread between the two tips changes
+    # with the index's and the thumb's abduction only (about 75 mm -> 165 mm -> 75 mm).
     small = np.zeros((5, 4))
-    small[0] = [14.0, 18.0, 10.0, 6.0]
-    small[1:4] = _RELAXED
-    small[4] = [24.0, -15.0, 16.0, 14.0]
+    small[0] = [5.0, 12.0, 5.0, 3.0]
+    small[1:4] = _FOLDED
+    small[4] = [-5.0, -5.0, 5.0, 5.0]
     large = small.copy()
-    large[0] = [-5.0, -15.0, 0.0, 0.0]
-    large[4] = [-15.0, 35.0, 0.0, 0.0]
+    large[0, 1] = -12.0
+    large[4, 1] = 40.0
     small, large = clip_angles(small), clip_angles(large)
     t0, t1, t2, t3 = 0.1 * seconds, 0.45 * seconds, 0.55 * seconds, 0.9 * seconds
     keys = [(0.0, small), (t0, small), (t1, large), (t2, large), (t3, small), (seconds, small)]
