@@ -126,6 +126,8 @@ def clamp_to_frustum(joints_mm: np.ndarray, intrinsics: Intrinsics, near_mm: flo
                      far_mm: float) -> np.ndarray:
     """Move joints into the camera frustum: depth in [near, far], pixel inside the image.
 
+    A joint at ``z <= 0`` (a gross estimate) is projected as if it were on the near plane.
+
     Parameters
     ----------
     joints_mm : ndarray of shape (J, 3), mm, finite
@@ -136,11 +138,20 @@ def clamp_to_frustum(joints_mm: np.ndarray, intrinsics: Intrinsics, near_mm: flo
     -------
     ndarray of shape (J, 3), float32
     """
-    uvz = intrinsics.project(joints_mm)
-    uvz[:, 2] = np.clip(uvz[:, 2], near_mm, far_mm)
-    uvz[:, 0] = np.clip(uvz[:, 0], -0.5, intrinsics.width - 0.5)
-    uvz[:, 1] = np.clip(uvz[:, 1], -0.5, intrinsics.height - 0.5)
-    return intrinsics.unproject(uvz).astype(np.float32)
+    # Intrinsics.project / unproject, inlined (the same arithmetic; no errstate context, which
+    # costs more than the arithmetic on 21 joints).
+    p = np.asarray(joints_mm, dtype=np.float64)
+    z = p[:, 2]
+    z_proj = np.where(z > 0, z, float(near_mm))
+    fx, fy, cx, cy = intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy
+    u = np.clip(fx * p[:, 0] / z_proj + cx, -0.5, intrinsics.width - 0.5)
+    v = np.clip(fy * p[:, 1] / z_proj + cy, -0.5, intrinsics.height - 0.5)
+    z = np.clip(z, near_mm, far_mm)
+    out = np.empty(p.shape, dtype=np.float32)
+    out[:, 0] = (u - cx) * z / fx
+    out[:, 1] = (v - cy) * z / fy
+    out[:, 2] = z
+    return out
 
 
 def _joint_confidence(joints_mm: np.ndarray, mask: np.ndarray, intrinsics: Intrinsics,
@@ -150,10 +161,12 @@ def _joint_confidence(joints_mm: np.ndarray, mask: np.ndarray, intrinsics: Intri
     A joint the cascade placed over the hand mask scores 0.5 (0.25 off the mask); a joint that
     won votes scores 0.6 to 1 depending on how tightly its votes agree.
     """
-    uvz = intrinsics.project(joints_mm)
+    # Intrinsics.project, inlined (joints come clamped into the frustum, z >= near_mm).
+    p = np.asarray(joints_mm, dtype=np.float64)
+    z = np.maximum(p[:, 2], 1e-6)
     h, w = mask.shape
-    u = np.clip(np.round(uvz[:, 0]).astype(int), 0, w - 1)
-    v = np.clip(np.round(uvz[:, 1]).astype(int), 0, h - 1)
+    u = np.clip(np.round(intrinsics.fx * p[:, 0] / z + intrinsics.cx).astype(int), 0, w - 1)
+    v = np.clip(np.round(intrinsics.fy * p[:, 1] / z + intrinsics.cy).astype(int), 0, h - 1)
     on_mask = mask[v, u]
     confidence = np.where(on_mask, 0.5, 0.25).astype(np.float32)
     voted = 0.6 + 0.4 * np.exp(-spread_mm / 10.0)
