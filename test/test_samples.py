@@ -84,9 +84,10 @@ def test_gesture_events_match_the_script(replayed, request):
     kind, _, topics = replayed
     if kind in ('click', 'zoom'):
         # Known failure, kept visible rather than loosened: on these sequences the shipped
-        # models' index fingertip is 50-110 mm off (the stretched index is often cut from the
-        # hand mask by sensor dropout at its base, so it is neither detected nor refined), far
-        # above the 25 mm pinch threshold. See the README's accuracy section.
+        # models' index fingertip is 20-110 mm off, far above the 25 mm pinch threshold: in the
+        # click the curled index keeps the baseline's tip (the cascade is poor on pinches); in
+        # the zoom the ~7 px wide index is broken up by edge dropout, so it is neither detected
+        # nor refined. See the README's accuracy section.
         request.applymarker(pytest.mark.xfail(
             strict=True, reason='fingertip error of the shipped models on the samples is '
                                 'larger than the gesture thresholds'))
