@@ -645,7 +645,7 @@ def format_report(report: dict) -> str:
         else:
             lines.append(f"replay: {rp['frames']} frames, {_fmt(rp['fps'], '.1f')} frames/s "
                          f"(bag read, decode, track, encode, write); {rp['wall_s']:.2f} s with "
-                         f"{rp['setup_s']:.2f} s of setup (opening the bag) = "
+                         f"{rp['setup_s']:.2f} s of setup (opening the bag, message types) = "
                          f"{_fmt(rp['fps_wall'], '.1f')} frames/s over the whole call; hands "
                          f"{rp['hands']}, peak RSS of the replay process "
                          f"{_fmt(rp['peak_rss_mb'], '.0f')} MB")

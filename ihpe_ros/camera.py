@@ -92,9 +92,15 @@ class Intrinsics:
         """
         p = np.asarray(points_mm, dtype=np.float64)
         z = p[..., 2]
-        with np.errstate(divide='ignore', invalid='ignore'):
+        if np.all(z > 0):
+            # The usual case, with nothing to silence (np.errstate costs more than the
+            # arithmetic on a hand's few joints).
             u = self.fx * p[..., 0] / z + self.cx
             v = self.fy * p[..., 1] / z + self.cy
+        else:
+            with np.errstate(divide='ignore', invalid='ignore'):
+                u = self.fx * p[..., 0] / z + self.cx
+                v = self.fy * p[..., 1] / z + self.cy
         return np.stack([u, v, z], axis=-1)
 
     def unproject(self, uvz: np.ndarray) -> np.ndarray:

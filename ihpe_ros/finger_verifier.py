@@ -31,12 +31,11 @@ from ihpe_ros.fingers import (
     CANDIDATE_FEATURES,
     DetectedFinger,
     FingerParams,
-    meets_thresholds,
+    thresholds_met,
 )
 from ihpe_ros.forest import CompactForest
 from ihpe_ros.joints import FINGER_JOINTS, FINGERTIPS
 from ihpe_ros.model_io import load_model, save_model
-from ihpe_ros.voting import level_order
 
 __all__ = ['BASELINE_FEATURES', 'CANDIDATE_PARAMS', 'FEATURE_NAMES', 'FingerVerifier',
            'candidate_features', 'train_finger_verifier', 'verifier_samples']
@@ -110,49 +109,15 @@ def _described(detected: list[DetectedFinger]) -> list[int]:
             if finger.features is not None and len(finger.features) == len(CANDIDATE_FEATURES)]
 
 
-def _passes_thresholds(detected: list[DetectedFinger], params: FingerParams,
-                       rows: np.ndarray | None = None) -> np.ndarray:
-    """:func:`ihpe_ros.fingers.meets_thresholds` of every candidate, in one pass.
-
-    ``rows`` (their :func:`candidate_features`) are read instead of the candidates' features
-    when these are all float32 (the detector's), as the values are then the same.
-    """
+def _passes_thresholds(detected: list[DetectedFinger], params: FingerParams) -> np.ndarray:
+    """:func:`ihpe_ros.fingers.meets_thresholds` of every candidate, in one pass."""
     n_shape = len(CANDIDATE_FEATURES)
-    good = _described(detected)
-    if (rows is not None and len(good) == len(detected)
-            and all(np.asarray(f.features).dtype == np.float32 for f in detected)):
-        x = rows[:, :n_shape].astype(np.float64)
-    else:
-        x = np.full((len(detected), n_shape), np.nan)
-        if good:
-            # float64 of the stored values, as meets_thresholds compares them.
-            x[good] = np.stack([np.asarray(detected[k].features)
-                                for k in good]).astype(np.float64)
-    col = {name: x[:, k] for k, name in enumerate(CANDIDATE_FEATURES)}
-    passes = ((col['visible_length_mm'] >= params.min_finger_length_mm)
-              & (params.min_finger_width_mm <= col['width_mm'])
-              & (col['width_mm'] <= params.max_finger_width_mm)
-              & (col['tip_distance_mm'] >= params.tip_min_dist_mm)
-              & (col['tip_distance_r'] >= params.tip_min_dist_r)
-              & (col['tip_cos'] >= float(np.cos(np.deg2rad(params.max_tip_angle_deg)))))
-    for k in sorted(set(range(len(detected))) - set(good)):
-        passes[k] = meets_thresholds(detected[k], params)
-    return passes
-
-
-def _level_order_forest(forest: CompactForest) -> tuple:
-    """``(steps, roots, old_ids)`` of :meth:`FingerVerifier._predict`.
-
-    ``steps`` (n_nodes, 3) int32 holds, by :func:`ihpe_ros.voting.level_order` id, the float32
-    bits of the threshold (+inf at leaves), the left child and the feature column.
-    """
-    _, threshold, feature, roots = forest.traversal_arrays()
-    old_ids, left = level_order(forest)
-    steps = np.empty((forest.n_nodes, 3), dtype=np.int32)
-    steps[:, 0] = threshold[old_ids].astype(np.float32).view(np.int32)
-    steps[:, 1] = left
-    steps[:, 2] = feature[old_ids]
-    return steps, np.arange(len(roots), dtype=np.int32), old_ids.astype(np.int32)
+    x = np.full((len(detected), n_shape), np.nan)
+    good = [k for k, finger in enumerate(detected)
+            if finger.features is not None and len(finger.features) >= n_shape]
+    if good:
+        x[good] = np.stack([np.asarray(detected[k].features)[:n_shape] for k in good])
+    return thresholds_met(x, params)
 
 
 @dataclass
@@ -192,44 +157,11 @@ class FingerVerifier:
         """:meth:`scores` from the :func:`candidate_features` rows."""
         x = rows[:, self.columns]
         finite = np.isfinite(x).all(axis=1)
-        score = self._predict(x if finite.all() else np.nan_to_num(x))[:, 0].astype(np.float32)
+        score = self.forest.predict(x if finite.all() else np.nan_to_num(x))[:, 0].astype(
+            np.float32)
         # A candidate the features cannot describe (missing, NaN, inf) scores 0.
         score[~finite] = 0.0
         return score
-
-    def _node_table(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """:func:`_level_order_forest` of ``self.forest``, built once per forest."""
-        if getattr(self, '_table_forest', None) is not self.forest:
-            self._table = _level_order_forest(self.forest)
-            self._table_forest = self.forest
-        return self._table
-
-    def _predict(self, x: np.ndarray) -> np.ndarray:
-        """``self.forest.predict(x)`` (the same values) in fewer array operations per level.
-
-        The nodes in :func:`ihpe_ros.voting.level_order` (one gather per level, the next node
-        ``left + (x > threshold)``); the table is built once per forest.
-        """
-        forest = self.forest
-        steps, roots, old_ids = self._node_table()
-        x = np.ascontiguousarray(x, dtype=np.float32)
-        if x.ndim != 2 or x.shape[1] != forest.n_features:
-            raise ValueError(f'expected x of shape (N, {forest.n_features}), got {x.shape}')
-        n, n_trees = x.shape[0], forest.n_trees
-        flat = x.reshape(-1)
-        # Lanes sample-major, as CompactForest.leaf_mean expects them.
-        row = np.repeat(np.arange(n, dtype=np.int32) * np.int32(forest.n_features), n_trees)
-        node = np.tile(roots, n)
-        step = np.empty((node.size, 3), dtype=np.int32)
-        threshold = step[:, 0].view(np.float32)
-        column = np.empty(node.size, dtype=np.int32)
-        go_right = np.empty(node.size, dtype=bool)
-        for _ in range(forest.max_depth):
-            steps.take(node, axis=0, out=step)
-            np.add(row, step[:, 2], out=column)
-            np.greater(flat.take(column), threshold, out=go_right)
-            np.add(step[:, 1], go_right, out=node)
-        return forest.leaf_mean(old_ids.take(node), n)
 
     def keep(self, detected: list[DetectedFinger], baseline_joints_mm: np.ndarray,
              thresholds: FingerParams | None = None) -> list[DetectedFinger]:
@@ -253,9 +185,9 @@ class FingerVerifier:
             return []
         rows = candidate_features(detected, baseline_joints_mm)
         score = self._scores(rows)
-        passes = (_passes_thresholds(detected, thresholds, rows) if thresholds is not None
+        passes = (_passes_thresholds(detected, thresholds) if thresholds is not None
                   else np.zeros(len(detected), bool))
-        order = np.lexsort((-score, ~passes)) if len(detected) else np.zeros(0, np.intp)
+        order = np.lexsort((-score, ~passes))
         return [detected[i] for i in order if passes[i] or score[i] >= self.threshold][:5]
 
     def save(self, directory: str | Path, extra_manifest: dict | None = None
@@ -300,7 +232,6 @@ class FingerVerifier:
                            threshold=float(manifest['threshold']),
                            candidate_params=FingerParams(**params),
                            match_mm=float(manifest['match_mm']), manifest=manifest)
-            verifier._node_table()     # the traversal table now, not on the first frame
             return verifier
         except (KeyError, TypeError, ValueError) as err:
             raise ModelFileError(f'finger verifier in {str(directory)!r} is inconsistent: '

@@ -30,7 +30,7 @@ from ihpe_ros.joints import FINGER_JOINTS
 from ihpe_ros.segmentation import palm_from_mask
 
 __all__ = ['CANDIDATE_FEATURES', 'DetectedFinger', 'FingerParams', 'assign_fingers',
-           'detect_stretched_fingers', 'meets_thresholds']
+           'detect_stretched_fingers', 'meets_thresholds', 'thresholds_met']
 
 
 @dataclass(frozen=True)
@@ -179,22 +179,43 @@ def _sliding_max(x: np.ndarray, half: int) -> np.ndarray:
     return out[0, half:half + x.size].astype(np.float64)
 
 
+def thresholds_met(features: np.ndarray, params: FingerParams) -> np.ndarray:
+    """:func:`meets_thresholds` of many candidates at once.
+
+    Parameters
+    ----------
+    features : ndarray of shape (N, len(CANDIDATE_FEATURES)), float
+        Their :attr:`DetectedFinger.features` rows (NaN fails every test).
+    params : FingerParams
+
+    Returns
+    -------
+    ndarray of shape (N,), bool
+    """
+    x = np.asarray(features, dtype=np.float64).reshape(-1, len(CANDIDATE_FEATURES))
+
+    def col(name: str) -> np.ndarray:
+        return x[:, CANDIDATE_FEATURES.index(name)]
+
+    return ((col('visible_length_mm') >= params.min_finger_length_mm)
+            & (params.min_finger_width_mm <= col('width_mm'))
+            & (col('width_mm') <= params.max_finger_width_mm)
+            & (col('tip_distance_mm') >= params.tip_min_dist_mm)
+            & (col('tip_distance_r') >= params.tip_min_dist_r)
+            & (col('tip_cos') >= float(np.cos(np.deg2rad(params.max_tip_angle_deg)))))
+
+
 def meets_thresholds(finger: DetectedFinger, params: FingerParams) -> bool:
     """Whether a candidate found with looser settings passes the thresholds of ``params``.
 
     Checks the length, width, distance to the palm (in mm and palm radii) and tip sharpness
     recorded in ``finger.features``: the decisions of :func:`detect_stretched_fingers` with
-    ``params``, for a candidate of a looser run.
+    ``params``, for a candidate of a looser run. False without (enough) features.
     """
     x = finger.features
-    if x is None:
+    if x is None or len(x) < len(CANDIDATE_FEATURES):
         return False
-    f = dict(zip(CANDIDATE_FEATURES, (float(v) for v in x)))
-    return (f['visible_length_mm'] >= params.min_finger_length_mm
-            and params.min_finger_width_mm <= f['width_mm'] <= params.max_finger_width_mm
-            and f['tip_distance_mm'] >= params.tip_min_dist_mm
-            and f['tip_distance_r'] >= params.tip_min_dist_r
-            and f['tip_cos'] >= float(np.cos(np.deg2rad(params.max_tip_angle_deg))))
+    return bool(thresholds_met(np.asarray(x)[:len(CANDIDATE_FEATURES)], params)[0])
 
 
 def _median(values: np.ndarray) -> float:

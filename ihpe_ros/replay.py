@@ -72,8 +72,9 @@ class ReplaySummary:
     @property
     def throughput_hz(self) -> float:
         """Frames per second once set up: reading, decoding, tracking, encoding and writing
-        every frame, and finalising the output bag (``wall_s - setup_s``; the setup -- opening
-        the input bag, building the message types, loading the models -- is paid once)."""
+        every frame, and finalising the output bag (``wall_s - setup_s``). The setup is paid
+        once per call: opening the input bag, building the message types, and loading the models
+        when no tracker is given."""
         loop_s = self.wall_s - self.setup_s
         return self.frames / loop_s if loop_s > 0 else 0.0
 

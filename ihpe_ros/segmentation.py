@@ -238,8 +238,14 @@ def _as_depth(depth_mm: np.ndarray) -> np.ndarray:
     return depth_mm.astype(np.float32)
 
 
-_KERNEL3 = np.ones((3, 3), np.uint8)
-_SQUARES = tuple(np.ones((2 * r + 1, 2 * r + 1), np.uint8) for r in range(8))
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
+
+
+# Shared structuring elements (read-only: OpenCV only reads them).
+_KERNEL3 = _read_only(np.ones((3, 3), np.uint8))
+_SQUARES = tuple(_read_only(np.ones((2 * r + 1, 2 * r + 1), np.uint8)) for r in range(8))
 
 
 def _square(radius: int) -> np.ndarray:
@@ -254,7 +260,7 @@ def _disk(k: int) -> np.ndarray:
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * k + 1, 2 * k + 1))
 
 
-_DISKS = tuple(_disk(k) for k in range(32))
+_DISKS = tuple(_read_only(_disk(k)) for k in range(32))
 _SMOOTH3 = np.ones(3) / 3.0
 
 
@@ -666,23 +672,14 @@ def _reanchor_on_fingers(comp, dc, band, hand, near, fx, fy, params, z_ref=None)
     return band2, piece, lo, hi
 
 
-def _exit_point(hand: np.ndarray, comp: np.ndarray, band: np.ndarray, sl: tuple[slice, slice],
-                shape: tuple[int, int], px_per_mm: float, params: SegmentationParams,
-                touch: np.ndarray | None = None, fingers_uv: np.ndarray | None = None):
-    """Where the forearm leaves the hand region (crop coordinates), or None.
-
-    ``touch`` marks pixels next to a removed large structure (a table the arm lies on), also
-    taken as exits. With ``fingers_uv`` (centroid of the finger-like parts) the exit farthest
-    from it is the forearm, else the widest.
-    """
-    exits = _exit_candidates(hand, comp, band, sl, shape, px_per_mm, params, touch)
-    return None if exits is None else _pick_exit(exits, fingers_uv)
-
-
 def _exit_candidates(hand: np.ndarray, comp: np.ndarray, band: np.ndarray,
                      sl: tuple[slice, slice], shape: tuple[int, int], px_per_mm: float,
                      params: SegmentationParams, touch: np.ndarray | None = None):
-    """The exits of :func:`_exit_point` wide enough for a forearm, or None.
+    """Where the forearm can leave the hand region: the exits wide enough for it, or None.
+
+    An exit is a hand pixel next to the blob's part beyond the depth band, at the image border,
+    or (``touch``) next to a removed large structure, such as a table the arm lies on.
+    :func:`_pick_exit` chooses the forearm's among them.
 
     Returns ``(cu, cv, width_px)``, float64 centroids (crop coordinates) and int pixel counts.
     """

@@ -138,8 +138,7 @@ def clamp_to_frustum(joints_mm: np.ndarray, intrinsics: Intrinsics, near_mm: flo
     -------
     ndarray of shape (J, 3), float32
     """
-    # Intrinsics.project / unproject, inlined (the same arithmetic; no errstate context, which
-    # costs more than the arithmetic on 21 joints).
+    # Intrinsics.project / unproject's arithmetic, with the near plane for z <= 0.
     p = np.asarray(joints_mm, dtype=np.float64)
     z = p[:, 2]
     z_proj = np.where(z > 0, z, float(near_mm))
@@ -161,12 +160,10 @@ def _joint_confidence(joints_mm: np.ndarray, mask: np.ndarray, intrinsics: Intri
     A joint the cascade placed over the hand mask scores 0.5 (0.25 off the mask); a joint that
     won votes scores 0.6 to 1 depending on how tightly its votes agree.
     """
-    # Intrinsics.project, inlined (joints come clamped into the frustum, z >= near_mm).
-    p = np.asarray(joints_mm, dtype=np.float64)
-    z = np.maximum(p[:, 2], 1e-6)
+    uvz = intrinsics.project(joints_mm)
     h, w = mask.shape
-    u = np.clip(np.round(intrinsics.fx * p[:, 0] / z + intrinsics.cx).astype(int), 0, w - 1)
-    v = np.clip(np.round(intrinsics.fy * p[:, 1] / z + intrinsics.cy).astype(int), 0, h - 1)
+    u = np.clip(np.round(uvz[:, 0]).astype(int), 0, w - 1)
+    v = np.clip(np.round(uvz[:, 1]).astype(int), 0, h - 1)
     on_mask = mask[v, u]
     confidence = np.where(on_mask, 0.5, 0.25).astype(np.float32)
     voted = 0.6 + 0.4 * np.exp(-spread_mm / 10.0)

@@ -652,15 +652,7 @@ def vote_joints(forest: VotingForest, depth_mm: np.ndarray, mask: np.ndarray,
 
     # Candidate pixels: the hand pixels in the image box around the joints to update.
     search_mm = 2.0 * params.radius_mm
-    at = pose[update]
-    if np.all(at[:, 2] > 0):
-        # Intrinsics.project's arithmetic, without its error-state guard.
-        uvz = np.empty_like(at)
-        uvz[:, 0] = intrinsics.fx * at[:, 0] / at[:, 2] + intrinsics.cx
-        uvz[:, 1] = intrinsics.fy * at[:, 1] / at[:, 2] + intrinsics.cy
-        uvz[:, 2] = at[:, 2]
-    else:
-        uvz = intrinsics.project(at)
+    uvz = intrinsics.project(pose[update])
     z = np.maximum(uvz[:, 2], 1.0)
     reach_px = search_mm * intrinsics.fx / z
     h, w = depth_mm.shape

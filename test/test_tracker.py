@@ -35,6 +35,21 @@ def test_clamp_to_frustum_keeps_joints_in_view():
     np.testing.assert_allclose(out[0], joints[0], atol=1e-4)
 
 
+def test_clamp_to_frustum_puts_joints_behind_the_camera_on_the_near_plane():
+    # A gross estimate at z <= 0 is projected as if on the near plane: finite, in the image.
+    camera = Intrinsics(200.0, 200.0, 80.0, 60.0, 160, 120)
+    joints = np.array([[10.0, -5.0, 0.0], [0.0, 0.0, 0.0], [-51.8, 211.1, -175.3]])
+    out = clamp_to_frustum(joints, camera, 50.0, 2000.0)
+    assert np.all(np.isfinite(out)) and np.all(out[:, 2] == 50.0)
+    # The first: the pixel it has at 50 mm, kept, at 50 mm.
+    np.testing.assert_allclose(out[0], [10.0, -5.0, 50.0], atol=1e-4)
+    np.testing.assert_allclose(out[1], [0.0, 0.0, 50.0], atol=1e-6)
+    # The third lands beyond the image bottom at 50 mm and is clipped onto its last row.
+    uvz = camera.project(out[2:])
+    np.testing.assert_allclose(uvz[0, 1], 119.5, atol=1e-3)
+    assert -0.5 <= uvz[0, 0] <= 159.5
+
+
 def test_tracks_a_synthetic_hand(tracker, test_frames):
     frame = test_frames[0]
     result = tracker.track(frame.depth_mm, frame.intrinsics)
