@@ -100,9 +100,12 @@ def _rotate(v: np.ndarray, theta: np.ndarray) -> np.ndarray:
     c = np.cos(theta)
     s = np.sin(theta)
     x = c * v[..., 0] - s * v[..., 1]
-    y = s * v[..., 0] + c * v[..., 1]
-    z = np.broadcast_to(v[..., 2], x.shape)
-    return np.stack([x, y, z], axis=-1)
+    # Filled in place (np.stack of a broadcast z cost more than the rotation on a few joints).
+    out = np.empty(x.shape + (3,))
+    out[..., 0] = x
+    out[..., 1] = s * v[..., 0] + c * v[..., 1]
+    out[..., 2] = v[..., 2]
+    return out
 
 
 def _rotate_fast(v: np.ndarray, theta: float) -> np.ndarray:
@@ -223,7 +226,7 @@ class CascadedHandRegressor:
         if fdir is not None and np.all(np.isfinite(fdir)):
             theta = float(_angle_of(-np.asarray(fdir, dtype=np.float64)))
         center = np.asarray(seg.center_mm, dtype=np.float64)
-        palm = center + _rotate_fast(np.asarray(self.mean_palm_, dtype=np.float64), theta)
+        palm = center + _rotate(self.mean_palm_, np.array(theta))
         return palm, theta
 
     def _initial_fingers(self, palm: np.ndarray) -> np.ndarray:
@@ -234,15 +237,6 @@ class CascadedHandRegressor:
         roots = palm[:, self.root_in_palm_]                                # (S, 5, 3)
         offsets = _rotate(self.mean_fingers_[None], theta[:, None, None])  # (S, 5, K, 3)
         return roots[:, :, None, :] + scale[:, None, None, None] * offsets
-
-    def _initial_fingers_one(self, palm: np.ndarray, theta: float) -> np.ndarray:
-        """:meth:`_initial_fingers` of one (P, 3) palm of known angle ``theta``: (5, K, 3)."""
-        d = palm[self.middle_in_palm_] - palm[0]
-        length = math.sqrt(float(d @ d))
-        scale = min(max(length / float(self.mean_palm_length_), 0.8), 1.25)
-        shape = self.mean_fingers_.shape
-        offsets = _rotate_fast(self.mean_fingers_.reshape(-1, 3), theta).reshape(shape)
-        return palm[self.root_in_palm_][:, None, :] + scale * offsets
 
     def _segment(self, frame: LabelledFrame, segmenter: Callable | None) -> Any:
         depth = np.asarray(frame.depth_mm, dtype=np.float32)
@@ -506,7 +500,7 @@ class CascadedHandRegressor:
             view[palm_idx] += _rotate_fast(delta, theta)
         theta = math.atan2(view[mid, 0] - view[p0, 0], view[p0, 1] - view[mid, 1])
         rest = self._finger_rest
-        view[rest] = self._initial_fingers_one(view[palm_idx], theta)
+        view[rest] = self._initial_fingers(view[palm_idx][None])[0]
         thetas = np.array([theta])
         for stage in self.finger_stages_:
             X = pose_indexed_features(image, intr, joints, thetas, stage['joint'],
