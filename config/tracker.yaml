@@ -26,4 +26,5 @@ hand_gestures:
     min_hold_ms: 60.0            # 0..5000
     zoom_min_frames: 2           # 1..100
     zoom_min_spread_mm: 20.0     # 1..300
-    zoom_grace_frames: 3         # 0..100
+    zoom_grace_frames: 5         # 0..100
+    zoom_median_frames: 3        # 1..30

@@ -91,6 +91,55 @@ class FingerParams:
     depth_window_px: int = 2
     forearm_max_cos: float = 0.5
     max_fingers: int = 5
+    bridge_gap_px: int = 2
+    bridge_min_piece_mm2: float = 50.0
+
+
+def bridge_dropout_gaps(mask: np.ndarray, depth_mm: np.ndarray, gap_px: int,
+                        min_piece_px2: float = 0.0, contours: list | None = None) -> np.ndarray:
+    """Join mask pieces that sensor dropout split from the hand's outline, across invalid pixels.
+
+    Parameters
+    ----------
+    mask : ndarray of shape (H, W), bool
+    depth_mm : ndarray of shape (H, W), float32 mm
+        0, NaN or infinite where the sensor gave no reading; only such pixels are added.
+    gap_px : int
+        Widest gap bridged is ``2 * gap_px`` pixels (a closing by a ``2 gap_px + 1`` square).
+    min_piece_px2 : float
+        Pieces whose outline encloses less than this area (pixels\u00b2) stay apart (speckle).
+    contours : list of ndarray, optional
+        ``cv2.findContours(mask, RETR_EXTERNAL, ...)`` when already at hand.
+
+    Returns
+    -------
+    ndarray of shape (H, W), bool
+        ``mask`` plus the invalid pixels of the closing near the other pieces; ``mask`` itself
+        (not a copy) when there is nothing to join or ``gap_px`` is 0. The outline with the
+        most points (the one :func:`detect_stretched_fingers` scans) is the hand's.
+    """
+    if gap_px <= 0:
+        return mask
+    m8 = mask.view(np.uint8)
+    if contours is None:
+        contours, _ = cv2.findContours(m8.copy(), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if len(contours) <= 1:
+        return mask
+    main = max(range(len(contours)), key=lambda k: len(contours[k]))
+    pieces = [c for k, c in enumerate(contours)
+              if k != main and cv2.contourArea(c) >= min_piece_px2]
+    if not pieces:
+        return mask
+    near_pieces = np.zeros_like(m8)
+    cv2.drawContours(near_pieces, pieces, -1, 1, -1)
+    # A pixel of a bridged gap lies at most the gap's width, 2 gap_px, from the piece.
+    near_pieces = cv2.dilate(near_pieces, np.ones((4 * gap_px + 1,) * 2, np.uint8)).view(bool)
+    closed = cv2.morphologyEx(m8, cv2.MORPH_CLOSE, np.ones((2 * gap_px + 1,) * 2, np.uint8))
+    add = closed.view(bool) & near_pieces
+    add &= ~mask
+    depth = depth_mm[add]
+    add[add] = ~((depth > 0) & (depth < np.inf))        # no reading there (NaN compares False)
+    return mask | add
 
 
 @dataclass
@@ -291,6 +340,15 @@ def detect_stretched_fingers(mask: np.ndarray, depth_mm: np.ndarray, intrinsics:
     z_ref = _median(on_hand)
     f_mean = 0.5 * (float(intrinsics.fx) + float(intrinsics.fy))
     px_per_mm = f_mean / z_ref
+    contours, _ = cv2.findContours(m8.copy(), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if params.bridge_gap_px > 0 and len(contours) > 1:
+        bridged = bridge_dropout_gaps(m, d, params.bridge_gap_px,
+                                      params.bridge_min_piece_mm2 * px_per_mm * px_per_mm,
+                                      contours)
+        if bridged is not m:
+            m, m8 = bridged, bridged.view(np.uint8)
+            contours, _ = cv2.findContours(m8.copy(), cv2.RETR_EXTERNAL,
+                                           cv2.CHAIN_APPROX_NONE)
     c_dt, r_px = palm_from_mask(m8)
     if palm_center_uv is None:
         c = c_dt.astype(np.float64)
@@ -298,8 +356,6 @@ def detect_stretched_fingers(mask: np.ndarray, depth_mm: np.ndarray, intrinsics:
         c = np.asarray(palm_center_uv, np.float64).reshape(2) - boff
     if not (math.isfinite(c[0]) and math.isfinite(c[1])) or r_px <= 0:
         return []
-
-    contours, _ = cv2.findContours(m8.copy(), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     if not contours:
         return []
     cont = max(contours, key=len).reshape(-1, 2).astype(np.float64)

@@ -292,6 +292,46 @@ class CompactForest:
         """
         return self._child, self._threshold, self._feature, self._roots
 
+    def level_order(self) -> tuple[np.ndarray, np.ndarray]:
+        """Renumber the nodes level by level, with the children of each split side by side.
+
+        All trees go together: the roots first (new ids ``0 .. n_trees - 1``), then every
+        tree's second level, and so on; the two children of a split get consecutive ids, so a
+        traversal step is ``left + (x > threshold)``, and the first levels of all trees share a
+        few cache lines (the voting forest's traversal, :mod:`ihpe_ros.voting`).
+
+        Returns
+        -------
+        old_ids : ndarray of shape (n_nodes,), int64
+            The forest's node id of each new id.
+        left : ndarray of shape (n_nodes,), int64
+            New id of each new node's left child (its right child is the next id); a leaf's is
+            itself.
+        """
+        child = self.traversal_arrays()[0]
+        split = self.children_left >= 0
+        n = self.n_nodes
+        old_ids = np.empty(n, dtype=np.int64)
+        left = np.empty(n, dtype=np.int64)
+        level = np.asarray(self.roots, dtype=np.int64)
+        old_ids[:level.size] = level
+        first, count = 0, level.size
+        while level.size:
+            inner = split[level]
+            parents = level[inner]
+            ids = np.arange(first, first + level.size)
+            left[ids[inner]] = count + 2 * np.arange(parents.size)
+            left[ids[~inner]] = ids[~inner]
+            kids = np.empty((parents.size, 2), dtype=np.int64)
+            kids[:, 0] = child[2 * parents]
+            kids[:, 1] = child[2 * parents + 1]
+            old_ids[count:count + kids.size] = kids.reshape(-1)
+            first, count = count, count + kids.size
+            level = kids.reshape(-1)
+        if count != n:
+            raise ValueError(f'the forest has {n - count} nodes no root reaches')
+        return old_ids, left
+
     def leaf_mean(self, node: np.ndarray, n_samples: int) -> np.ndarray:
         """Prediction from the final nodes of a traversal.
 

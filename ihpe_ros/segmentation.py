@@ -161,7 +161,7 @@ class SegmentationParams:
     cut_max_mm: float = 70.0
     max_band_pieces: int = 6
     fill_holes_px: int = 1
-    regrow_reach_mm: float = 120.0
+    regrow_reach_mm: float = 160.0
     regrow_near_mm: float = 120.0
     regrow_far_mm: float = 100.0
     regrow_bridge_mm: float = 5.0
@@ -298,7 +298,7 @@ def _bool_u8(mask: np.ndarray) -> np.ndarray:
 
 def _nonzero(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``np.nonzero`` of a 2-D mask (rows, columns; row-major order), int32, a few times faster."""
-    pts = cv2.findNonZero(mask.view(np.uint8) if mask.dtype == np.bool_ else mask)
+    pts = cv2.findNonZero(_bool_u8(mask))
     if pts is None or pts.size == 0:
         e = np.zeros(0, np.int32)
         return e, e

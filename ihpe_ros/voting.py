@@ -45,7 +45,7 @@ from ihpe_ros.frames import LabelledFrame
 from ihpe_ros.joints import FINGER_JOINTS, NUM_JOINTS
 from ihpe_ros.model_io import load_model, save_model
 
-__all__ = ['VotingForest', 'VotingParams', 'VoteResult', 'level_order', 'shift_along_fingers',
+__all__ = ['VotingForest', 'VotingParams', 'VoteResult', 'shift_along_fingers',
            'vote_joints', 'voting_samples']
 
 MODEL_KIND = 'voting'
@@ -332,18 +332,22 @@ class VotingForest:
         if not hasattr(self, 'forest_'):
             raise RuntimeError('VotingForest is not fitted; call fit() or load()')
 
-    def predict_offsets(self, feature_image: np.ndarray, pixels_uv: np.ndarray,
-                        depth_at_pixels: np.ndarray, focal_px: float) -> np.ndarray:
+    def predict_offsets(self, feature_image: np.ndarray | None, pixels_uv: np.ndarray,
+                        depth_at_pixels: np.ndarray, focal_px: float, *,
+                        source: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """Offsets from pixels' surface points to their nearest joint.
 
         Parameters
         ----------
-        feature_image : ndarray of shape (H, W), float32
-            From :func:`ihpe_ros.features.prepare_feature_image`.
+        feature_image : ndarray of shape (H, W), float32, or None
+            From :func:`ihpe_ros.features.prepare_feature_image`; None to make it from
+            ``source``, only where the probes read.
         pixels_uv : ndarray of shape (N, 2), int
         depth_at_pixels : ndarray of shape (N,), float32, mm
         focal_px : float
             The camera's focal length, pixels (offsets are metric).
+        source : (depth_mm, mask), optional
+            The depth image (mm) and hand mask, (H, W) each; needed without ``feature_image``.
 
         Returns
         -------
@@ -355,8 +359,14 @@ class VotingForest:
             return np.zeros((0, 3), np.float32)
         pixels_uv = np.asarray(pixels_uv)
         depth_at_pixels = np.asarray(depth_at_pixels, dtype=np.float32)
+        if feature_image is None and source is None:
+            raise ValueError('predict_offsets needs feature_image or source=(depth_mm, mask)')
         if isinstance(self.forest_, CompactForest):
-            return self._predict_pixels(feature_image, pixels_uv, depth_at_pixels, focal_px)
+            return self._predict_pixels(feature_image, pixels_uv, depth_at_pixels, focal_px,
+                                        source)
+        if feature_image is None:
+            feature_image = _feature_image_around(source[0], source[1], pixels_uv,
+                                                  depth_at_pixels, self, focal_px)
         # Any other forest object (e.g. a recording wrapper): the generic lazy traversal.
         offsets = self.offsets_                                             # (F_used, 2, 2)
         scale = (np.float32(focal_px) / np.maximum(depth_at_pixels, 1.0)).astype(np.float32)
@@ -545,54 +555,10 @@ class VotingForest:
         return model
 
 
-def level_order(forest: CompactForest) -> tuple[np.ndarray, np.ndarray]:
-    """Renumber a forest's nodes level by level, with the children of each split side by side.
-
-    All trees go together: the roots first (new ids ``0 .. n_trees - 1``), then every tree's
-    second level, and so on; the two children of a split get consecutive ids, so a traversal
-    step is ``left + (x > threshold)``, and the first levels of all trees share a few cache lines.
-
-    Parameters
-    ----------
-    forest : CompactForest
-
-    Returns
-    -------
-    old_ids : ndarray of shape (n_nodes,), int64
-        The forest's node id of each new id.
-    left : ndarray of shape (n_nodes,), int64
-        New id of each new node's left child (its right child is the next id); a leaf's is
-        itself.
-    """
-    child = forest.traversal_arrays()[0]
-    split = forest.children_left >= 0
-    n = forest.n_nodes
-    old_ids = np.empty(n, dtype=np.int64)
-    left = np.empty(n, dtype=np.int64)
-    level = np.asarray(forest.roots, dtype=np.int64)
-    old_ids[:level.size] = level
-    first, count = 0, level.size
-    while level.size:
-        inner = split[level]
-        parents = level[inner]
-        ids = np.arange(first, first + level.size)
-        left[ids[inner]] = count + 2 * np.arange(parents.size)
-        left[ids[~inner]] = ids[~inner]
-        kids = np.empty((parents.size, 2), dtype=np.int64)
-        kids[:, 0] = child[2 * parents]
-        kids[:, 1] = child[2 * parents + 1]
-        old_ids[count:count + kids.size] = kids.reshape(-1)
-        first, count = count, count + kids.size
-        level = kids.reshape(-1)
-    if count != n:
-        raise ValueError(f'the forest has {n - count} nodes no root reaches')
-    return old_ids, left
-
-
 def _level_order_table(forest: CompactForest, offsets: np.ndarray) -> tuple:
     """:meth:`VotingForest._node_table` of ``forest`` and its ``(n_features, 2, 2)`` offsets."""
     _, threshold, feature, roots = forest.traversal_arrays()
-    old_ids, left = level_order(forest)
+    old_ids, left = forest.level_order()
     leaf = forest.children_left[old_ids] < 0
     probes = np.ascontiguousarray(np.asarray(offsets, np.float32).reshape(-1, 4))
     steps = np.zeros((forest.n_nodes, 4), dtype=np.int32)
@@ -712,16 +678,9 @@ def vote_joints(forest: VotingForest, depth_mm: np.ndarray, mask: np.ndarray,
 
     voter_pixels = np.column_stack([uu[voters], vv[voters]])
     voter_depth = pixel_depth[voters].astype(np.float32)
-    if feature_image is None and isinstance(getattr(forest, 'forest_', None), CompactForest):
-        # The feature image only where the probes land (the crop the traversal reads).
-        offsets = forest._predict_pixels(None, voter_pixels, voter_depth, intrinsics.fx,
-                                         source=(depth_mm, mask))
-    else:
-        if feature_image is None:
-            feature_image = _feature_image_around(depth_mm, mask, voter_pixels, voter_depth,
-                                                  forest, intrinsics.fx)
-        offsets = forest.predict_offsets(feature_image, voter_pixels, voter_depth,
-                                         intrinsics.fx)
+    # Without a feature image, it is made only where the probes land.
+    offsets = forest.predict_offsets(feature_image, voter_pixels, voter_depth, intrinsics.fx,
+                                     source=(depth_mm, mask))
     ballots = points[voters] + offsets.astype(np.float64)
     if params.weighting == 'distance':
         weight = np.exp(-0.5 * (nearest_distance[voters] / params.sigma_mm) ** 2)

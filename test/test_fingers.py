@@ -12,6 +12,7 @@ from ihpe_ros.fingers import (
     DetectedFinger,
     FingerParams,
     assign_fingers,
+    bridge_dropout_gaps,
     detect_stretched_fingers,
 )
 from ihpe_ros.joints import FINGER_JOINTS
@@ -126,6 +127,63 @@ def test_holes_and_nan_depth_give_finite_joints():
     assert len(dets) == 5
     assert all(np.all(np.isfinite(f.joints_mm)) for f in dets)
     assert all(abs(float(np.median(f.joints_mm[:, 2])) - z) < 20 for f in dets)
+
+
+def _pieces(mask: np.ndarray) -> int:
+    return cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)[0] - 1
+
+
+@pytest.mark.parametrize('gap', [1, 2, 3, 4])
+def test_bridge_joins_a_piece_cut_off_by_dropout(gap):
+    mask = np.zeros((40, 60), bool)
+    mask[10:30, 5:25] = True                      # the hand
+    mask[17:23, 25 + gap:50] = True               # a finger beyond a gap of `gap` columns
+    depth = np.where(mask, np.float32(450.0), np.float32(0.0))     # the gap is dropout
+    bridged = bridge_dropout_gaps(mask, depth, 2)
+    assert _pieces(bridged) == 1
+    added = bridged & ~mask
+    assert added.any() and not (depth[added] > 0).any()
+    assert np.array_equal(bridged | mask, bridged)    # nothing of the mask is lost
+
+
+def test_bridge_leaves_real_gaps_and_single_pieces_alone():
+    mask = np.zeros((40, 60), bool)
+    mask[10:30, 5:25] = True
+    mask[17:23, 28:50] = True                     # 3 px gap ...
+    background = np.full(mask.shape, np.float32(900.0))   # ... of valid (background) depth
+    assert _pieces(bridge_dropout_gaps(mask, background, 2)) == 2
+    dropout = np.where(mask, np.float32(450.0), np.float32(np.nan))  # NaN counts as no reading
+    assert _pieces(bridge_dropout_gaps(mask, dropout, 2)) == 1
+    assert _pieces(bridge_dropout_gaps(mask, dropout, 2, min_piece_px2=200.0)) == 2  # speckle
+    far = np.zeros_like(mask)
+    far[10:30, 5:25] = True
+    far[17:23, 31:50] = True                      # 6 px of dropout: wider than 2 * gap_px
+    assert _pieces(bridge_dropout_gaps(far, np.where(far, 450.0, 0.0), 2)) == 2
+    one = np.zeros_like(mask)
+    one[10:30, 5:25] = True
+    one[10:30, 26:40] = True                      # two fingers of one piece, 1 px apart ...
+    one[29, 25] = True                            # ... joined at the bottom
+    assert bridge_dropout_gaps(one, np.zeros(one.shape), 2) is one     # one piece: untouched
+    assert bridge_dropout_gaps(mask, np.zeros(mask.shape), 0) is mask
+
+
+def test_finger_cut_by_a_dropout_seam_keeps_its_tip():
+    intr, z = MSRA_INTRINSICS, 450.0
+    mask, tips = hand_mask(intr, z, stretched=(True, False, False, False, False))
+    depth = depth_for(mask, z)
+    whole = detect_stretched_fingers(mask, depth, intr, FingerParams(bridge_gap_px=0))
+    assert len(whole) == 1
+    # A 2 px dropout seam across the index, a third of the way from its tip to the palm centre.
+    seam_v = int(round(tips[0, 1] + 0.35 * (intr.height * 0.6 - tips[0, 1])))
+    cut = mask.copy()
+    cut[seam_v:seam_v + 2] = False
+    depth[~cut] = 0.0
+    plain = detect_stretched_fingers(cut, depth, intr, FingerParams(bridge_gap_px=0))
+    bridged = detect_stretched_fingers(cut, depth, intr, FingerParams(bridge_gap_px=2))
+    assert len(bridged) == 1
+    assert np.hypot(*(bridged[0].tip_uv - whole[0].tip_uv)) < 3.0
+    # Without the bridge the finger ends at the seam (or is not found at all).
+    assert all(np.hypot(*(f.tip_uv - whole[0].tip_uv)) > 10.0 for f in plain)
 
 
 def test_empty_or_invalid_inputs_give_no_fingers():
@@ -303,6 +361,9 @@ def _reference_detect(mask, depth_mm, intr, params, palm_center_uv=None, forearm
     z_ref = _median(d[valid])
     f_mean = 0.5 * (float(intr.fx) + float(intr.fy))
     px_per_mm = f_mean / z_ref
+    m = bridge_dropout_gaps(m, d, params.bridge_gap_px,
+                            params.bridge_min_piece_mm2 * px_per_mm * px_per_mm)
+    m8 = m.view(np.uint8)
     c_dt, r_px = palm_from_mask(m8)
     c = (c_dt.astype(np.float64) if palm_center_uv is None
          else np.asarray(palm_center_uv, np.float64).reshape(2) - boff)

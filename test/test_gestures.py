@@ -36,8 +36,9 @@ def tips(t_ms, pinch_mm=80.0, stretched=ALL, spread_mm=None, pair=(4, 0)):
     return Fingertips(int(t_ms * MS), 'cam', p, np.asarray(stretched, bool))
 
 
-def run(frames):
-    det = GestureDetector()
+def run(frames, **config):
+    """Events of ``frames``; without ``config``, the unfiltered rules (median of 1 frame)."""
+    det = GestureDetector(GestureConfig(**{'zoom_median_frames': 1, **config}))
     return [(f.stamp_ns // MS if f else None, e) for f in frames for e in det.update(f)]
 
 
@@ -124,19 +125,56 @@ def test_zoom_survives_a_few_frames_without_the_pair_and_no_more():
     spreads = [60, 60, 90, None, None, 120, 120]
     frames = [tips(33 * k, stretched=two if s else thumb_only, spread_mm=s or 50)
               for k, s in enumerate(spreads)]
-    events = run(frames)
+    events = run(frames, zoom_grace_frames=3)
     # No event while the index is missed; afterwards the zoom goes on from the same start.
     assert [(t, round(e.scale, 2)) for t, e in events] == [(66, 1.5), (165, 2.0), (198, 2.0)]
-    # Four missed frames (one more than the default grace of 3) end it: it starts again.
+    # Four missed frames (one more than a grace of 3) end it: it starts again.
     spreads = [60, 60, 90, None, None, None, None, 120, 120, 120]
     frames = [tips(33 * k, stretched=two if s else thumb_only, spread_mm=s or 50)
               for k, s in enumerate(spreads)]
-    assert [round(e.scale, 2) for _, e in run(frames)] == [1.5, 1.0]
+    assert [round(e.scale, 2) for _, e in run(frames, zoom_grace_frames=3)] == [1.5, 1.0]
+    # The default grace (5) keeps it over those four.
+    assert [round(e.scale, 2) for _, e in run(frames)] == [1.5, 2.0, 2.0, 2.0]
     # With no grace, one missed frame ends it.
-    det = GestureDetector(GestureConfig(zoom_grace_frames=0))
+    det = GestureDetector(GestureConfig(zoom_grace_frames=0, zoom_median_frames=1))
     events = [e for f in [tips(33 * k, stretched=two if s else thumb_only, spread_mm=s or 50)
                           for k, s in enumerate([60, 60, 90, None, 120, 120])]
               for e in det.update(f)]
     assert [round(e.scale, 2) for e in events] == [1.5]
     with pytest.raises(ValueError, match='zoom_grace_frames'):
         GestureConfig(zoom_grace_frames=-1)
+
+
+def test_zoom_other_pair_for_a_frame_is_a_miss_once_the_zoom_runs():
+    thumb_index = np.array([True, False, False, False, True])
+    index_middle = np.array([True, True, False, False, False])
+    spreads = [60, 60, 90, 'other', 120]
+    frames = [tips(33 * k, stretched=index_middle if s == 'other' else thumb_index,
+                   spread_mm=30 if s == 'other' else s, pair=(1, 0) if s == 'other' else (4, 0))
+              for k, s in enumerate(spreads)]
+    # The index named the middle for one frame: no event then, and the zoom goes on.
+    assert [(t, round(e.scale, 2)) for t, e in run(frames)] == [(66, 1.5), (132, 2.0)]
+    # Held longer than the grace, the other pair starts a zoom of its own.
+    frames = frames[:3] + [tips(33 * (3 + k), stretched=index_middle, spread_mm=30, pair=(1, 0))
+                           for k in range(8)]
+    events = [e for _, e in run(frames, zoom_grace_frames=2)]
+    assert events[0].fingers == (4, 0) and events[-1].fingers == (0, 1)
+    # Before the zoom runs (pose not yet held zoom_min_frames), the other pair restarts at once.
+    frames = [tips(0, stretched=thumb_index, spread_mm=60),
+              tips(33, stretched=index_middle, spread_mm=40, pair=(1, 0)),
+              tips(66, stretched=index_middle, spread_mm=40, pair=(1, 0)),
+              tips(99, stretched=index_middle, spread_mm=60, pair=(1, 0))]
+    assert [(round(e.scale, 2), e.fingers) for _, e in run(frames)] == [(1.5, (0, 1))]
+
+
+def test_zoom_spread_is_the_median_of_the_last_frames():
+    two = np.array([True, False, False, False, True])
+    spreads = [60, 60, 60, 300, 60, 90, 90, 90]          # one wild fingertip at the 4th frame
+    frames = [tips(33 * k, stretched=two, spread_mm=s) for k, s in enumerate(spreads)]
+    raw = [round(e.scale, 2) for _, e in run(frames)]
+    assert raw == [1.0, 5.0, 1.0, 1.5, 1.5, 1.5]
+    filtered = [round(e.scale, 2) for _, e in run(frames, zoom_median_frames=3)]
+    assert filtered == [1.0, 1.0, 1.0, 1.5, 1.5, 1.5]      # the 5.0 is gone
+    assert [e.spread_mm for _, e in run(frames, zoom_median_frames=3)][-1] == pytest.approx(90)
+    with pytest.raises(ValueError, match='zoom_median_frames'):
+        GestureConfig(zoom_median_frames=0)

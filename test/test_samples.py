@@ -82,14 +82,12 @@ def test_joint_error_is_bounded(replayed):
 
 def test_gesture_events_match_the_script(replayed, request):
     kind, _, topics = replayed
-    if kind in ('click', 'zoom'):
-        # Known failure, kept visible rather than loosened: on these sequences the shipped
-        # models' index fingertip is 20-110 mm off, far above the 25 mm pinch threshold: in the
-        # click the curled index keeps the baseline's tip (the cascade is poor on pinches); in
-        # the zoom the ~7 px wide index is broken up by edge dropout, so it is neither detected
-        # nor refined. See the README's accuracy section.
+    if kind == 'click':
+        # Known failure, kept visible rather than loosened: in the click the curled index and
+        # thumb keep the baseline's tips, 40-110 mm off (the cascade is poor on pinches), far
+        # above the 25 mm pinch threshold. See the README's accuracy section.
         request.applymarker(pytest.mark.xfail(
-            strict=True, reason='fingertip error of the shipped models on the samples is '
+            strict=True, reason='fingertip error of the shipped models on the pinch is '
                                 'larger than the gesture thresholds'))
     script = json.loads((SAMPLES / f'{kind}.script.json').read_text())
     clicks = [t for t, _ in topics.get('/gestures/click', [])]

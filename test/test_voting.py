@@ -138,6 +138,27 @@ def test_batched_traversal_equals_generic_lazy_traversal(tiny_models_dir, test_f
     assert model.predict_offsets(image, pixels[:0], z[:0], frame.intrinsics.fx).shape == (0, 3)
 
 
+def test_offsets_from_the_depth_and_mask_equal_those_from_the_feature_image(tiny_models_dir,
+                                                                            test_frames):
+    from ihpe_ros.features import prepare_feature_image
+
+    generic = VotingForest.load(tiny_models_dir)
+    generic.forest_ = _GenericForest(generic.forest_)
+    for model in (VotingForest.load(tiny_models_dir), generic):
+        for frame in test_frames[:3]:
+            depth = frame.depth_mm.astype(np.float32)
+            v, u = np.nonzero(frame.mask)
+            pixels = np.column_stack([u, v])[::5]
+            z = depth[pixels[:, 1], pixels[:, 0]]
+            image = prepare_feature_image(depth, frame.mask)
+            want = model.predict_offsets(image, pixels, z, frame.intrinsics.fx)
+            got = model.predict_offsets(None, pixels, z, frame.intrinsics.fx,
+                                        source=(depth, frame.mask))
+            np.testing.assert_array_equal(got, want)
+        with pytest.raises(ValueError, match='feature_image or source'):
+            model.predict_offsets(None, pixels, z, frame.intrinsics.fx)
+
+
 def _reference_vote(forest, depth, mask, intrinsics, pose, update, params):
     """Algorithm 3 written joint by joint (the straightforward loop), for comparison."""
     from ihpe_ros.features import prepare_feature_image
@@ -250,10 +271,8 @@ def test_shift_along_fingers_moves_only_refined_joints_by_the_given_distance():
 
 
 def test_level_order_numbers_every_node_once_with_the_children_side_by_side(tiny_models_dir):
-    from ihpe_ros.voting import level_order
-
     forest = VotingForest.load(tiny_models_dir).forest_
-    old_ids, left = level_order(forest)
+    old_ids, left = forest.level_order()
     n = forest.n_nodes
     np.testing.assert_array_equal(np.sort(old_ids), np.arange(n))
     np.testing.assert_array_equal(old_ids[:forest.n_trees], forest.roots)

@@ -13,10 +13,12 @@ stamp of the frame that confirmed it); no new click until released (hysteresis).
 while exactly that pair is stretched and the other three fingers are folded (so an open hand or a
 wave is no zoom). The zoom starts after the pair has been held ``zoom_min_frames`` frames (default
 2); its start spread ``d0`` is taken then; every following frame with the pose held emits
-``scale = d / d0``. A frame where the pair is not seen stretched (the tracker misses a finger
-now and then) emits nothing but keeps the zoom for up to ``zoom_grace_frames`` such frames in a
-row (default 3, 100 ms at 30 Hz); after more, or when the other pair is seen, a pinch starts or
-the hand is lost, the zoom ends. No zoom during a pinch.
+``scale = d / d0``. The spread ``d`` (and ``d0``) is the median of the pair's last
+``zoom_median_frames`` measurements (default 3), so that one bad fingertip does not jump the
+scale. A frame where the pair is not seen stretched (the tracker misses or misnames a finger now
+and then; once a zoom runs, a frame showing the other pair counts as such a frame) emits nothing
+but keeps the zoom for up to ``zoom_grace_frames`` such frames in a row (default 5, 167 ms at
+30 Hz); after more, a pinch starts or the hand is lost, the zoom ends. No zoom during a pinch.
 
 Published by the gestures node (and ``ihpe-ros replay --gestures``), stamped with the fingertips'
 header (the input depth image's stamp and frame):
@@ -82,16 +84,17 @@ class GestureConfig:
     min_hold_ms: float = 60.0
     zoom_min_frames: int = 2
     zoom_min_spread_mm: float = 20.0
-    zoom_grace_frames: int = 3
+    zoom_grace_frames: int = 5
+    zoom_median_frames: int = 3
 
     def __post_init__(self) -> None:
         if not 0 < self.press_mm < self.release_mm:
             raise ValueError(f'need 0 < press_mm < release_mm, got {self.press_mm!r}, '
                              f'{self.release_mm!r}')
         if (self.min_hold_frames < 1 or self.zoom_min_frames < 1 or self.min_hold_ms < 0
-                or self.zoom_grace_frames < 0):
-            raise ValueError('min_hold_frames and zoom_min_frames must be >= 1, '
-                             'min_hold_ms and zoom_grace_frames >= 0')
+                or self.zoom_grace_frames < 0 or self.zoom_median_frames < 1):
+            raise ValueError('min_hold_frames, zoom_min_frames and zoom_median_frames must be '
+                             '>= 1, min_hold_ms and zoom_grace_frames >= 0')
 
 
 def decode_fingertips(marker_array: Any) -> Fingertips | None:
@@ -140,6 +143,7 @@ class GestureDetector:
         self._zoom_frames = 0
         self._zoom_d0 = 0.0
         self._zoom_missed = 0
+        self._zoom_spreads: list[float] = []
 
     def _zoom_pair_of(self, stretched: np.ndarray) -> tuple[int, int] | None:
         for pair in ZOOM_PAIRS:
@@ -172,15 +176,24 @@ class GestureDetector:
             self._pinch_frames = 0
         pinching = bool(self.pressed or self._pinch_frames)
         pair = None if pinching else self._zoom_pair_of(np.asarray(tips.stretched, bool))
-        if (pair is None and not pinching and self._zoom_pair is not None
+        # The zoom's pair not seen this frame (nor a pinch): hold, emit nothing. Once a zoom
+        # runs, another pair seen for a frame is a miss too (a finger misnamed for a frame).
+        zooming = self._zoom_pair is not None and self._zoom_frames > cfg.zoom_min_frames
+        unseen = pair is None or (zooming and pair != self._zoom_pair)
+        if (unseen and not pinching and self._zoom_pair is not None
                 and self._zoom_missed < cfg.zoom_grace_frames):
-            self._zoom_missed += 1          # the pair not seen this frame: hold, emit nothing
+            self._zoom_missed += 1
             return events
         self._zoom_missed = 0
         if pair is None or pair != self._zoom_pair:
             self._zoom_pair, self._zoom_frames = pair, 0
+            self._zoom_spreads = []
         if pair is not None:
-            spread = float(np.linalg.norm(tips.tips_mm[pair[0]] - tips.tips_mm[pair[1]]))
+            # The spread: the median of the pair's last zoom_median_frames measurements.
+            self._zoom_spreads.append(
+                float(np.linalg.norm(tips.tips_mm[pair[0]] - tips.tips_mm[pair[1]])))
+            del self._zoom_spreads[:-cfg.zoom_median_frames]
+            spread = float(np.median(self._zoom_spreads))
             self._zoom_frames += 1
             if self._zoom_frames == cfg.zoom_min_frames:
                 self._zoom_d0 = spread

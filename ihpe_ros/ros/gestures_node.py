@@ -48,8 +48,10 @@ GESTURE_PARAMETERS: dict[str, tuple[Any, str, tuple]] = {
     'min_hold_ms': (60.0, 'Time the pinch must hold before the click, ms', (0.0, 5000.0)),
     'zoom_min_frames': (2, 'Frames the two-finger pose must hold before zoom starts', (1, 100)),
     'zoom_min_spread_mm': (20.0, 'Smallest start spread for a zoom, mm', (1.0, 300.0)),
-    'zoom_grace_frames': (3, 'Frames in a row the zoom pair may go unseen before the zoom ends',
+    'zoom_grace_frames': (5, 'Frames in a row the zoom pair may go unseen before the zoom ends',
                           (0, 100)),
+    'zoom_median_frames': (3, 'Frames whose median spread the zoom reports (1: no filter)',
+                           (1, 30)),
 }
 
 
