@@ -1,6 +1,8 @@
 # Copyright 2026 The ihpe_ros authors. Licensed under the Apache License, Version 2.0.
 """Stretched-out finger detection from the hand mask (paper section 3.1) and naming by Eq. 3.
 
+0. Mask pieces that sensor dropout split from the hand (a seam of a few invalid pixels across a
+   thin finger) are joined to it across those invalid pixels (:func:`bridge_dropout_gaps`).
 1. Palm centre: the maximum of the mask's distance transform; its value is the palm radius.
 2. The outer contour is scanned for local maxima of the distance to the palm centre that are far
    enough (relative to the palm radius, with a floor in mm) and sharp enough (k-curvature angle,
@@ -30,7 +32,8 @@ from ihpe_ros.joints import FINGER_JOINTS
 from ihpe_ros.segmentation import palm_from_mask
 
 __all__ = ['CANDIDATE_FEATURES', 'DetectedFinger', 'FingerParams', 'assign_fingers',
-           'detect_stretched_fingers', 'meets_thresholds', 'thresholds_met']
+           'bridge_dropout_gaps', 'detect_stretched_fingers', 'meets_thresholds',
+           'thresholds_met']
 
 
 @dataclass(frozen=True)
@@ -74,6 +77,13 @@ class FingerParams:
         above this with it are dropped (the corners of the wrist cut).
     max_fingers : int
         At most this many fingers are returned (the farthest tips first).
+    bridge_gap_px : int
+        Mask pieces split from the hand's outline by seams of invalid pixels up to
+        ``2 * bridge_gap_px`` wide are joined to it before the contour is scanned (0: off;
+        :func:`bridge_dropout_gaps`). Pixels, as the sensor's dropout is.
+    bridge_min_piece_mm2 : float
+        Pieces whose outline encloses less than this (mm², at the hand's depth) stay apart: the
+        polygon through the outline's pixel centres, so a piece 1 pixel wide encloses nothing.
     """
 
     tip_min_dist_r: float = 1.7
@@ -101,23 +111,26 @@ def bridge_dropout_gaps(mask: np.ndarray, depth_mm: np.ndarray, gap_px: int,
 
     Parameters
     ----------
-    mask : ndarray of shape (H, W), bool
+    mask : ndarray of shape (H, W), bool (or 0/nonzero)
     depth_mm : ndarray of shape (H, W), float32 mm
         0, NaN or infinite where the sensor gave no reading; only such pixels are added.
     gap_px : int
         Widest gap bridged is ``2 * gap_px`` pixels (a closing by a ``2 gap_px + 1`` square).
     min_piece_px2 : float
-        Pieces whose outline encloses less than this area (pixels\u00b2) stay apart (speckle).
+        Pieces whose outline encloses less than this area stay apart (speckle): pixels², of the
+        polygon through the outline's pixel centres (``cv2.contourArea``).
     contours : list of ndarray, optional
         ``cv2.findContours(mask, RETR_EXTERNAL, ...)`` when already at hand.
 
     Returns
     -------
     ndarray of shape (H, W), bool
-        ``mask`` plus the invalid pixels of the closing near the other pieces; ``mask`` itself
-        (not a copy) when there is nothing to join or ``gap_px`` is 0. The outline with the
-        most points (the one :func:`detect_stretched_fingers` scans) is the hand's.
+        The mask plus the invalid pixels of its closing near the other pieces. Without anything
+        to add (``gap_px`` 0, one piece, only speckle, no invalid pixel in the gaps) it is the
+        mask itself when that was a C-contiguous bool array. The outline with the most points
+        (the one :func:`detect_stretched_fingers` scans) is the hand's.
     """
+    mask = np.ascontiguousarray(mask, dtype=bool)
     if gap_px <= 0:
         return mask
     m8 = mask.view(np.uint8)
@@ -139,6 +152,8 @@ def bridge_dropout_gaps(mask: np.ndarray, depth_mm: np.ndarray, gap_px: int,
     add &= ~mask
     depth = depth_mm[add]
     add[add] = ~((depth > 0) & (depth < np.inf))        # no reading there (NaN compares False)
+    if not add.any():
+        return mask
     return mask | add
 
 

@@ -354,13 +354,13 @@ class VotingForest:
         ndarray of shape (N, 3), float32, mm
         """
         self._check_fitted()
+        if feature_image is None and source is None:
+            raise ValueError('predict_offsets needs feature_image or source=(depth_mm, mask)')
         n = len(pixels_uv)
         if n == 0:
             return np.zeros((0, 3), np.float32)
         pixels_uv = np.asarray(pixels_uv)
         depth_at_pixels = np.asarray(depth_at_pixels, dtype=np.float32)
-        if feature_image is None and source is None:
-            raise ValueError('predict_offsets needs feature_image or source=(depth_mm, mask)')
         if isinstance(self.forest_, CompactForest):
             return self._predict_pixels(feature_image, pixels_uv, depth_at_pixels, focal_px,
                                         source)

@@ -167,6 +167,36 @@ def test_bridge_leaves_real_gaps_and_single_pieces_alone():
     assert bridge_dropout_gaps(mask, np.zeros(mask.shape), 0) is mask
 
 
+def test_bridge_closes_only_next_to_the_cut_off_piece():
+    mask = np.zeros((60, 80), bool)
+    mask[30:55, 5:60] = True                      # the palm
+    for u0 in (8, 20, 32):                        # three fingers, 2 px of dropout between them
+        mask[5:30, u0:u0 + 10] = True
+    mask[5:20, 44:54] = True                      # a fourth finger, its base cut off ...
+    mask[22:30, 44:54] = True                     # ... by a 2 px seam
+    depth = np.where(mask, np.float32(450.0), np.float32(0.0))
+    bridged = bridge_dropout_gaps(mask, depth, 2)
+    added = bridged & ~mask
+    assert _pieces(bridged) == 1
+    assert added[20:22, 44:54].all()              # the seam is closed
+    # The dropout between the three other fingers stays open (no piece is near it).
+    assert not added[:, :42].any()
+
+
+def test_bridge_takes_any_mask_layout():
+    mask = np.zeros((40, 60), bool)
+    mask[10:30, 5:25] = True
+    mask[17:23, 27:50] = True
+    depth = np.where(mask, np.float32(450.0), np.float32(0.0))
+    want = bridge_dropout_gaps(mask, depth, 2)
+    for layout in (np.asfortranarray(mask), mask.astype(np.uint8) * 255,
+                   np.asfortranarray(mask.astype(np.uint8))):
+        got = bridge_dropout_gaps(layout, np.asfortranarray(depth), 2)
+        assert got.dtype == bool and np.array_equal(got, want)
+    # Nothing to add (the gap has a reading): the mask itself comes back.
+    assert bridge_dropout_gaps(mask, np.full(mask.shape, np.float32(900.0)), 2) is mask
+
+
 def test_finger_cut_by_a_dropout_seam_keeps_its_tip():
     intr, z = MSRA_INTRINSICS, 450.0
     mask, tips = hand_mask(intr, z, stretched=(True, False, False, False, False))

@@ -159,12 +159,34 @@ def test_zoom_other_pair_for_a_frame_is_a_miss_once_the_zoom_runs():
                            for k in range(8)]
     events = [e for _, e in run(frames, zoom_grace_frames=2)]
     assert events[0].fingers == (4, 0) and events[-1].fingers == (0, 1)
-    # Before the zoom runs (pose not yet held zoom_min_frames), the other pair restarts at once.
+    # Before the zoom runs (d0 just taken, no event yet), the other pair restarts at once.
     frames = [tips(0, stretched=thumb_index, spread_mm=60),
-              tips(33, stretched=index_middle, spread_mm=40, pair=(1, 0)),
+              tips(33, stretched=thumb_index, spread_mm=60),
               tips(66, stretched=index_middle, spread_mm=40, pair=(1, 0)),
-              tips(99, stretched=index_middle, spread_mm=60, pair=(1, 0))]
+              tips(99, stretched=index_middle, spread_mm=40, pair=(1, 0)),
+              tips(132, stretched=index_middle, spread_mm=60, pair=(1, 0))]
     assert [(round(e.scale, 2), e.fingers) for _, e in run(frames)] == [(1.5, (0, 1))]
+    # A pair whose start spread is too small to zoom does not hold the other pair back.
+    frames = ([tips(33 * k, stretched=index_middle, spread_mm=12, pair=(1, 0)) for k in range(5)]
+              + [tips(33 * (5 + k), stretched=thumb_index, spread_mm=s)
+                 for k, s in enumerate([60, 60, 90])])
+    assert [(round(e.scale, 2), e.fingers) for _, e in run(frames)] == [(1.5, (4, 0))]
+
+
+def test_zoom_goes_on_over_a_thumb_index_distance_that_does_not_press():
+    two = np.array([True, False, False, False, True])
+    # The fourth frame's thumb tip lands 10 mm from the index tip: a pinch not yet pressed.
+    spreads = [60, 60, 90, 10, 90, 120]
+    frames = [tips(33 * k, stretched=two, spread_mm=s) for k, s in enumerate(spreads)]
+    events = run(frames)
+    assert all(isinstance(e, ZoomEvent) for _, e in events)
+    assert [(t, round(e.scale, 2)) for t, e in events] == [(66, 1.5), (132, 1.5), (165, 2.0)]
+    # Held long enough, the pinch presses: a click, and the zoom ends.
+    spreads = [60, 60, 90, 10, 10, 10, 90, 90, 90]
+    frames = [tips(33 * k, stretched=two, spread_mm=s) for k, s in enumerate(spreads)]
+    kinds = [(t, type(e).__name__) for t, e in run(frames)]
+    assert kinds[:2] == [(66, 'ZoomEvent'), (165, 'ClickEvent')]   # held 2 frames and 60 ms
+    assert all(t >= 264 for t, kind in kinds[2:])      # a new zoom, once released
 
 
 def test_zoom_spread_is_the_median_of_the_last_frames():
@@ -173,8 +195,21 @@ def test_zoom_spread_is_the_median_of_the_last_frames():
     frames = [tips(33 * k, stretched=two, spread_mm=s) for k, s in enumerate(spreads)]
     raw = [round(e.scale, 2) for _, e in run(frames)]
     assert raw == [1.0, 5.0, 1.0, 1.5, 1.5, 1.5]
+    # The default median of 3: the 5.0 is gone.
     filtered = [round(e.scale, 2) for _, e in run(frames, zoom_median_frames=3)]
-    assert filtered == [1.0, 1.0, 1.0, 1.5, 1.5, 1.5]      # the 5.0 is gone
+    assert filtered == [1.0, 1.0, 1.0, 1.5, 1.5, 1.5]
     assert [e.spread_mm for _, e in run(frames, zoom_median_frames=3)][-1] == pytest.approx(90)
+    # Started after 3 frames, a wild first value does not make the start spread.
+    frames = [tips(33 * k, stretched=two, spread_mm=s)
+              for k, s in enumerate([200, 60, 60, 60, 60, 90, 90, 90])]
+    zooms = [e for _, e in run(frames, zoom_median_frames=3, zoom_min_frames=3)]
+    assert zooms[0].start_spread_mm == pytest.approx(60)
+    assert [round(e.scale, 2) for e in zooms] == [1.0, 1.0, 1.0, 1.5, 1.5]
+    # Frames without the pair age the median out: after a gap it follows the new spread.
+    thumb_only = np.array([False, False, False, False, True])
+    frames = [tips(33 * k, stretched=two if s else thumb_only, spread_mm=s or 50)
+              for k, s in enumerate([60, 60, 60, 60, None, None, None, 150, 150])]
+    assert [round(e.scale, 2) for _, e in run(frames, zoom_median_frames=3)] == [1.0, 1.0, 2.5,
+                                                                                  2.5]
     with pytest.raises(ValueError, match='zoom_median_frames'):
         GestureConfig(zoom_median_frames=0)

@@ -11,14 +11,18 @@ stamp of the frame that confirmed it); no new click until released (hysteresis).
 
 **zoom** — the change of spread between two stretched fingertips: thumb+index, or index+middle,
 while exactly that pair is stretched and the other three fingers are folded (so an open hand or a
-wave is no zoom). The zoom starts after the pair has been held ``zoom_min_frames`` frames (default
-2); its start spread ``d0`` is taken then; every following frame with the pose held emits
-``scale = d / d0``. The spread ``d`` (and ``d0``) is the median of the pair's last
-``zoom_median_frames`` measurements (default 3), so that one bad fingertip does not jump the
-scale. A frame where the pair is not seen stretched (the tracker misses or misnames a finger now
-and then; once a zoom runs, a frame showing the other pair counts as such a frame) emits nothing
-but keeps the zoom for up to ``zoom_grace_frames`` such frames in a row (default 5, 167 ms at
-30 Hz); after more, a pinch starts or the hand is lost, the zoom ends. No zoom during a pinch.
+wave is no zoom). The spread ``d`` is the median of the pair's measurements in the last
+``zoom_median_frames`` frames (default 3), so that one bad fingertip does not jump the scale. The
+zoom starts once the pair has been held ``zoom_min_frames`` frames (default 2); its start spread
+``d0`` is ``d`` then (by default the mean of the first two measurements; a ``zoom_min_frames`` of
+3 or more makes it a median too, at the cost of a later start, which measured worse on the
+sample sequences); every following frame with the pose held emits ``scale = d / d0`` (none when
+``d0 < zoom_min_spread_mm``). A frame where the pair is not
+seen (the tracker misses or misnames a finger now and then; once a zoom runs, a frame showing
+the other pair, or a thumb-index distance under ``press_mm`` not yet held long enough to press,
+counts as such a frame) emits nothing but keeps the zoom for up to ``zoom_grace_frames`` such
+frames in a row (default 5, 167 ms at 30 Hz); after more, a pinch presses or the hand is lost,
+the zoom ends. No zoom during a pinch.
 
 Published by the gestures node (and ``ihpe-ros replay --gestures``), stamped with the fingertips'
 header (the input depth image's stamp and frame):
@@ -174,33 +178,41 @@ class GestureDetector:
                 events.append(ClickEvent(tips.stamp_ns, tips.frame_id, (thumb + index) / 2))
         else:
             self._pinch_frames = 0
-        pinching = bool(self.pressed or self._pinch_frames)
-        pair = None if pinching else self._zoom_pair_of(np.asarray(tips.stretched, bool))
-        # The zoom's pair not seen this frame (nor a pinch): hold, emit nothing. Once a zoom
-        # runs, another pair seen for a frame is a miss too (a finger misnamed for a frame).
-        zooming = self._zoom_pair is not None and self._zoom_frames > cfg.zoom_min_frames
-        unseen = pair is None or (zooming and pair != self._zoom_pair)
-        if (unseen and not pinching and self._zoom_pair is not None
+        return events + self._zoom_step(tips)
+
+    def _zoom_step(self, tips: Fingertips) -> list[ZoomEvent]:
+        """The zoom's share of :meth:`update`, after the pinch state is updated."""
+        cfg = self.config
+        start = cfg.zoom_min_frames
+        # No zoom while pressed; a pinch not yet pressed is a frame without the pair.
+        pinch_pending = not self.pressed and self._pinch_frames > 0
+        pair = (None if self.pressed or pinch_pending
+                else self._zoom_pair_of(np.asarray(tips.stretched, bool)))
+        running = (self._zoom_pair is not None and self._zoom_frames > start
+                   and self._zoom_d0 >= cfg.zoom_min_spread_mm)
+        unseen = pair is None or (running and pair != self._zoom_pair)
+        if (unseen and not self.pressed and self._zoom_pair is not None
                 and self._zoom_missed < cfg.zoom_grace_frames):
             self._zoom_missed += 1
-            return events
+            if self._zoom_spreads:          # the median covers frames, seen or not
+                del self._zoom_spreads[0]
+            return []
         self._zoom_missed = 0
         if pair is None or pair != self._zoom_pair:
-            self._zoom_pair, self._zoom_frames = pair, 0
-            self._zoom_spreads = []
-        if pair is not None:
-            # The spread: the median of the pair's last zoom_median_frames measurements.
-            self._zoom_spreads.append(
-                float(np.linalg.norm(tips.tips_mm[pair[0]] - tips.tips_mm[pair[1]])))
-            del self._zoom_spreads[:-cfg.zoom_median_frames]
-            spread = float(np.median(self._zoom_spreads))
-            self._zoom_frames += 1
-            if self._zoom_frames == cfg.zoom_min_frames:
-                self._zoom_d0 = spread
-            if self._zoom_frames > cfg.zoom_min_frames and self._zoom_d0 >= cfg.zoom_min_spread_mm:
-                events.append(ZoomEvent(tips.stamp_ns, tips.frame_id, spread / self._zoom_d0,
-                                        spread, self._zoom_d0, pair))
-        return events
+            self._zoom_pair, self._zoom_frames, self._zoom_spreads = pair, 0, []
+        if pair is None:
+            return []
+        self._zoom_spreads.append(
+            float(np.linalg.norm(tips.tips_mm[pair[0]] - tips.tips_mm[pair[1]])))
+        del self._zoom_spreads[:-cfg.zoom_median_frames]
+        spread = float(np.median(self._zoom_spreads))
+        self._zoom_frames += 1
+        if self._zoom_frames == start:
+            self._zoom_d0 = spread
+        if self._zoom_frames > start and self._zoom_d0 >= cfg.zoom_min_spread_mm:
+            return [ZoomEvent(tips.stamp_ns, tips.frame_id, spread / self._zoom_d0, spread,
+                              self._zoom_d0, pair)]
+        return []
 
 
 def event_message(factory: Any, event: ClickEvent | ZoomEvent) -> tuple[str, Any]:

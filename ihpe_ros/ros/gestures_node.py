@@ -50,8 +50,8 @@ GESTURE_PARAMETERS: dict[str, tuple[Any, str, tuple]] = {
     'zoom_min_spread_mm': (20.0, 'Smallest start spread for a zoom, mm', (1.0, 300.0)),
     'zoom_grace_frames': (5, 'Frames in a row the zoom pair may go unseen before the zoom ends',
                           (0, 100)),
-    'zoom_median_frames': (3, 'Frames whose median spread the zoom reports (1: no filter)',
-                           (1, 30)),
+    'zoom_median_frames': (3, 'The zoom reports the median spread of the pair over this many '
+                              'last frames (1: no filter)', (1, 30)),
 }
 
 
