@@ -437,9 +437,9 @@ def _drop_big_structures(fg: np.ndarray, dz: np.ndarray, f: float, params: Segme
     y0, y1 = max(0, int(centres[0]) // w - m), min(h, int(centres[-1]) // w + m + 1)
     x0, x1 = max(0, int(cx.min()) - m), min(w, int(cx.max()) + m + 1)
     rh, rw = y1 - y0, x1 - x0
-    src = np.ones(h * w, np.uint8)
-    src[centres] = 0
-    src = np.ascontiguousarray(src.reshape(h, w)[y0:y1, x0:x1])
+    # The distance transform's source on that box only: 0 at the centres.
+    src = np.ones((rh, rw), np.uint8)
+    src.reshape(-1)[(centres // w - y0) * rw + (cx - x0)] = 0
     is_c = src == 0
     blob_r = np.ascontiguousarray(blob[y0:y1, x0:x1])
     blob_f = blob_r.ravel()
