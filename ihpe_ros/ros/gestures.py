@@ -17,12 +17,12 @@ zoom starts once the pair has been held ``zoom_min_frames`` frames (default 2); 
 ``d0`` is ``d`` then (by default the mean of the first two measurements; a ``zoom_min_frames`` of
 3 or more makes it a median too, at the cost of a later start, which measured worse on the
 sample sequences); every following frame with the pose held emits ``scale = d / d0`` (none when
-``d0 < zoom_min_spread_mm``). A frame where the pair is not
-seen (the tracker misses or misnames a finger now and then; once a zoom runs, a frame showing
-the other pair, or a thumb-index distance under ``press_mm`` not yet held long enough to press,
-counts as such a frame) emits nothing but keeps the zoom for up to ``zoom_grace_frames`` such
-frames in a row (default 5, 167 ms at 30 Hz); after more, a pinch presses or the hand is lost,
-the zoom ends. No zoom during a pinch.
+``d0 < zoom_min_spread_mm``). A frame where the pair is not seen (the tracker misses or misnames
+a finger now and then; once a zoom runs, a frame showing the other pair, or a thumb-index
+distance under ``press_mm`` not yet held long enough to press, counts as such a frame) emits
+nothing but keeps the zoom for up to ``zoom_grace_frames`` such frames in a row (default 5,
+167 ms at 30 Hz); after more, a pinch presses or the hand is lost, the zoom ends. No zoom during
+a pinch.
 
 Published by the gestures node (and ``ihpe-ros replay --gestures``), stamped with the fingertips'
 header (the input depth image's stamp and frame):
