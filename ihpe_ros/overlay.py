@@ -9,7 +9,8 @@ from ihpe_ros.camera import Intrinsics
 from ihpe_ros.joints import FINGER_JOINTS, FINGERTIPS, NUM_FINGERS, WRIST
 from ihpe_ros.result import TrackResult
 
-__all__ = ['BONES', 'FINGER_BGR', 'FINGER_RGB', 'depth_to_gray', 'render_overlay']
+__all__ = ['BONES', 'FINGER_BGR', 'FINGER_RGB', 'depth_to_gray', 'draw_text_lines',
+           'render_overlay']
 
 #: (20, 2) int: the skeleton's bones as joint index pairs, finger by finger (4 bones each).
 BONES = np.array([(WRIST if k == 0 else FINGER_JOINTS[f, k - 1], FINGER_JOINTS[f, k])
@@ -46,6 +47,18 @@ def depth_to_gray(depth_mm: np.ndarray, near_mm: float | None = None,
     scaled = np.clip((far_mm - np.where(valid, depth, far_mm)) / span, 0.0, 1.0) * 205 + 50
     gray = np.where(valid, scaled, 0).astype(np.uint8)
     return np.repeat(gray[:, :, None], 3, axis=2)
+
+
+def draw_text_lines(image: np.ndarray, lines: list[str], colour: tuple[int, int, int],
+                    font_scale: float = 0.5, line_px: int = 18) -> None:
+    """Write ``lines`` at the top left of a BGR ``image``, in place, outlined in black."""
+    import cv2
+
+    for k, text in enumerate(lines):
+        origin = (6, line_px * (k + 1))
+        for bgr, thickness in (((0, 0, 0), 3), (colour, 1)):
+            cv2.putText(image, text, origin, cv2.FONT_HERSHEY_SIMPLEX, font_scale, bgr,
+                        thickness, cv2.LINE_AA)
 
 
 def render_overlay(depth_mm: np.ndarray, result: TrackResult | None,

@@ -17,10 +17,11 @@ import numpy as np
 
 from ihpe_ros.camera import Intrinsics
 from ihpe_ros.joints import FINGER_NAMES
-from ihpe_ros.overlay import render_overlay
+from ihpe_ros.overlay import draw_text_lines, render_overlay
 from ihpe_ros.tracker import HandTracker
 
 ROOT = Path(__file__).resolve().parents[1]
+LABEL_BGR = (80, 230, 255)
 REAL = ROOT.parent / 'shared' / 'real'
 #: (folder glob, mm per stored unit, intrinsics, source text) of each real set.
 SETS = {
@@ -31,14 +32,6 @@ SETS = {
                 Intrinsics(475.065948, 475.065857, 315.944855, 245.287079, 640, 480),
                 'Intel SR300 (BigHand2.2M / HANDS2017 frame), xkunwu/depth-hand'),
 }
-
-
-def _label(image: np.ndarray, lines: list[str]) -> None:
-    for k, text in enumerate(lines):
-        cv2.putText(image, text, (6, 18 + 18 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 3,
-                    cv2.LINE_AA)
-        cv2.putText(image, text, (6, 18 + 18 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.5,
-                    (80, 230, 255), 1, cv2.LINE_AA)
 
 
 def _crop_to_hand(image: np.ndarray, mask: np.ndarray | None, size: int = 300) -> np.ndarray:
@@ -78,16 +71,16 @@ def main() -> int:
                 'hand': result.hand, 'reason': result.reason, 'stretched': stretched,
                 'total_ms': round(result.timings_ms.get('total', 0.0), 2)}
             tile = _crop_to_hand(render_overlay(depth_mm, result, intrinsics), result.mask)
-            _label(tile, [f'{path.parent.name}/{path.name}',
-                          f'stretched: {", ".join(stretched) or "none"}' if result.hand
-                          else f'no hand: {result.reason}'])
+            draw_text_lines(tile, [f'{path.parent.name}/{path.name}',
+                                   f'stretched: {", ".join(stretched) or "none"}' if result.hand
+                                   else f'no hand: {result.reason}'], LABEL_BGR)
             tiles.append(tile)
         cols = 4 if len(tiles) > 1 else 1
         while len(tiles) % cols:
             tiles.append(np.zeros_like(tiles[0]))
         sheet = np.vstack([np.hstack(tiles[i:i + cols]) for i in range(0, len(tiles), cols)])
         footer = np.zeros((26, sheet.shape[1], 3), np.uint8)
-        _label(footer, [f'source: {source}'])
+        draw_text_lines(footer, [f'source: {source}'], LABEL_BGR)
         cv2.imwrite(str(ROOT / 'docs' / f'real_{name}.png'), np.vstack([sheet, footer]))
     (ROOT / 'docs' / 'real_frames.json').write_text(json.dumps(report, indent=1) + '\n')
     for key, value in report.items():

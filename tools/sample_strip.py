@@ -22,6 +22,7 @@ import cv2
 import numpy as np
 
 from ihpe_ros.bagio import BagSource
+from ihpe_ros.overlay import draw_text_lines
 from ihpe_ros.replay import replay_bag
 
 ENLARGE = 3
@@ -49,13 +50,6 @@ def _spreads(truth_csv: Path) -> tuple[list[int], list[float]]:
     return stamps, [float(np.linalg.norm(t[0] - t[1])) for t in tips]
 
 
-def _label(image: np.ndarray, lines: list[str]) -> None:
-    for k, text in enumerate(lines):
-        for colour, thickness in (((0, 0, 0), 3), ((255, 255, 255), 1)):
-            cv2.putText(image, text, (6, 20 + 20 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.55, colour,
-                        thickness, cv2.LINE_AA)
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('bag', type=Path)
@@ -78,8 +72,9 @@ def main(argv: list[str] | None = None) -> int:
             u0 = int(np.clip(cu - CROP_PX // 2, 0, w - CROP_PX))
             tile = cv2.resize(image[v0:v0 + CROP_PX, u0:u0 + CROP_PX], None, fx=ENLARGE,
                               fy=ENLARGE, interpolation=cv2.INTER_NEAREST)
-            _label(tile, [f'frame {k}', f'true spread {spreads[k]:.0f} mm',
-                          events.get(stamps[k], 'no event')])
+            draw_text_lines(tile, [f'frame {k}', f'true spread {spreads[k]:.0f} mm',
+                                   events.get(stamps[k], 'no event')], (255, 255, 255),
+                            font_scale=0.55, line_px=20)
             tiles.append(tile)
     cv2.imwrite(str(args.out), np.hstack(tiles))
     print(f'wrote {args.out}')
