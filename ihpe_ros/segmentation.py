@@ -125,6 +125,10 @@ class SegmentationParams:
         are removed (0 turns the step off).
     min_cut_hand_area_mm2 : float
         Smallest hand area left after the wrist cut, mm^2.
+    min_hand_pixels : int
+        A blob of fewer pixels (at the working resolution), or a hand of fewer pixels after the
+        cut, is no hand whatever its metric area: it has no shape to track (only images of a few
+        pixels or absurd focal lengths make such blobs hand-sized).
     fringe_px, max_fringe_fraction : int, float
         A piece with more than this fraction of its pixels within ``fringe_px`` pixels of a
         removed structure is that structure's rim, not a hand.
@@ -167,6 +171,7 @@ class SegmentationParams:
     regrow_bridge_mm: float = 5.0
     structure_radius_mm: float = 50.0
     min_cut_hand_area_mm2: float = 800.0
+    min_hand_pixels: int = 9
     fringe_px: int = 3
     prefer_fingers_mm: float = 100.0
     prefer_fingers_ratio: float = 2.0
@@ -989,10 +994,12 @@ def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
     lab_on = labels.ravel()[on]
     area_mm2 = np.bincount(lab_on, weights=z_on * z_on, minlength=n) / (fx * fy)
     area_mm2[0] = 0.0
-    cands = np.flatnonzero(area_mm2 >= params.min_hand_area_mm2)
+    cands = np.flatnonzero((area_mm2 >= params.min_hand_area_mm2)
+                           & (np.bincount(lab_on, minlength=n) >= params.min_hand_pixels))
     if cands.size == 0:
         return HandSegment.not_found(f'no blob of at least {params.min_hand_area_mm2:.0f} mm^2 '
-                                     f'(largest {area_mm2.max():.0f} mm^2)')
+                                     f'and {params.min_hand_pixels} pixels (largest '
+                                     f'{area_mm2.max():.0f} mm^2)')
     cands = cands[np.argsort(-area_mm2[cands])][:params.max_candidates]
     crops = []
     for lab in cands:
@@ -1125,9 +1132,9 @@ def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
     zf = zf32.astype(np.float64)
     fxf, fyf = float(intrinsics.fx), float(intrinsics.fy)
     hand_area = float(np.add.reduce(zf * zf)) / (fxf * fyf)
-    if hand_area < params.min_cut_hand_area_mm2:
+    if hand_area < params.min_cut_hand_area_mm2 or zf.size < params.min_hand_pixels:
         return HandSegment.not_found(f'hand after the wrist cut is too small ({hand_area:.0f} '
-                                     f'mm^2)')
+                                     f'mm^2, {zf.size} pixels)')
     gu, gv = xx + gx0, yy + gy0
     center_mm = np.array([_mean((gu - intrinsics.cx) * zf) / fxf,
                           _mean((gv - intrinsics.cy) * zf) / fyf, _mean(zf)], np.float32)

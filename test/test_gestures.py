@@ -37,8 +37,10 @@ def tips(t_ms, pinch_mm=80.0, stretched=ALL, spread_mm=None, pair=(4, 0)):
 
 
 def run(frames, **config):
-    """Events of ``frames``; without ``config``, the unfiltered rules (median of 1 frame)."""
-    det = GestureDetector(GestureConfig(**{'zoom_median_frames': 1, **config}))
+    """Events of ``frames``; without ``config``, the unfiltered rules (median of 1 frame, no
+    start slop)."""
+    det = GestureDetector(GestureConfig(**{'zoom_median_frames': 1, 'zoom_start_mm': 0.0,
+                                           **config}))
     return [(f.stamp_ns // MS if f else None, e) for f in frames for e in det.update(f)]
 
 
@@ -213,3 +215,25 @@ def test_zoom_spread_is_the_median_of_the_last_frames():
                                                                                   2.5]
     with pytest.raises(ValueError, match='zoom_median_frames'):
         GestureConfig(zoom_median_frames=0)
+
+
+def test_zoom_shows_only_once_the_spread_moved_beyond_the_start_slop():
+    two = np.array([True, False, False, False, True])
+    frames = [tips(33 * k, stretched=two, spread_mm=s) for k, s in
+              enumerate([60, 60, 64, 56, 68, 75, 81, 66])]
+    # d0 = 60 (second frame); 64, 56 and 68 are within 12 mm of it: jitter, no zoom. 75 starts
+    # the zoom, and from then on every frame reports, also when d comes back near d0.
+    assert [round(e.scale, 2) for _, e in run(frames, zoom_start_mm=12.0)] == [1.25, 1.35, 1.1]
+    assert len(run(frames)) == 6
+
+
+def test_no_zoom_from_a_start_spread_under_the_minimum():
+    two = np.array([True, False, False, False, True])
+    frames = [tips(33 * k, stretched=two, spread_mm=s) for k, s in
+              enumerate([28, 28, 40, 60, 80])]
+    assert run(frames) == []
+    assert GestureConfig().zoom_min_spread_mm > GestureConfig().press_mm
+    assert [round(e.scale, 2) for _, e in run(frames, zoom_min_spread_mm=20.0)] == [1.43, 2.14,
+                                                                                 2.86]
+    with pytest.raises(ValueError, match='zoom_start_mm'):
+        GestureConfig(zoom_start_mm=-1.0)

@@ -173,6 +173,22 @@ def test_too_small_blob_is_no_hand():
     assert 'mm^2' in seg.reason
 
 
+def test_a_hand_sized_blob_of_a_few_pixels_is_no_hand():
+    # A 16x7 image with a 12.8 px focal length: one pixel at 0.5 m covers 1500 mm^2, so a blob
+    # of two pixels is hand-sized. Such crops of one to four pixels used to reach OpenCV calls
+    # that take a 1x1 array for a scalar, and segment_hand raised (found by the tracker fuzz).
+    rng = np.random.default_rng(0)
+    depth = rng.uniform(0, 6000, (7, 16)).astype(np.uint16).astype(np.float32)
+    tiny = Intrinsics(12.8, 12.8, 8.0, 3.5, 16, 7)
+    seg = segment_hand(depth, tiny)
+    assert not seg.found and 'pixels' in seg.reason
+    bigger = np.zeros((40, 40), np.float32)
+    bigger[10:14, 10:14] = 500.0                      # 16 pixels of 1500 mm^2: a hand's area
+    seg = segment_hand(bigger, Intrinsics(12.8, 12.8, 20.0, 20.0, 40, 40))
+    assert seg.found == (seg.mask is not None)
+    assert not seg.found or seg.mask.sum() >= SegmentationParams().min_hand_pixels
+
+
 def test_wall_only_is_no_hand():
     d = np.full((240, 320), 800.0, np.float32)
     seg = segment_hand(d, MSRA_INTRINSICS)

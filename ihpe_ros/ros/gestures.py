@@ -14,15 +14,18 @@ while exactly that pair is stretched and the other three fingers are folded (so 
 wave is no zoom). The spread ``d`` is the median of the pair's measurements in the last
 ``zoom_median_frames`` frames (default 3), so that one bad fingertip does not jump the scale. The
 zoom starts once the pair has been held ``zoom_min_frames`` frames (default 2); its start spread
-``d0`` is ``d`` then (by default the mean of the first two measurements; a ``zoom_min_frames`` of
-3 or more makes it a median too, at the cost of a later start, which measured worse on the
-sample sequences); every following frame with the pose held emits ``scale = d / d0`` (none when
-``d0 < zoom_min_spread_mm``). A frame where the pair is not seen (the tracker misses or misnames
-a finger now and then; once a zoom runs, a frame showing the other pair, or a thumb-index
-distance under ``press_mm`` not yet held long enough to press, counts as such a frame) emits
-nothing but keeps the zoom for up to ``zoom_grace_frames`` such frames in a row (default 5,
-167 ms at 30 Hz); after more, a pinch presses or the hand is lost, the zoom ends. No zoom during
-a pinch.
+``d0`` is ``d`` then (by default the mean of the first two measurements; a ``zoom_min_frames`` of 3
+or more makes it a median too, at the cost of a later start, which measured worse on the sample
+sequences). The zoom shows once ``d`` has moved at least ``zoom_start_mm`` (default 12 mm) away
+from ``d0``, as touch screens wait for a pinch to move beyond a slop before they zoom, so that
+fingertip jitter of a still pair is no zoom; from then on every frame with the pose held emits
+``scale = d / d0``. No zoom starts from ``d0 < zoom_min_spread_mm`` (default 30 mm, a little above
+the press distance: two tips that close are a pinch, not a zoom). A frame where the pair is not
+seen (the tracker misses or misnames a finger now and then; once a zoom runs, a frame showing the
+other pair, or a thumb-index distance under ``press_mm`` not yet held long enough to press, counts
+as such a frame) emits nothing but keeps the zoom for up to ``zoom_grace_frames`` such frames in a
+row (default 5, 167 ms at 30 Hz); after more, a pinch presses or the hand is lost, the zoom ends.
+No zoom during a pinch.
 
 Published by the gestures node (and ``ihpe-ros replay --gestures``), stamped with the fingertips'
 header (the input depth image's stamp and frame):
@@ -87,18 +90,20 @@ class GestureConfig:
     min_hold_frames: int = 2
     min_hold_ms: float = 60.0
     zoom_min_frames: int = 2
-    zoom_min_spread_mm: float = 20.0
+    zoom_min_spread_mm: float = 30.0
     zoom_grace_frames: int = 5
     zoom_median_frames: int = 3
+    zoom_start_mm: float = 12.0
 
     def __post_init__(self) -> None:
         if not 0 < self.press_mm < self.release_mm:
             raise ValueError(f'need 0 < press_mm < release_mm, got {self.press_mm!r}, '
                              f'{self.release_mm!r}')
         if (self.min_hold_frames < 1 or self.zoom_min_frames < 1 or self.min_hold_ms < 0
-                or self.zoom_grace_frames < 0 or self.zoom_median_frames < 1):
+                or self.zoom_grace_frames < 0 or self.zoom_median_frames < 1
+                or not self.zoom_start_mm >= 0):
             raise ValueError('min_hold_frames, zoom_min_frames and zoom_median_frames must be '
-                             '>= 1, min_hold_ms and zoom_grace_frames >= 0')
+                             '>= 1, min_hold_ms, zoom_grace_frames and zoom_start_mm >= 0')
 
 
 def decode_fingertips(marker_array: Any) -> Fingertips | None:
@@ -148,6 +153,7 @@ class GestureDetector:
         self._zoom_d0 = 0.0
         self._zoom_missed = 0
         self._zoom_spreads: list[float] = []
+        self._zoom_started = False
 
     def _zoom_pair_of(self, stretched: np.ndarray) -> tuple[int, int] | None:
         for pair in ZOOM_PAIRS:
@@ -200,6 +206,7 @@ class GestureDetector:
         self._zoom_missed = 0
         if pair is None or pair != self._zoom_pair:
             self._zoom_pair, self._zoom_frames, self._zoom_spreads = pair, 0, []
+            self._zoom_started = False
         if pair is None:
             return []
         self._zoom_spreads.append(
@@ -210,6 +217,10 @@ class GestureDetector:
         if self._zoom_frames == start:
             self._zoom_d0 = spread
         if self._zoom_frames > start and self._zoom_d0 >= cfg.zoom_min_spread_mm:
+            # The zoom shows once the spread has moved zoom_start_mm from d0 (then every frame).
+            self._zoom_started = (self._zoom_started
+                                  or abs(spread - self._zoom_d0) >= cfg.zoom_start_mm)
+        if self._zoom_started:
             return [ZoomEvent(tips.stamp_ns, tips.frame_id, spread / self._zoom_d0, spread,
                               self._zoom_d0, pair)]
         return []
