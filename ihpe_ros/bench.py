@@ -120,15 +120,22 @@ def _image_message(factory: Any, frame: Any, index: int) -> Any:
 
 
 # ---------------------------------------------------------------------------------- tracker
-def time_tracker(tracker: Any, frames: list, factory: Any, warmup: int = 3) -> dict:
+def time_tracker(tracker: Any, frames: list, factory: Any, warmup: int = 3,
+                 repeats: int = 1) -> dict:
     """Time the node's path on every frame: decode -> ``track_mm`` -> the three output messages.
+
+    The stages are timed on the first pass over the frames. With ``repeats > 1`` the frames are
+    run ``repeats - 1`` more times, end to end only, and ``best_of`` summarises each frame's
+    fastest pass: what the frames cost without the host's interruptions (a busy machine adds
+    them to single passes at random, most visibly to the p99).
 
     Returns
     -------
     dict
         ``stages`` (stage -> :func:`summarise` dict), ``fps`` (1000 / median end to end),
         ``throughput_fps`` (frames / summed end-to-end time), ``hands`` (frames with a hand),
-        ``results`` (list of TrackResult, frame order).
+        ``results`` (list of TrackResult, frame order), and with ``repeats > 1`` ``best_of``
+        (:func:`summarise` of the per-frame best end-to-end time, plus ``repeats`` and ``fps``).
     """
     from ihpe_ros.ros import messages as msgs
     from ihpe_ros.ros.image_codec import decode_depth
@@ -161,13 +168,28 @@ def time_tracker(tracker: Any, frames: list, factory: Any, warmup: int = 3) -> d
     stages = {name: summarise(values) for name, values in times.items()}
     median = stages['end_to_end']['median_ms']
     total_s = float(np.sum(times['end_to_end'])) / 1e3
-    return {
+    out = {
         'stages': stages,
         'fps': 1000.0 / median if median > 0 else math.nan,
         'throughput_fps': len(frames) / total_s if total_s > 0 else math.nan,
         'hands': int(sum(r.hand for r in results)),
         'results': results,
     }
+    if repeats > 1:
+        best = np.asarray(times['end_to_end'], np.float64)
+        for _ in range(repeats - 1):
+            for k, (frame, image) in enumerate(zip(frames, images)):
+                t0 = time.perf_counter()
+                result = tracker.track_mm(decode_depth(image), frame.intrinsics)
+                stamp = Stamp.of(image)
+                msgs.joints_pose_array(factory, stamp, result)
+                msgs.fingertip_markers(factory, stamp, result)
+                msgs.skeleton_markers(factory, stamp, result)
+                best[k] = min(best[k], (time.perf_counter() - t0) * 1e3)
+        out['best_of'] = {**summarise(best), 'repeats': int(repeats)}
+        out['best_of']['fps'] = (1000.0 / out['best_of']['median_ms']
+                                 if out['best_of']['median_ms'] > 0 else math.nan)
+    return out
 
 
 # ---------------------------------------------------------------------------------- sklearn
@@ -483,7 +505,7 @@ def bench_replay(model_dir: Path, seed: int, seconds: float, workdir: Path,
 # ---------------------------------------------------------------------------------- driver
 def run_bench(model_dir: str | Path | None = None, frames: int = 100, seed: int = 0,
               threads: int = 1, replay_seconds: float = 3.5, sklearn: bool = True,
-              progress: Callable[[str], None] | None = None) -> dict:
+              progress: Callable[[str], None] | None = None, repeats: int = 3) -> dict:
     """Run the whole benchmark and return its report (see :func:`format_report`).
 
     Parameters
@@ -501,6 +523,10 @@ def run_bench(model_dir: str | Path | None = None, frames: int = 100, seed: int 
         Run the scikit-learn comparison.
     progress : callable(str), optional
         Told what is being done.
+    repeats : int
+        Passes over the frames for the per-frame best times (``best_of``, keys
+        ``p99_ms_<res>_best_of`` and ``fps_<res>_best_of``); 1 skips them. The headline keys
+        are those of the first pass.
 
     Returns
     -------
@@ -537,11 +563,14 @@ def run_bench(model_dir: str | Path | None = None, frames: int = 100, seed: int 
             say(f'rendering {frames} synthetic frames at {res}')
             data = _frames(res, frames, seed)
             say(f'timing the tracker at {res}')
-            timed = time_tracker(tracker, data, factory)
+            timed = time_tracker(tracker, data, factory, repeats=repeats)
             per_res[res] = {k: v for k, v in timed.items() if k != 'results'}
             report[f'fps_{res}'] = timed['fps']
             report[f'p99_ms_{res}'] = timed['stages']['end_to_end']['p99_ms']
             report[f'median_ms_{res}'] = timed['stages']['end_to_end']['median_ms']
+            if 'best_of' in timed:
+                report[f'fps_{res}_best_of'] = timed['best_of']['fps']
+                report[f'p99_ms_{res}_best_of'] = timed['best_of']['p99_ms']
             if res == '320x240':
                 frames_320, results_320 = data, timed['results']
             else:
@@ -610,6 +639,12 @@ def format_report(report: dict) -> str:
         lines.append(f"{r}: {_fmt(res[r]['fps'], '.1f')} frames/s (1000 / median end to end), "
                      f"{_fmt(res[r]['throughput_fps'], '.1f')} frames/s throughput, hands found "
                      f"{res[r]['hands']}/{report['frames']}")
+        best = res[r].get('best_of')
+        if best:
+            lines.append(f"  each frame's best of {best['repeats']} passes (without the host's "
+                         f"interruptions): median {_fmt(best['median_ms'], '.2f')} ms = "
+                         f"{_fmt(best['fps'], '.1f')} frames/s, p99 "
+                         f"{_fmt(best['p99_ms'], '.2f')} ms")
     lines.append(f"model load {_fmt(report['model_load_s'], '.3f')} s (first "
                  f"{_fmt(report['model_load_first_s'], '.3f')} s), model files "
                  f"{report['model_bytes'] / 1e6:.2f} MB")

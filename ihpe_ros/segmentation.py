@@ -994,8 +994,11 @@ def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
     lab_on = labels.ravel()[on]
     area_mm2 = np.bincount(lab_on, weights=z_on * z_on, minlength=n) / (fx * fy)
     area_mm2[0] = 0.0
-    cands = np.flatnonzero((area_mm2 >= params.min_hand_area_mm2)
-                           & (np.bincount(lab_on, minlength=n) >= params.min_hand_pixels))
+    cands = np.flatnonzero(area_mm2 >= params.min_hand_area_mm2)
+    if params.min_hand_area_mm2 * fx * fy < params.min_hand_pixels * hi32 * hi32:
+        # Only then can a blob of the least area have too few pixels (a pixel covers at most
+        # hi32^2 / (fx fy) mm^2): tiny images or focal lengths.
+        cands = cands[np.bincount(lab_on, minlength=n)[cands] >= params.min_hand_pixels]
     if cands.size == 0:
         return HandSegment.not_found(f'no blob of at least {params.min_hand_area_mm2:.0f} mm^2 '
                                      f'and {params.min_hand_pixels} pixels (largest '

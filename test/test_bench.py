@@ -43,6 +43,15 @@ def test_every_stage_is_timed_at_both_resolutions(report):
             assert s['n'] == 3, (res, name)
             assert 0 <= s['median_ms'] <= s['p90_ms'] <= s['p99_ms'], (res, name, s)
         assert stages['end_to_end']['median_ms'] >= stages['decode']['median_ms']
+        # Each frame's best of the 3 passes is at most its first-pass time, so every percentile
+        # of the best times is at most the first pass's.
+        best = report['resolutions'][res]['best_of']
+        first = stages['end_to_end']
+        assert best['repeats'] == 3 and best['n'] == 3
+        assert 0 < best['median_ms'] <= first['median_ms'] + 1e-9
+        assert best['median_ms'] <= best['p99_ms'] <= first['p99_ms'] + 1e-9
+        assert report[f'p99_ms_{res}_best_of'] == best['p99_ms']
+        assert report[f'fps_{res}_best_of'] == pytest.approx(1000.0 / best['median_ms'])
 
 
 def test_sklearn_copies_agree_and_replay_saw_every_frame(report):

@@ -24,6 +24,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='length of the sample bag replayed at 30 frames/s (0: skip)')
     parser.add_argument('--no-sklearn', action='store_true',
                         help='skip the scikit-learn comparison')
+    parser.add_argument('--repeats', type=int, default=3, metavar='R',
+                        help='passes over the frames for the best time of each frame, reported '
+                             'beside the first pass (default: 3; 1: one pass)')
 
 
 def run(args: argparse.Namespace) -> int:
@@ -33,6 +36,8 @@ def run(args: argparse.Namespace) -> int:
         raise IhpeError(f'--frames must be at least 1, got {args.frames}')
     if args.threads < 1:
         raise IhpeError(f'--threads must be at least 1, got {args.threads}')
+    if args.repeats < 1:
+        raise IhpeError(f'--repeats must be at least 1, got {args.repeats}')
     import os
 
     # Before numpy is imported (when it is not yet): BLAS/OpenMP read these once, at load time.
@@ -42,6 +47,7 @@ def run(args: argparse.Namespace) -> int:
 
     report = run_bench(args.models, frames=args.frames, seed=args.seed, threads=args.threads,
                        replay_seconds=args.replay_seconds, sklearn=not args.no_sklearn,
+                       repeats=args.repeats,
                        progress=lambda text: print(f'... {text}', file=sys.stderr, flush=True))
     print(format_report(report))
     if args.json:
