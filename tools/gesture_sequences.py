@@ -6,11 +6,11 @@
 
 Each folder is laid out as ``ihpe-ros synth --format bag`` writes it (``click/``, ``zoom/``,
 ``wave/`` bags, each with its ``KIND.script.json``), e.g. ``ihpe-ros synth --format bag --subjects
-8 --seed 2 --out /tmp/seq_s2``. The tracker (shipped models) runs once over every frame; the
-gesture detector then runs with the defaults and with each ``--set`` variant. Prints, per variant:
-the clicks and zoom messages of every click, zoom and wave sequence, the zoom scale at the widest
-spread of each zoom sequence (the script's ``spread_end``), and the totals that should be zero
-(zoom messages on click and wave sequences, clicks on zoom and wave sequences).
+8 --seed 2 --out /tmp/seq_s2``. The tracker (shipped models, or ``--models DIR``) runs once over
+every frame; the gesture detector then runs with the defaults and with each ``--set`` variant.
+Prints, per variant: the clicks and zoom messages of every click, zoom and wave sequence, the zoom
+scale at the widest spread of each zoom sequence (the script's ``spread_end``), and the totals that
+should be zero (zoom messages on click and wave sequences, clicks on zoom and wave sequences).
 """
 
 from __future__ import annotations
@@ -65,11 +65,13 @@ def parse_setting(text: str) -> tuple[str, float]:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('folders', nargs='+', type=Path)
+    parser.add_argument('--models', type=Path, default=None,
+                        help='model folder (default: the shipped models)')
     parser.add_argument('--set', dest='settings', action='append', type=parse_setting,
                         default=[], metavar='NAME=VALUE',
                         help='a variant of the gesture defaults (repeatable; all at once)')
     args = parser.parse_args()
-    tracker = HandTracker()
+    tracker = HandTracker(args.models)
     runs = {(folder, kind): track_sequence(tracker, folder, kind)
             for folder in args.folders for kind in KINDS}
     variants = {'defaults': GestureConfig()}
