@@ -237,3 +237,35 @@ def test_no_zoom_from_a_start_spread_under_the_minimum():
                                                                                  2.86]
     with pytest.raises(ValueError, match='zoom_start_mm'):
         GestureConfig(zoom_start_mm=-1.0)
+
+
+def test_zoom_follows_its_two_tips_under_other_names():
+    thumb_index = np.array([True, False, False, False, True])
+    index_middle = np.array([True, True, False, False, False])
+
+    def renamed(t_ms, spread_mm, jitter_mm=0.0):
+        """The thumb named the middle finger: its tip where the thumb's would be."""
+        f = tips(t_ms, stretched=index_middle, spread_mm=spread_mm, pair=(1, 0))
+        f.tips_mm[1] += [jitter_mm, 0.0, 0.0]
+        f.tips_mm[4] = f.tips_mm[0] + [0.0, 80.0, 0.0]
+        return f
+
+    spreads = [60, 60, 90, 95, 100, 105, 110, 115, 120]
+    # Frames 3-8 name the thumb the middle finger, more frames than the grace of 2: the zoom
+    # follows the two tips, which stay where the thumb and index were, and its start spread.
+    frames = [tips(33 * k, stretched=thumb_index, spread_mm=s) if k < 3 else renamed(33 * k, s)
+              for k, s in enumerate(spreads)]
+    events = [e for _, e in run(frames, zoom_grace_frames=2, zoom_follow_mm=12.0)]
+    assert [round(e.scale, 2) for e in events] == [1.5, 1.58, 1.67, 1.75, 1.83, 1.92, 2.0]
+    assert events[0].fingers == (4, 0) and events[-1].fingers == (0, 1)
+    # Without following, the renamed pair counts as unseen (frames 3 and 4) and then starts a
+    # zoom of its own, from d0 = 110 mm (frame 6).
+    events = [e for _, e in run(frames, zoom_grace_frames=2, zoom_follow_mm=0.0)]
+    assert [round(e.scale, 2) for e in events] == [1.5, 1.05, 1.09]
+    # A tip 20 mm from where the thumb was is another finger: no following either.
+    frames = frames[:3] + [renamed(33 * k, s, jitter_mm=20.0)
+                           for k, s in enumerate(spreads[3:], 3)]
+    events = [e for _, e in run(frames, zoom_grace_frames=2, zoom_follow_mm=12.0)]
+    assert [round(e.scale, 2) for e in events] == [1.5, 1.04, 1.08]
+    with pytest.raises(ValueError, match='zoom_follow_mm'):
+        GestureConfig(zoom_follow_mm=-1.0)

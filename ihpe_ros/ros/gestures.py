@@ -25,7 +25,10 @@ seen (the tracker misses or misnames a finger now and then; once a zoom runs, a 
 other pair, or a thumb-index distance under ``press_mm`` not yet held long enough to press, counts
 as such a frame) emits nothing but keeps the zoom for up to ``zoom_grace_frames`` such frames in a
 row (default 5, 167 ms at 30 Hz); after more, a pinch presses or the hand is lost, the zoom ends.
-No zoom during a pinch.
+No zoom during a pinch. The finger names follow the baseline, which swaps fingers now and then (a
+thumb taken for the middle finger): once a zoom runs, a frame showing the other pair with both tips
+within ``zoom_follow_mm`` (default 12 mm) of the running pair's last tips, in either order, is the
+same two fingers, and the zoom goes on with them under the new names.
 
 Published by the gestures node (and ``ihpe-ros replay --gestures``), stamped with the fingertips'
 header (the input depth image's stamp and frame):
@@ -94,6 +97,7 @@ class GestureConfig:
     zoom_grace_frames: int = 5
     zoom_median_frames: int = 3
     zoom_start_mm: float = 12.0
+    zoom_follow_mm: float = 12.0
 
     def __post_init__(self) -> None:
         if not 0 < self.press_mm < self.release_mm:
@@ -101,9 +105,10 @@ class GestureConfig:
                              f'{self.release_mm!r}')
         if (self.min_hold_frames < 1 or self.zoom_min_frames < 1 or self.min_hold_ms < 0
                 or self.zoom_grace_frames < 0 or self.zoom_median_frames < 1
-                or not self.zoom_start_mm >= 0):
+                or not self.zoom_start_mm >= 0 or not self.zoom_follow_mm >= 0):
             raise ValueError('min_hold_frames, zoom_min_frames and zoom_median_frames must be '
-                             '>= 1, min_hold_ms, zoom_grace_frames and zoom_start_mm >= 0')
+                             '>= 1, min_hold_ms, zoom_grace_frames, zoom_start_mm and '
+                             'zoom_follow_mm >= 0')
 
 
 def decode_fingertips(marker_array: Any) -> Fingertips | None:
@@ -154,6 +159,7 @@ class GestureDetector:
         self._zoom_missed = 0
         self._zoom_spreads: list[float] = []
         self._zoom_started = False
+        self._zoom_tips: np.ndarray | None = None
 
     def _zoom_pair_of(self, stretched: np.ndarray) -> tuple[int, int] | None:
         for pair in ZOOM_PAIRS:
@@ -196,6 +202,11 @@ class GestureDetector:
                 else self._zoom_pair_of(np.asarray(tips.stretched, bool)))
         running = (self._zoom_pair is not None and self._zoom_frames > start
                    and self._zoom_d0 >= cfg.zoom_min_spread_mm)
+        if (running and pair is not None and pair != self._zoom_pair
+                and self._same_tips(tips.tips_mm[list(pair)], cfg.zoom_follow_mm)):
+            # The same two fingertips under other names (the naming follows the baseline, which
+            # swaps fingers now and then): the zoom goes on with them.
+            self._zoom_pair = pair
         unseen = pair is None or (running and pair != self._zoom_pair)
         if (unseen and not self.pressed and self._zoom_pair is not None
                 and self._zoom_missed < cfg.zoom_grace_frames):
@@ -209,6 +220,7 @@ class GestureDetector:
             self._zoom_started = False
         if pair is None:
             return []
+        self._zoom_tips = tips.tips_mm[list(pair)].copy()
         self._zoom_spreads.append(
             float(np.linalg.norm(tips.tips_mm[pair[0]] - tips.tips_mm[pair[1]])))
         del self._zoom_spreads[:-cfg.zoom_median_frames]
@@ -224,6 +236,15 @@ class GestureDetector:
             return [ZoomEvent(tips.stamp_ns, tips.frame_id, spread / self._zoom_d0, spread,
                               self._zoom_d0, pair)]
         return []
+
+    def _same_tips(self, tips_mm: np.ndarray, within_mm: float) -> bool:
+        """Whether two tips ``(2, 3)`` mm are the zoom pair's last ones, in either order."""
+        last = self._zoom_tips
+        if within_mm <= 0 or last is None:
+            return False
+        straight = max(np.linalg.norm(tips_mm[0] - last[0]), np.linalg.norm(tips_mm[1] - last[1]))
+        crossed = max(np.linalg.norm(tips_mm[0] - last[1]), np.linalg.norm(tips_mm[1] - last[0]))
+        return bool(min(straight, crossed) <= within_mm)
 
 
 def event_message(factory: Any, event: ClickEvent | ZoomEvent) -> tuple[str, Any]:

@@ -50,6 +50,9 @@ GESTURE_PARAMETERS: dict[str, tuple[Any, str, tuple]] = {
     'zoom_min_spread_mm': (30.0, 'Smallest start spread for a zoom, mm', (1.0, 300.0)),
     'zoom_start_mm': (12.0, 'The zoom shows once the spread has moved this far from its start '
                             'spread, mm (0: at once)', (0.0, 200.0)),
+    'zoom_follow_mm': (12.0, 'A running zoom goes on with the other pair when its two tips are '
+                             'this close to the last tips of the zoom pair, mm (0: never)',
+                       (0.0, 100.0)),
     'zoom_grace_frames': (5, 'Frames in a row the zoom pair may go unseen before the zoom ends',
                           (0, 100)),
     'zoom_median_frames': (3, 'The zoom reports the median spread of the pair over this many '
