@@ -102,6 +102,18 @@ def test_decode_fingertips_roundtrip():
                                                TrackResult.no_hand('x'))) is None
 
 
+def test_node_parameters_config_file_and_detector_defaults_agree():
+    from dataclasses import asdict
+
+    from ruamel.yaml import YAML
+
+    yaml_params = YAML(typ='safe').load(
+        (Path(__file__).resolve().parents[1] / 'config' / 'tracker.yaml').read_text())
+    node_defaults = {k: v[0] for k, v in gestures_node.GESTURE_PARAMETERS.items()}
+    assert yaml_params['hand_gestures']['ros__parameters'] == node_defaults
+    assert asdict(GestureConfig()) == node_defaults
+
+
 def test_gestures_node_wiring():
     node = gestures_node.GesturesNode(factory=F)
     assert node.fingertips_sub.topic == 'hand/fingertips'
