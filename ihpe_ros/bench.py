@@ -120,6 +120,16 @@ def _image_message(factory: Any, frame: Any, index: int) -> Any:
 
 
 # ---------------------------------------------------------------------------------- tracker
+def _output_messages(factory: Any, image: Any, result: Any) -> tuple:
+    """The node's three output messages of a result, stamped as the input image."""
+    from ihpe_ros.ros import messages as msgs
+
+    stamp = msgs.Stamp.of(image)
+    return (msgs.joints_pose_array(factory, stamp, result),
+            msgs.fingertip_markers(factory, stamp, result),
+            msgs.skeleton_markers(factory, stamp, result))
+
+
 def time_tracker(tracker: Any, frames: list, factory: Any, warmup: int = 3,
                  repeats: int = 1) -> dict:
     """Time the node's path on every frame: decode -> ``track_mm`` -> the three output messages.
@@ -137,9 +147,7 @@ def time_tracker(tracker: Any, frames: list, factory: Any, warmup: int = 3,
         ``results`` (list of TrackResult, frame order), and with ``repeats > 1`` ``best_of``
         (:func:`summarise` of the per-frame best end-to-end time, plus ``repeats`` and ``fps``).
     """
-    from ihpe_ros.ros import messages as msgs
     from ihpe_ros.ros.image_codec import decode_depth
-    from ihpe_ros.ros.messages import Stamp
 
     images = [_image_message(factory, f, i) for i, f in enumerate(frames)]
     for k in range(min(warmup, len(frames))):
@@ -152,10 +160,7 @@ def time_tracker(tracker: Any, frames: list, factory: Any, warmup: int = 3,
         t1 = time.perf_counter()
         result = tracker.track_mm(depth, frame.intrinsics)
         t2 = time.perf_counter()
-        stamp = Stamp.of(image)
-        msgs.joints_pose_array(factory, stamp, result)
-        msgs.fingertip_markers(factory, stamp, result)
-        msgs.skeleton_markers(factory, stamp, result)
+        _output_messages(factory, image, result)
         t3 = time.perf_counter()
         times['decode'].append((t1 - t0) * 1e3)
         times['track_total'].append((t2 - t1) * 1e3)
@@ -181,10 +186,7 @@ def time_tracker(tracker: Any, frames: list, factory: Any, warmup: int = 3,
             for k, (frame, image) in enumerate(zip(frames, images)):
                 t0 = time.perf_counter()
                 result = tracker.track_mm(decode_depth(image), frame.intrinsics)
-                stamp = Stamp.of(image)
-                msgs.joints_pose_array(factory, stamp, result)
-                msgs.fingertip_markers(factory, stamp, result)
-                msgs.skeleton_markers(factory, stamp, result)
+                _output_messages(factory, image, result)
                 best[k] = min(best[k], (time.perf_counter() - t0) * 1e3)
         out['best_of'] = {**summarise(best), 'repeats': int(repeats)}
         out['best_of']['fps'] = (1000.0 / out['best_of']['median_ms']
