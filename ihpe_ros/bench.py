@@ -120,10 +120,11 @@ def _image_message(factory: Any, frame: Any, index: int) -> Any:
 
 
 # ---------------------------------------------------------------------------------- tracker
-def _output_messages(factory: Any, image: Any, result: Any) -> tuple:
-    """The node's three output messages of a result, stamped as the input image."""
-    from ihpe_ros.ros import messages as msgs
+def _output_messages(msgs: Any, factory: Any, image: Any, result: Any) -> tuple:
+    """The node's three output messages of a result, stamped as the input image.
 
+    ``msgs`` is :mod:`ihpe_ros.ros.messages`, imported by the caller once (not in the timed loop).
+    """
     stamp = msgs.Stamp.of(image)
     return (msgs.joints_pose_array(factory, stamp, result),
             msgs.fingertip_markers(factory, stamp, result),
@@ -147,6 +148,7 @@ def time_tracker(tracker: Any, frames: list, factory: Any, warmup: int = 3,
         ``results`` (list of TrackResult, frame order), and with ``repeats > 1`` ``best_of``
         (:func:`summarise` of the per-frame best end-to-end time, plus ``repeats`` and ``fps``).
     """
+    from ihpe_ros.ros import messages as msgs
     from ihpe_ros.ros.image_codec import decode_depth
 
     images = [_image_message(factory, f, i) for i, f in enumerate(frames)]
@@ -160,7 +162,7 @@ def time_tracker(tracker: Any, frames: list, factory: Any, warmup: int = 3,
         t1 = time.perf_counter()
         result = tracker.track_mm(depth, frame.intrinsics)
         t2 = time.perf_counter()
-        _output_messages(factory, image, result)
+        _output_messages(msgs, factory, image, result)
         t3 = time.perf_counter()
         times['decode'].append((t1 - t0) * 1e3)
         times['track_total'].append((t2 - t1) * 1e3)
@@ -186,7 +188,7 @@ def time_tracker(tracker: Any, frames: list, factory: Any, warmup: int = 3,
             for k, (frame, image) in enumerate(zip(frames, images)):
                 t0 = time.perf_counter()
                 result = tracker.track_mm(decode_depth(image), frame.intrinsics)
-                _output_messages(factory, image, result)
+                _output_messages(msgs, factory, image, result)
                 best[k] = min(best[k], (time.perf_counter() - t0) * 1e3)
         out['best_of'] = {**summarise(best), 'repeats': int(repeats)}
         out['best_of']['fps'] = (1000.0 / out['best_of']['median_ms']

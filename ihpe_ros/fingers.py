@@ -356,14 +356,12 @@ def detect_stretched_fingers(mask: np.ndarray, depth_mm: np.ndarray, intrinsics:
     f_mean = 0.5 * (float(intrinsics.fx) + float(intrinsics.fy))
     px_per_mm = f_mean / z_ref
     contours, _ = cv2.findContours(m8.copy(), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    if params.bridge_gap_px > 0 and len(contours) > 1:
-        bridged = bridge_dropout_gaps(m, d, params.bridge_gap_px,
-                                      params.bridge_min_piece_mm2 * px_per_mm * px_per_mm,
-                                      contours)
-        if bridged is not m:
-            m, m8 = bridged, bridged.view(np.uint8)
-            contours, _ = cv2.findContours(m8.copy(), cv2.RETR_EXTERNAL,
-                                           cv2.CHAIN_APPROX_NONE)
+    # (``m`` itself when there is nothing to join: gap 0, one outline, only speckle.)
+    bridged = bridge_dropout_gaps(m, d, params.bridge_gap_px,
+                                  params.bridge_min_piece_mm2 * px_per_mm * px_per_mm, contours)
+    if bridged is not m:
+        m, m8 = bridged, bridged.view(np.uint8)
+        contours, _ = cv2.findContours(m8.copy(), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     c_dt, r_px = palm_from_mask(m8)
     if palm_center_uv is None:
         c = c_dt.astype(np.float64)
