@@ -183,3 +183,30 @@ def test_train_command_msra_leave_one_subject_out(tmp_path):
     assert manifest['training_data']['n_frames'] == 2 * len(GESTURES)
     held = manifest['held_out']['metrics']
     assert held['n_frames'] == len(GESTURES) and held['segmenter']['mean_mm'] > 0
+
+
+def test_train_command_gestures(tmp_path):
+    import argparse
+    import json
+
+    from ihpe_ros.commands import train
+    from ihpe_ros.synth.poses import ALL_GESTURES
+
+    assert train.parse_gestures('all') == ALL_GESTURES
+    assert train.parse_gestures('msra') == synth.GESTURES
+    assert train.parse_gestures('5,click') == ('5', 'click')
+    with pytest.raises(argparse.ArgumentTypeError, match='unknown gestures'):
+        train.parse_gestures('5,pinch')
+    parser = argparse.ArgumentParser()
+    train.add_arguments(parser)
+    args = parser.parse_args(['baseline', '--format', 'synthetic', '--subjects', '0,1',
+                              '--gestures', 'click,zoom,5', '--frames-per-gesture', '1',
+                              '--trees', '2', '--candidates', '60',
+                              '--finger-candidates', '40', '--max-features', '20',
+                              '--n-init', '1', '--max-depth', '6',
+                              '--out', str(tmp_path / 'model')])
+    assert train.run(args) == 0
+    manifest = json.loads((tmp_path / 'model' / 'cascade.json').read_text())
+    assert manifest['training_data']['gestures'] == ['click', 'zoom', '5']
+    assert manifest['n_training_frames'] == 6
+

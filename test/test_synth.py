@@ -448,3 +448,36 @@ def test_fixed_scene_seed_keeps_the_scene():
     far = (out[0].depth_mm > 0) & (out[1].depth_mm > 0) & ~out[0].mask & ~out[1].mask
     same = out[0].depth_mm[far] == out[1].depth_mm[far]
     assert far.sum() > 1000 and same.mean() > 0.9
+
+
+def test_hmi_gestures_span_their_motions():
+    from ihpe_ros.synth.poses import HMI_GESTURES, click_key_angles, hmi_angles, zoom_key_angles
+    shape = subject_shape(2)
+    rng = np.random.default_rng(0)
+    ready, closed = click_key_angles(shape)
+    tips = {name: np.array([np.linalg.norm(np.subtract(*forward_kinematics(
+        shape, hmi_angles(shape, name, rng))[[4, 20]])) for _ in range(60)])
+        for name in HMI_GESTURES}
+    closed_gap = np.linalg.norm(np.subtract(*forward_kinematics(shape, closed)[[4, 20]]))
+    ready_gap = np.linalg.norm(np.subtract(*forward_kinematics(shape, ready)[[4, 20]]))
+    assert closed_gap < 25.0 < 40.0 < ready_gap
+    # A third of the click poses are closed, the rest anywhere up to beyond ready.
+    assert 0.2 < np.mean(tips['click'] < closed_gap + 0.5) < 0.5
+    assert tips['click'].max() > ready_gap
+    small, large = (np.linalg.norm(np.subtract(*forward_kinematics(shape, a)[[4, 20]]))
+                    for a in zoom_key_angles())
+    assert small - 5.0 < tips['zoom'].min() and tips['zoom'].max() < large + 5.0
+    assert np.ptp(tips['zoom']) > 0.5 * (large - small)
+    with pytest.raises(ValueError, match='unknown HMI gesture'):
+        hmi_angles(shape, '5', rng)
+
+
+def test_hmi_gestures_render_without_changing_the_msra_frames():
+    msra = list(generate_frames([3], 1, seed=4, gestures=['5', 'Y']))
+    mixed = list(generate_frames([3], 1, seed=4, gestures=['5', 'click', 'Y', 'zoom']))
+    assert [f.gesture for f in mixed] == ['5', 'click', 'Y', 'zoom']
+    assert msra[0].depth_mm.tobytes() == mixed[0].depth_mm.tobytes()
+    assert msra[1].depth_mm.tobytes() == mixed[2].depth_mm.tobytes()
+    assert mixed[3].stretched[[0, 4]].all() and not mixed[3].stretched[1:4].any()
+    with pytest.raises(ValueError, match='unknown gestures'):
+        list(generate_frames([3], 1, seed=4, gestures=['pinch']))

@@ -19,7 +19,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--frames-per-gesture', type=int, default=20,
                         help='frames per subject and gesture (default 20)')
     parser.add_argument('--gestures', default='',
-                        help='comma-separated MSRA15 gesture names (default all 17)')
+                        help="comma-separated gesture names: the 17 MSRA15 gestures (the default) "
+                             "and the gestures node's click and zoom poses")
     parser.add_argument('--random-poses', type=float, default=0.0,
                         help='fraction of frames replaced by free random poses (default 0)')
     parser.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
@@ -163,10 +164,11 @@ def run(args: argparse.Namespace) -> int:
     if args.jobs < 1:
         raise IhpeError(f'--jobs must be >= 1, got {args.jobs}')
     from ihpe_ros.synth import GESTURES, generate_frames
+    from ihpe_ros.synth.poses import ALL_GESTURES
     gestures = [g for g in args.gestures.split(',') if g] or list(GESTURES)
-    bad = [g for g in gestures if g not in GESTURES]
+    bad = [g for g in gestures if g not in ALL_GESTURES]
     if bad:
-        raise IhpeError(f'--gestures: unknown {bad}; expected names from {list(GESTURES)}')
+        raise IhpeError(f'--gestures: unknown {bad}; expected names from {list(ALL_GESTURES)}')
     noise = not args.no_noise
 
     if args.format == 'bag':

@@ -43,6 +43,21 @@ def parse_subjects(text: str) -> list[str]:
     return out
 
 
+def parse_gestures(text: str) -> tuple[str, ...]:
+    """``'msra'``, ``'all'`` or ``'1,5,click'`` -> gesture names of the synthetic engine."""
+    from ihpe_ros.synth.poses import ALL_GESTURES, GESTURES
+
+    names = {'msra': GESTURES, 'all': ALL_GESTURES}.get(text)
+    if names is None:
+        names = tuple(g for g in text.split(',') if g)
+        bad = [g for g in names if g not in ALL_GESTURES]
+        if bad or not names:
+            raise argparse.ArgumentTypeError(
+                f"unknown gestures {bad or text!r}: expected 'msra', 'all' or names from "
+                f"{', '.join(ALL_GESTURES)}")
+    return tuple(names)
+
+
 def add_data_arguments(parser: argparse.ArgumentParser) -> None:
     """Options shared by every model kind: where the training frames come from."""
     parser.add_argument('--data', metavar='DIR', help='dataset root (not needed for synthetic)')
@@ -59,6 +74,11 @@ def add_data_arguments(parser: argparse.ArgumentParser) -> None:
                         help='synthetic held-out frames per gesture (default 5)')
     parser.add_argument('--random-poses', type=float, default=0.0,
                         help='fraction of synthetic frames with free random poses')
+    parser.add_argument('--gestures', default='msra', type=parse_gestures, metavar='LIST',
+                        help="synthetic training gestures: 'msra' (the 17 MSRA15 gestures, the "
+                             "default), 'all' (those and the gestures node's click and zoom "
+                             "poses) or a comma-separated list of names; held-out frames always "
+                             "use the 17")
     add_synthetic_view_arguments(parser)
     parser.add_argument('--stride', type=int, default=1,
                         help='use every STRIDE-th real frame (msra, icvl)')
@@ -136,8 +156,9 @@ def _counted(frames, total: int, desc: str):
             bar.update(1)
 
 
-def _frames(args, subjects: list[str], per_gesture: int, seed: int):
-    """(iterator of frames, expected count) for ``args.format``."""
+def _frames(args, subjects: list[str], per_gesture: int, seed: int, held_out: bool = False):
+    """(iterator of frames, expected count) for ``args.format``; synthetic ``held_out`` frames
+    use the 17 MSRA15 gestures whatever ``--gestures`` says (comparable metrics)."""
     from ihpe_ros.errors import IhpeError
 
     if args.format == 'synthetic':
@@ -145,7 +166,8 @@ def _frames(args, subjects: list[str], per_gesture: int, seed: int):
 
         return generate_camera_mix(subjects, per_gesture, seed, cameras=args.cameras,
                                    scene=args.scene, random_poses=args.random_poses,
-                                   jobs=args.jobs)
+                                   jobs=args.jobs,
+                                   gestures=None if held_out else args.gestures)
     if not args.data:
         raise IhpeError(f'--data DIR is required with --format {args.format}')
     # Real datasets are streamed (only the cascade's hand crops are kept): count unknown.
@@ -205,7 +227,7 @@ def _train_baseline(args) -> int:
     metrics = {}
     if args.test_subject is not None:
         test, n_test = _frames(args, [args.test_subject], args.test_frames_per_gesture,
-                               args.seed + 1000)
+                               args.seed + 1000, held_out=True)
         metrics = _evaluate(model, _counted(test, n_test, 'held-out frames'))
         for key in ('segmenter', 'gt_mask'):
             if key in metrics and metrics[key]['mean_mm'] is not None:
@@ -218,6 +240,7 @@ def _train_baseline(args) -> int:
         'training_data': {'format': args.format, 'data': args.data, 'subjects': subjects,
                           'frames_per_gesture': args.frames_per_gesture
                           if args.format == 'synthetic' else None,
+                          'gestures': list(args.gestures) if args.format == 'synthetic' else None,
                           'stride': args.stride, 'seed': args.seed,
                           'n_frames': model.n_training_frames_},
         'held_out': {'subject': args.test_subject, 'metrics': metrics},
@@ -253,7 +276,9 @@ def _train_voting(args) -> int:
         'command': 'ihpe-ros train ' + ' '.join(sys.argv[2:]) if len(sys.argv) > 2 else '',
         'training_data': {'format': args.format, 'data': args.data, 'subjects': subjects,
                           'frames_per_gesture': args.frames_per_gesture
-                          if args.format == 'synthetic' else None, 'scene': args.scene,
+                          if args.format == 'synthetic' else None,
+                          'scene': args.scene,
+                          'gestures': list(args.gestures) if args.format == 'synthetic' else None,
                           'cameras': args.cameras, 'seed': args.seed,
                           'n_frames': model.n_training_frames_,
                           'n_samples': model.n_training_samples_},
@@ -319,7 +344,7 @@ def _train_fingers(args) -> int:
     held_out = {}
     if args.test_subject is not None:
         test, n_test = _frames(args, [args.test_subject], args.test_frames_per_gesture,
-                               args.seed + 1000)
+                               args.seed + 1000, held_out=True)
         held_out = _detection_with_and_without(tracker, verifier,
                                                list(_counted(test, n_test, 'held-out frames')))
         held_out['subject'] = args.test_subject
@@ -331,7 +356,9 @@ def _train_fingers(args) -> int:
         'held_out': held_out,
         'training_data': {'format': args.format, 'data': args.data, 'subjects': subjects,
                           'frames_per_gesture': args.frames_per_gesture
-                          if args.format == 'synthetic' else None, 'scene': args.scene,
+                          if args.format == 'synthetic' else None,
+                          'scene': args.scene,
+                          'gestures': list(args.gestures) if args.format == 'synthetic' else None,
                           'cameras': args.cameras, 'seed': args.seed, 'n_frames': n_frames,
                           'n_candidates': int(len(y)),
                           'positive_fraction': float(y.mean()) if len(y) else 0.0,

@@ -27,8 +27,11 @@ from ihpe_ros.synth.hand import (
     to_camera,
 )
 from ihpe_ros.synth.poses import (
+    ALL_GESTURES,
     GESTURES,
+    HMI_GESTURES,
     gesture_angles,
+    hmi_angles,
     place_hand,
     random_angles,
     sample_view,
@@ -181,8 +184,10 @@ def frame_task(task: tuple) -> LabelledFrame:
         gesture = 'random'
         angles = random_angles(rng)
     else:
-        gesture = GESTURES[g_index]
-        angles = vary_angles(_template(shape, gesture), rng)
+        gesture = ALL_GESTURES[g_index]
+        template = (hmi_angles(shape, gesture, rng) if gesture in HMI_GESTURES
+                    else _template(shape, gesture))
+        angles = vary_angles(template, rng)
     pose = sample_pose(shape, angles, intr, rng)
     sensor = SensorModel() if noise else SensorModel.off()
     name = f'P{subject}/{gesture}/{frame:06d}'
@@ -223,7 +228,8 @@ def generate_frames(subjects: Iterable[int | str], frames_per_gesture: int, seed
     noise : bool
         Sensor effects on (default) or a perfect sensor.
     gestures : sequence of str, optional
-        MSRA15 gesture names (default all 17).
+        Names from :data:`~ihpe_ros.synth.poses.ALL_GESTURES`: the 17 MSRA15 gestures (the
+        default) and the gestures node's ``click`` and ``zoom``.
     random_poses : float
         Fraction of frames (drawn per frame) replaced by free random poses (gesture ``'random'``).
     jobs : int
@@ -234,13 +240,13 @@ def generate_frames(subjects: Iterable[int | str], frames_per_gesture: int, seed
     LabelledFrame
     """
     names = GESTURES if gestures is None else tuple(gestures)
-    unknown = [g for g in names if g not in GESTURES]
+    unknown = [g for g in names if g not in ALL_GESTURES]
     if unknown:
-        raise ValueError(f'unknown gestures {unknown!r}; expected names from {GESTURES}')
+        raise ValueError(f'unknown gestures {unknown!r}; expected names from {ALL_GESTURES}')
     subject_ids = [int(s) for s in subjects]
     for s in subject_ids:
         subject_shape(s)   # validates
-    tasks = [(s, GESTURES.index(g), k, int(seed), intrinsics, bool(scene), bool(noise),
+    tasks = [(s, ALL_GESTURES.index(g), k, int(seed), intrinsics, bool(scene), bool(noise),
               float(random_poses))
              for s in subject_ids for g in names for k in range(int(frames_per_gesture))]
     if jobs <= 1 or len(tasks) < 8:
@@ -268,12 +274,14 @@ CAMERA_CHOICES = ('msra', 'realsense', 'both')
 
 def generate_camera_mix(subjects: Sequence[int | str], frames_per_gesture: int, seed: int,
                         cameras: str = 'msra', scene: bool = False, random_poses: float = 0.0,
-                        jobs: int = 1) -> tuple[Iterator[LabelledFrame], int]:
+                        jobs: int = 1, gestures: Sequence[str] | None = None
+                        ) -> tuple[Iterator[LabelledFrame], int]:
     """Frames from the MSRA camera, random RealSense-like cameras, or half of them each.
 
     Parameters
     ----------
-    subjects, frames_per_gesture, seed, scene, random_poses, jobs : see :func:`generate_frames`.
+    subjects, frames_per_gesture, seed, scene, random_poses, jobs, gestures : see
+        :func:`generate_frames`.
     cameras : {'msra', 'realsense', 'both'}
         ``'msra'``: the 320x240 f=241.42 camera; ``'realsense'``: 640x480 with fx 380-620 drawn
         per frame; ``'both'``: half of ``frames_per_gesture`` each (different seeds).
@@ -287,9 +295,10 @@ def generate_camera_mix(subjects: Sequence[int | str], frames_per_gesture: int, 
         raise ValueError(f'cameras must be one of {CAMERA_CHOICES}, got {cameras!r}')
     kinds = ('msra', 'realsense') if cameras == 'both' else (cameras,)
     per_camera = max(1, int(frames_per_gesture) // len(kinds))
+    names = GESTURES if gestures is None else tuple(gestures)
     parts = [generate_frames(subjects, per_camera, seed + 7919 * k, scene=scene,
-                             random_poses=random_poses, jobs=jobs,
+                             random_poses=random_poses, jobs=jobs, gestures=names,
                              intrinsics='realsense' if kind == 'realsense' else MSRA_INTRINSICS)
              for k, kind in enumerate(kinds)]
-    count = len(kinds) * len(subjects) * len(GESTURES) * per_camera
+    count = len(kinds) * len(subjects) * len(names) * per_camera
     return itertools.chain(*parts), count

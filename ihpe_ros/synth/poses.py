@@ -21,6 +21,12 @@ Our reading of the MSRA15 gesture names: ``1`` index; ``2`` index+middle; ``3`` 
 touches ring; ``8`` thumb touches middle; ``9`` thumb touches index (OK); ``I`` little; ``IP``
 index+little; ``L`` thumb+index; ``MP`` middle+little; ``RP`` ring+little; ``T`` thumb only;
 ``TIP`` thumb+index+little; ``Y`` thumb+little.
+
+Besides these, the two poses the gestures node reads (:data:`HMI_GESTURES`): ``click``, a
+thumb-index pinch anywhere between touching and ~50 mm open with the other three fingers relaxed,
+and ``zoom``, index and thumb straight at any spread with the other three folded. They are the
+key poses of the scripted click and zoom sequences (:mod:`ihpe_ros.synth.sequences`); training
+on them too teaches the baseline the poses its users make.
 """
 
 from __future__ import annotations
@@ -36,7 +42,11 @@ from ihpe_ros.synth.hand import (
 )
 
 __all__ = [
+    'ALL_GESTURES',
     'GESTURES',
+    'HMI_GESTURES',
+    'click_key_angles',
+    'hmi_angles',
     'STRETCH_FLEX_DEG',
     'gesture_angles',
     'pinch_angles',
@@ -48,6 +58,10 @@ __all__ = [
 
 GESTURES = ('1', '2', '3', '4', '5', '6', '7', '8', '9', 'I', 'IP', 'L', 'MP', 'RP', 'T',
             'TIP', 'Y')
+#: The gestures node's poses, drawn between their sequence's key poses (see the module docstring).
+HMI_GESTURES = ('click', 'zoom')
+#: Every gesture the synthetic engine renders; a gesture's index here seeds its frames.
+ALL_GESTURES = GESTURES + HMI_GESTURES
 #: Total flexion (degrees) under which a finger counts as stretched out.
 STRETCH_FLEX_DEG = 35.0
 #: CMC flexion (degrees) under which a straight thumb counts as stretched out.
@@ -97,6 +111,55 @@ def gesture_angles(shape: HandShape, gesture: str) -> np.ndarray:
     if 'p' in code:
         a = pinch_angles(shape, a, code.index('p'))
     return a
+
+
+# Relaxed (partly folded) middle, ring and little fingers for pointing-style gestures.
+_RELAXED = np.array([[60.0, 0.0, 80.0, 50.0], [65.0, 0.0, 85.0, 55.0], [70.0, 0.0, 90.0, 60.0]])
+# Middle, ring and little folded into the palm (the MSRA templates' folded finger).
+_FOLDED = np.array([[80.0, 0.0, 100.0, 60.0]] * 3)
+
+
+def click_key_angles(shape: HandShape) -> tuple[np.ndarray, np.ndarray]:
+    """Key poses (5, 4) degrees of a click: ``(ready, closed)``.
+
+    ``closed``: thumb and index tips touching, the other three fingers relaxed; ``ready``: halfway
+    from there to a loosely open index and thumb (tips ~50-60 mm apart).
+    """
+    open_a = np.zeros((5, 4))
+    open_a[0] = [20.0, 5.0, 25.0, 12.0]
+    open_a[1:4] = _RELAXED
+    open_a[4] = [-5.0, 20.0, 5.0, 5.0]
+    closed = pinch_angles(shape, open_a, 0)
+    return clip_angles(closed + 0.5 * (open_a - closed)), closed
+
+
+def zoom_key_angles() -> tuple[np.ndarray, np.ndarray]:
+    """Key poses (5, 4) degrees of a zoom: ``(small, large)`` spread of the straight index and
+    thumb (tips ~75 and ~165 mm apart), the other three fingers folded."""
+    small = np.zeros((5, 4))
+    small[0] = [5.0, 12.0, 5.0, 3.0]
+    small[1:4] = _FOLDED
+    small[4] = [-5.0, -5.0, 5.0, 5.0]
+    large = small.copy()
+    large[0, 1] = -12.0
+    large[4, 1] = 40.0
+    return clip_angles(small), clip_angles(large)
+
+
+def hmi_angles(shape: HandShape, gesture: str, rng: np.random.Generator) -> np.ndarray:
+    """Angles (5, 4) degrees of an :data:`HMI_GESTURES` pose at a random phase of its motion.
+
+    ``click``: between closed and 1.2 times the way to ready (closed a third of the time, as a
+    click holds it); ``zoom``: anywhere between the small and the large spread.
+    """
+    if gesture == 'click':
+        ready, closed = click_key_angles(shape)
+        w = 0.0 if rng.random() < 1 / 3 else rng.uniform(0.0, 1.2)
+        return clip_angles(closed + w * (ready - closed))
+    if gesture == 'zoom':
+        small, large = zoom_key_angles()
+        return clip_angles(small + rng.uniform(0.0, 1.0) * (large - small))
+    raise ValueError(f'unknown HMI gesture {gesture!r}; expected one of {HMI_GESTURES}')
 
 
 def _tip_gap(shape: HandShape, a: np.ndarray, finger: int) -> np.ndarray:

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ihpe_ros.synth.hand import HandPose, HandShape, clip_angles, forward_kinematics
-from ihpe_ros.synth.poses import pinch_angles, view_rotation
+from ihpe_ros.synth.poses import click_key_angles, view_rotation, zoom_key_angles
 
 __all__ = ['KINDS', 'SequenceFrame', 'script_sequence']
 
@@ -54,20 +54,9 @@ def _interp_keys(t: float, keys: list[tuple[float, np.ndarray]]) -> np.ndarray:
     return keys[-1][1]
 
 
-# Relaxed (partly folded) middle, ring and little fingers for pointing-style gestures.
-_RELAXED = np.array([[60.0, 0.0, 80.0, 50.0], [65.0, 0.0, 85.0, 55.0], [70.0, 0.0, 90.0, 60.0]])
-# Middle, ring and little folded into the palm (the MSRA templates' folded finger).
-_FOLDED = np.array([[80.0, 0.0, 100.0, 60.0]] * 3)
-
-
 def _click_keys(shape: HandShape, seconds: float, rng: np.random.Generator):
-    open_a = np.zeros((5, 4))
-    open_a[0] = [20.0, 5.0, 25.0, 12.0]
-    open_a[1:4] = _RELAXED
-    open_a[4] = [-5.0, 20.0, 5.0, 5.0]
-    closed = pinch_angles(shape, open_a, 0)
     # Ready-to-click: index and thumb ~50-60 mm apart, halfway between wide open and closed.
-    open_a = clip_angles(closed + 0.5 * (open_a - closed))
+    open_a, closed = click_key_angles(shape)
     n_clicks = max(2, int(seconds // 1.4))
     keys = [(0.0, open_a)]
     events = []
@@ -90,14 +79,7 @@ def _zoom_keys(shape: HandShape, seconds: float, rng: np.random.Generator):
     # Index and thumb stay straight (well inside the stretched rule all along) and the other
     # three fingers folded, as the zoom gesture asks; the spread between the two tips changes
     # with the index's and the thumb's abduction only (about 75 mm -> 165 mm -> 75 mm).
-    small = np.zeros((5, 4))
-    small[0] = [5.0, 12.0, 5.0, 3.0]
-    small[1:4] = _FOLDED
-    small[4] = [-5.0, -5.0, 5.0, 5.0]
-    large = small.copy()
-    large[0, 1] = -12.0
-    large[4, 1] = 40.0
-    small, large = clip_angles(small), clip_angles(large)
+    small, large = zoom_key_angles()
     t0, t1, t2, t3 = 0.1 * seconds, 0.45 * seconds, 0.55 * seconds, 0.9 * seconds
     keys = [(0.0, small), (t0, small), (t1, large), (t2, large), (t3, small), (seconds, small)]
     events = [{'event': 'spread_start', 't_s': t0}, {'event': 'spread_end', 't_s': t1},
