@@ -132,6 +132,14 @@ class SegmentationParams:
     fringe_px, max_fringe_fraction : int, float
         A piece with more than this fraction of its pixels within ``fringe_px`` pixels of a
         removed structure is that structure's rim, not a hand.
+    max_flat_rms_mm : float
+        A piece whose surface points lie within this RMS distance (mm) of one plane is a flat
+        surface, not a hand: a patch of a table top or a box that dropouts have cut off from the
+        rest (a hand with its forearm is at least ~4 mm from its best plane: fingers, palm
+        curvature, wrist). 0 turns the test off.
+    flat_inlier_mm : float
+        The pixels of a blob within this distance (mm) of such a flat surface's plane are that
+        surface, and are cut off the blob before the hand is searched in the rest.
     prefer_fingers_mm, prefer_fingers_ratio, prefer_min_finger_mm2 : float
         A hand-sized blob at most ``prefer_fingers_mm`` behind the nearest one, with at least
         ``prefer_min_finger_mm2`` of finger-like area and ``prefer_fingers_ratio`` times the
@@ -177,6 +185,8 @@ class SegmentationParams:
     prefer_fingers_ratio: float = 2.0
     prefer_min_finger_mm2: float = 100.0
     max_fringe_fraction: float = 0.5
+    max_flat_rms_mm: float = 1.5
+    flat_inlier_mm: float = 5.0
 
 
 @dataclass
@@ -340,6 +350,65 @@ def palm_from_mask(mask: np.ndarray) -> tuple[np.ndarray, float]:
     return np.array([loc[0] - 1 + x0, loc[1] - 1 + y0], np.float32), float(vmax)
 
 
+def surface_points_mm(u: np.ndarray, v: np.ndarray, z: np.ndarray, fx: float, fy: float,
+                      cx: float, cy: float) -> np.ndarray:
+    """Camera-frame points (N, 3) float64 mm of pixels ``(u, v)`` (N,) at depths ``z`` (N,) mm,
+    through the intrinsics ``fx, fy, cx, cy`` of their image."""
+    z = np.asarray(z, np.float64)
+    points = np.empty((z.size, 3))
+    points[:, 0] = (np.asarray(u, np.float64) - cx) * z / fx
+    points[:, 1] = (np.asarray(v, np.float64) - cy) * z / fy
+    points[:, 2] = z
+    return points
+
+
+def fit_plane(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares plane of (N, 3) points, mm: ``(centroid (3,), unit normal (3,))``."""
+    centroid = points.mean(axis=0)
+    centred = points - centroid
+    return centroid, np.linalg.eigh(centred.T @ centred)[1][:, 0]
+
+
+def plane_rms_mm(u: np.ndarray, v: np.ndarray, z: np.ndarray, fx: float, fy: float, cx: float,
+                 cy: float, max_points: int = 512) -> float:
+    """RMS distance (mm) of the surface points of pixels ``(u, v)`` (N,) at depths ``z`` (N,)
+    mm to their least-squares plane: the square root of the smallest eigenvalue of the points'
+    covariance (closed form for a symmetric 3x3 matrix); inf for fewer than three points.
+
+    Of more than ``max_points`` points, every k-th is used (the smallest k that leaves at most
+    that many): the same surface, sampled evenly, at a fraction of the cost.
+    """
+    n = int(np.size(z))
+    if n < 3:
+        return math.inf
+    if n > max_points:
+        k = -(-n // max_points)
+        u, v, z = u[::k], v[::k], z[::k]
+        n = int(z.size)
+    # (3, N) rows x, y, z: row sums and the product below run on contiguous memory.
+    rows = np.empty((3, n))
+    np.copyto(rows[2], z)
+    np.subtract(u, cx, out=rows[0])
+    np.subtract(v, cy, out=rows[1])
+    rows[0] *= rows[2] / fx
+    rows[1] *= rows[2] / fy
+    rows -= (rows.sum(axis=1) / n)[:, None]
+    cov = (rows @ rows.T) / n
+    a, b, c = float(cov[0, 0]), float(cov[1, 1]), float(cov[2, 2])
+    d, e, f = float(cov[0, 1]), float(cov[0, 2]), float(cov[1, 2])
+    off = d * d + e * e + f * f
+    q = (a + b + c) / 3.0
+    p = math.sqrt(((a - q) ** 2 + (b - q) ** 2 + (c - q) ** 2 + 2.0 * off) / 6.0)
+    if p < 1e-12:
+        return math.sqrt(max(q, 0.0))
+    a, b, c = (a - q) / p, (b - q) / p, (c - q) / p
+    d, e, f = d / p, e / p, f / p
+    half_det = 0.5 * (a * (b * c - f * f) - d * (d * c - f * e) + e * (d * f - b * e))
+    phi = math.acos(min(1.0, max(-1.0, half_det))) / 3.0
+    smallest = q + 2.0 * p * math.cos(phi + 2.0 * math.pi / 3.0)
+    return math.sqrt(max(smallest, 0.0))
+
+
 def _border_contact(region: np.ndarray, sl: tuple[slice, slice], shape: tuple[int, int]) -> int:
     h, w = shape
     if sl[0].start > 0 and sl[1].start > 0 and sl[0].stop < h and sl[1].stop < w:
@@ -487,20 +556,23 @@ def _drop_big_structures(fg: np.ndarray, dz: np.ndarray, f: float, params: Segme
     return fg & ~big, big
 
 
-def _hand_region(comp: np.ndarray, dc: np.ndarray, near: float, sl: tuple[slice, slice],
-                 shape: tuple[int, int], fx: float, fy: float, params: SegmentationParams,
-                 big: np.ndarray | None = None):
+def _hand_region_in_band(comp: np.ndarray, dc: np.ndarray, near: float,
+                         sl: tuple[slice, slice], shape: tuple[int, int], fx: float, fy: float,
+                         params: SegmentationParams, big: np.ndarray | None, cx: float,
+                         cy: float):
     """The hand part of one blob (cropped to its box), or None when it is not hand-like.
 
     ``big`` (full working image, or None) marks the removed large structures; a piece mostly
-    within ``fringe_px`` of them is their rim. Returns ``(near_mm, sl, comp, band, hand,
-    band_mm, touch)``: the band is tightened until the piece holding the blob's nearest pixels
-    is at most ``max_hand_area_mm2``; ``touch`` is ``big`` grown by one pixel on the box ``sl``
-    (None without ``big``). The band is ``comp`` itself (the same object) when it is the whole
-    blob.
+    within ``fringe_px`` of them is their rim. A piece flatter than ``max_flat_rms_mm`` (the
+    working image's principal point ``cx, cy``) is a flat surface. Returns ``(near_mm, sl, comp,
+    band, hand, band_mm, touch)``: the band is tightened until the piece holding the blob's
+    nearest pixels is at most ``max_hand_area_mm2``; ``touch`` is ``big`` grown by one pixel on
+    the box ``sl`` (None without ``big``). The band is ``comp`` itself (the same object) when it
+    is the whole blob. When no piece is hand-like but some were flat, returns the flat pieces
+    (a bool mask on the box) instead of None.
     """
     band_mm = params.hand_depth_band_mm
-    fringe = touch = None
+    fringe = touch = flat = None
     f_mean = 0.5 * (fx + fy)
     n_comp = cv2.countNonZero(comp.view(np.uint8))
     for _ in range(params.band_tightening_steps + 1):
@@ -540,11 +612,57 @@ def _hand_region(comp: np.ndarray, dc: np.ndarray, near: float, sl: tuple[slice,
                 if np.count_nonzero(piece & fringe) > params.max_fringe_fraction * z.size:
                     # The rim left over from a removed large structure (a torso's edge).
                     continue
+            if params.max_flat_rms_mm > 0:
+                pv, pu = _nonzero(piece)
+                if plane_rms_mm(pu + sl[1].start, pv + sl[0].start, z, fx, fy, cx,
+                                cy) < params.max_flat_rms_mm:
+                    flat = piece if flat is None else flat | piece
+                    continue
             return (float(z_min[k]), sl, comp, band, piece, band_mm + near - float(z_min[k]),
                     touch)
         if not too_big:
-            return None
+            break
         band_mm *= params.band_tightening
+    return flat
+
+
+def _hand_region(comp: np.ndarray, dc: np.ndarray, near: float, sl: tuple[slice, slice],
+                 shape: tuple[int, int], fx: float, fy: float, params: SegmentationParams,
+                 big: np.ndarray | None = None, cx: float = 0.0, cy: float = 0.0):
+    """The hand part of one blob, as :func:`_hand_region_in_band` finds it; or None.
+
+    A flat surface nearer than the hand (a table top that dropouts cut off from the rest of the
+    table, joined to the hand's blob) holds the depth band: its plane is fitted to the flat
+    pieces, every pixel of the blob within ``flat_inlier_mm`` of that plane is cut off, and the
+    rest's nearest sizeable piece is searched again (twice at most).
+    """
+    for _ in range(3):
+        region = _hand_region_in_band(comp, dc, near, sl, shape, fx, fy, params, big, cx, cy)
+        if not isinstance(region, np.ndarray):
+            return region
+        pv, pu = _nonzero(region)
+        origin = np.array([sl[1].start, sl[0].start])
+        centroid, normal = fit_plane(surface_points_mm(
+            pu + origin[0], pv + origin[1], dc[region], fx, fy, cx, cy))
+        cv_, cu_ = _nonzero(comp)
+        points = surface_points_mm(cu_ + origin[0], cv_ + origin[1], dc[comp], fx, fy, cx, cy)
+        on_plane = np.abs((points - centroid) @ normal) <= params.flat_inlier_mm
+        comp = comp.copy()
+        comp[cv_[on_plane], cu_[on_plane]] = False
+        n, lab = cv2.connectedComponents(comp.view(np.uint8), connectivity=8)
+        if n <= 1:
+            return None
+        _, order = _pieces_by_depth(lab, n, dc)
+        for k in order:
+            piece = lab == k
+            z = dc[piece]
+            area = float(np.add.reduce(z.astype(np.float64) ** 2)) / (fx * fy)
+            if area >= params.min_hand_area_mm2:
+                kth = min(z.size - 1, int(z.size * params.near_percentile / 100.0))
+                comp, near = piece, float(np.partition(z, kth)[kth])
+                break
+        else:
+            return None
     return None
 
 
@@ -1023,7 +1141,8 @@ def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
         sl = (slice(int(at[0]) // w, int(at[-1]) // w + 1),
               slice(int(xs.min()), int(xs.max()) + 1))
         comp = labels[sl] == lab
-        r = _hand_region(comp, dbig[sl], near, sl, (h, w), fx, fy, params, big)
+        r = _hand_region(comp, dbig[sl], near, sl, (h, w), fx, fy, params, big,
+                         float(intrinsics.cx) / step, float(intrinsics.cy) / step)
         if r is not None:
             found.append(r)
     best = found[0] if found else None

@@ -18,8 +18,10 @@ from ihpe_ros.segmentation import (
     HandSegment,
     SegmentationParams,
     palm_from_mask,
+    plane_rms_mm,
     regrow_fingers,
     segment_hand,
+    surface_points_mm,
 )
 
 REAL = Path(__file__).resolve().parents[1].parent / 'shared' / 'real'
@@ -256,6 +258,62 @@ def test_hand_whose_forearm_joins_a_table_is_found():
     assert seg.found, seg.reason
     assert iou(seg.mask, hand) > 0.7
     assert not (seg.mask & table).any()
+
+
+def test_plane_rms_is_the_distance_to_the_best_plane():
+    rng = np.random.default_rng(3)
+    intr = MSRA_INTRINSICS
+    u = rng.uniform(0, 320, 3000)
+    v = rng.uniform(0, 240, 3000)
+    # A tilted plane n . X = 420 mm seen through the camera: z = 420 / (n . ray).
+    n = np.array([0.2, -0.8, 0.56])
+    n /= np.linalg.norm(n)
+    ray = np.stack([(u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, np.ones_like(u)])
+    z_plane = 420.0 / (n @ ray)
+    noise = rng.normal(0.0, 0.7, u.size)
+    rms = plane_rms_mm(u, v, z_plane + noise, intr.fx, intr.fy, intr.cx, intr.cy,
+                       max_points=10**6)
+    points = surface_points_mm(u, v, z_plane + noise, intr.fx, intr.fy, intr.cx, intr.cy)
+    points -= points.mean(axis=0)
+    reference = np.sqrt(np.linalg.eigvalsh(points.T @ points / len(points))[0])
+    assert rms == pytest.approx(reference, rel=1e-6)
+    # Depth noise of 0.7 mm moves the points ~0.7 |n_z| mm off the plane.
+    assert 0.3 < rms < 0.7
+    assert plane_rms_mm(u, v, z_plane, intr.fx, intr.fy, intr.cx, intr.cy) < 1e-6
+    # Every k-th point of 3000 (at most 512) gives the same answer to within the noise.
+    assert plane_rms_mm(u, v, z_plane + noise, intr.fx, intr.fy, intr.cx, intr.cy) == (
+        pytest.approx(rms, rel=0.15))
+    bumpy = z_plane + 10.0 * np.sin(u / 15.0)
+    assert plane_rms_mm(u, v, bumpy, intr.fx, intr.fy, intr.cx, intr.cy) > 4.0
+    assert plane_rms_mm(u[:2], v[:2], z_plane[:2], intr.fx, intr.fy, intr.cx, intr.cy) == np.inf
+
+
+# Frames of the live-like evaluation set (``ihpe-ros evaluate --synthetic --scene --cameras
+# both``, seed 8008) in which a patch of the table's near edge, cut off the rest of the table by
+# dropouts and nearer than the hand, was taken for the hand (IoU 0), and in the first its blob
+# also held the hand (IoU 0.11): (camera, gesture, frame).
+TABLE_PATCH_FRAMES = (('msra', '2', 2), ('msra', 'MP', 0), ('realsense', 'I', 1),
+                      ('realsense', 'RP', 4), ('realsense', 'Y', 0))
+
+
+@pytest.mark.parametrize('camera, gesture, k', TABLE_PATCH_FRAMES)
+def test_a_flat_patch_nearer_than_the_hand_is_not_the_hand(camera, gesture, k):
+    synth = pytest.importorskip('ihpe_ros.synth')
+    from ihpe_ros.tracker import TrackerConfig, decimate, decimation_factor
+
+    seed, intr = (8008, MSRA_INTRINSICS) if camera == 'msra' else (8008 + 7919, 'realsense')
+    frame = list(synth.generate_frames([8], k + 1, seed, intrinsics=intr, scene=True,
+                                       gestures=[gesture]))[k]
+    depth, intr = frame.depth_mm.astype(np.float32), frame.intrinsics
+    factor = decimation_factor(intr.width, TrackerConfig().max_width)
+    truth = frame.mask[::factor, ::factor]
+    if factor > 1:
+        depth, intr = decimate(depth, intr, factor)
+    without = segment_hand(depth, intr, SegmentationParams(max_flat_rms_mm=0.0))
+    assert not without.found or iou(without.mask, truth) < 0.2
+    seg = segment_hand(depth, intr)
+    assert seg.found, seg.reason
+    assert iou(seg.mask, truth) > 0.45
 
 
 def _real_frames():
