@@ -25,7 +25,7 @@ hand_gestures:
     min_hold_frames: 2           # 1..100
     min_hold_ms: 60.0            # 0..5000
     zoom_min_frames: 2           # 1..100
-    zoom_min_spread_mm: 30.0     # 1..300
+    zoom_min_spread_mm: 60.0     # 1..300
     zoom_start_mm: 12.0          # 0..200
     zoom_follow_mm: 12.0         # 0..100
     zoom_grace_frames: 5         # 0..100

@@ -77,7 +77,7 @@ def test_zoom_scale_relative_to_start():
 def test_zoom_index_middle_and_not_for_open_hand():
     pair = np.array([True, True, False, False, False])
     frames = [tips(33 * k, stretched=pair, spread_mm=s, pair=(1, 0)) for k, s in
-              enumerate([40, 40, 20])]
+              enumerate([80, 80, 40])]
     assert [round(e.scale, 2) for _, e in run(frames)] == [0.5]
     assert run([tips(33 * k, spread_mm=40 + k) for k in range(6)]) == []
 
@@ -169,16 +169,16 @@ def test_zoom_other_pair_for_a_frame_is_a_miss_once_the_zoom_runs():
     # The index named the middle for one frame: no event then, and the zoom goes on.
     assert [(t, round(e.scale, 2)) for t, e in run(frames)] == [(66, 1.5), (132, 2.0)]
     # Held longer than the grace, the other pair starts a zoom of its own.
-    frames = frames[:3] + [tips(33 * (3 + k), stretched=index_middle, spread_mm=30, pair=(1, 0))
+    frames = frames[:3] + [tips(33 * (3 + k), stretched=index_middle, spread_mm=70, pair=(1, 0))
                            for k in range(8)]
     events = [e for _, e in run(frames, zoom_grace_frames=2)]
     assert events[0].fingers == (4, 0) and events[-1].fingers == (0, 1)
     # Before the zoom runs (d0 just taken, no event yet), the other pair restarts at once.
-    frames = [tips(0, stretched=thumb_index, spread_mm=60),
-              tips(33, stretched=thumb_index, spread_mm=60),
-              tips(66, stretched=index_middle, spread_mm=40, pair=(1, 0)),
-              tips(99, stretched=index_middle, spread_mm=40, pair=(1, 0)),
-              tips(132, stretched=index_middle, spread_mm=60, pair=(1, 0))]
+    frames = [tips(0, stretched=thumb_index, spread_mm=80),
+              tips(33, stretched=thumb_index, spread_mm=80),
+              tips(66, stretched=index_middle, spread_mm=60, pair=(1, 0)),
+              tips(99, stretched=index_middle, spread_mm=60, pair=(1, 0)),
+              tips(132, stretched=index_middle, spread_mm=90, pair=(1, 0))]
     assert [(round(e.scale, 2), e.fingers) for _, e in run(frames)] == [(1.5, (0, 1))]
     # A pair whose start spread is too small to zoom does not hold the other pair back.
     frames = ([tips(33 * k, stretched=index_middle, spread_mm=12, pair=(1, 0)) for k in range(5)]
@@ -247,6 +247,11 @@ def test_no_zoom_from_a_start_spread_under_the_minimum():
     assert GestureConfig().zoom_min_spread_mm > GestureConfig().press_mm
     assert [round(e.scale, 2) for _, e in run(frames, zoom_min_spread_mm=20.0)] == [1.43, 2.14,
                                                                                  2.86]
+    # Half-bent index and thumb closing from a click's ready spread (~50 mm): no zoom-out by
+    # default; with the earlier 30 mm minimum they gave one.
+    closing = [tips(33 * k, stretched=two, spread_mm=s) for k, s in enumerate([50, 50, 40, 30])]
+    assert run(closing) == []
+    assert [round(e.scale, 2) for _, e in run(closing, zoom_min_spread_mm=30.0)] == [0.8, 0.6]
     with pytest.raises(ValueError, match='zoom_start_mm'):
         GestureConfig(zoom_start_mm=-1.0)
 

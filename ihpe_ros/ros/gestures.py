@@ -19,16 +19,18 @@ or more makes it a median too, at the cost of a later start, which measured wors
 sequences). The zoom shows once ``d`` has moved at least ``zoom_start_mm`` (default 12 mm) away
 from ``d0``, as touch screens wait for a pinch to move beyond a slop before they zoom, so that
 fingertip jitter of a still pair is no zoom; from then on every frame with the pose held emits
-``scale = d / d0``. No zoom starts from ``d0 < zoom_min_spread_mm`` (default 30 mm, a little above
-the press distance: two tips that close are a pinch, not a zoom). A frame where the pair is not
-seen (the tracker misses or misnames a finger now and then; once a zoom runs, a frame showing the
-other pair, or a thumb-index distance under ``press_mm`` not yet held long enough to press, counts
-as such a frame) emits nothing but keeps the zoom for up to ``zoom_grace_frames`` such frames in a
-row (default 5, 167 ms at 30 Hz); after more, a pinch presses or the hand is lost, the zoom ends.
-No zoom during a pinch. The finger names follow the baseline, which swaps fingers now and then (a
-thumb taken for the middle finger): once a zoom runs, a frame showing the other pair with both tips
-within ``zoom_follow_mm`` (default 12 mm) of the running pair's last tips, in either order, is the
-same two fingers, and the zoom goes on with them under the new names.
+``scale = d / d0``. No zoom starts from ``d0 < zoom_min_spread_mm`` (default 60 mm: two tips that
+close are a pinch on its way, not a zoom; the tracker takes the half-bent index and thumb of a
+click's ready pose, ~50 mm apart, for stretched now and then, and they close to press). A frame
+where the pair is not seen (the tracker misses or misnames a finger now and then; once a zoom runs,
+a frame showing the other pair, or a thumb-index distance under ``press_mm`` not yet held long
+enough to press, counts as such a frame) emits nothing but keeps the zoom for up to
+``zoom_grace_frames`` such frames in a row (default 5, 167 ms at 30 Hz); after more, a pinch
+presses or the hand is lost, the zoom ends. No zoom during a pinch. The finger names follow the
+baseline, which swaps fingers now and then (a thumb taken for the middle finger): once a zoom runs,
+a frame showing the other pair with both tips within ``zoom_follow_mm`` (default 12 mm) of the
+running pair's last tips, in either order, is the same two fingers, and the zoom goes on with them
+under the new names.
 
 Published by the gestures node (and ``ihpe-ros replay --gestures``), stamped with the fingertips'
 header (the input depth image's stamp and frame):
@@ -93,7 +95,7 @@ class GestureConfig:
     min_hold_frames: int = 2
     min_hold_ms: float = 60.0
     zoom_min_frames: int = 2
-    zoom_min_spread_mm: float = 30.0
+    zoom_min_spread_mm: float = 60.0
     zoom_grace_frames: int = 5
     zoom_median_frames: int = 3
     zoom_start_mm: float = 12.0

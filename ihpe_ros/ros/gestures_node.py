@@ -47,7 +47,7 @@ GESTURE_PARAMETERS: dict[str, tuple[Any, str, tuple]] = {
     'min_hold_frames': (2, 'Frames the pinch must hold before the click', (1, 100)),
     'min_hold_ms': (60.0, 'Time the pinch must hold before the click, ms', (0.0, 5000.0)),
     'zoom_min_frames': (2, 'Frames the two-finger pose must hold before zoom starts', (1, 100)),
-    'zoom_min_spread_mm': (30.0, 'Smallest start spread for a zoom, mm', (1.0, 300.0)),
+    'zoom_min_spread_mm': (60.0, 'Smallest start spread for a zoom, mm', (1.0, 300.0)),
     'zoom_start_mm': (12.0, 'The zoom shows once the spread has moved this far from its start '
                             'spread, mm (0: at once)', (0.0, 200.0)),
     'zoom_follow_mm': (12.0, 'A running zoom goes on with the other pair when its two tips are '
