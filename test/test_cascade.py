@@ -120,23 +120,29 @@ def test_fit_rejects_too_few_frames():
         CascadedHandRegressor(**SMALL).fit(_frames(subjects=('0',), n=1)[:1])
 
 
-def test_train_command_synthetic(tmp_path, capsys):
+def _train_tiny_baseline(out, *data_args: str) -> dict:
+    """``ihpe-ros train baseline --format synthetic DATA_ARGS``, tiny forests; the manifest."""
     import argparse
     import json
 
     from ihpe_ros.commands import train
 
-    assert train.parse_subjects('0-2,5') == ['0', '1', '2', '5']
     parser = argparse.ArgumentParser()
     train.add_arguments(parser)
-    args = parser.parse_args(['baseline', '--format', 'synthetic', '--subjects', '0',
-                              '--test-subject', '8', '--frames-per-gesture', '1',
-                              '--test-frames-per-gesture', '1', '--trees', '2',
-                              '--candidates', '60', '--finger-candidates', '40',
-                              '--max-features', '20', '--n-init', '1',
-                              '--max-depth', '6', '--out', str(tmp_path / 'model')])
+    args = parser.parse_args(['baseline', '--format', 'synthetic', *data_args,
+                              '--frames-per-gesture', '1', '--trees', '2', '--candidates', '60',
+                              '--finger-candidates', '40', '--max-features', '20',
+                              '--n-init', '1', '--max-depth', '6', '--out', str(out)])
     assert train.run(args) == 0
-    manifest = json.loads((tmp_path / 'model' / 'cascade.json').read_text())
+    return json.loads((out / 'cascade.json').read_text())
+
+
+def test_train_command_synthetic(tmp_path, capsys):
+    from ihpe_ros.commands import train
+
+    assert train.parse_subjects('0-2,5') == ['0', '1', '2', '5']
+    manifest = _train_tiny_baseline(tmp_path / 'model', '--subjects', '0', '--test-subject', '8',
+                                    '--test-frames-per-gesture', '1')
     assert manifest['kind'] == 'cascade' and manifest['layout'] == 'msra'
     assert manifest['training_data']['subjects'] == ['0']
     assert manifest['held_out']['subject'] == '8'
@@ -187,7 +193,6 @@ def test_train_command_msra_leave_one_subject_out(tmp_path):
 
 def test_train_command_gestures(tmp_path):
     import argparse
-    import json
 
     from ihpe_ros.commands import train
     from ihpe_ros.synth.poses import ALL_GESTURES
@@ -197,16 +202,8 @@ def test_train_command_gestures(tmp_path):
     assert train.parse_gestures('5,click') == ('5', 'click')
     with pytest.raises(argparse.ArgumentTypeError, match='unknown gestures'):
         train.parse_gestures('5,pinch')
-    parser = argparse.ArgumentParser()
-    train.add_arguments(parser)
-    args = parser.parse_args(['baseline', '--format', 'synthetic', '--subjects', '0,1',
-                              '--gestures', 'click,zoom,5', '--frames-per-gesture', '1',
-                              '--trees', '2', '--candidates', '60',
-                              '--finger-candidates', '40', '--max-features', '20',
-                              '--n-init', '1', '--max-depth', '6',
-                              '--out', str(tmp_path / 'model')])
-    assert train.run(args) == 0
-    manifest = json.loads((tmp_path / 'model' / 'cascade.json').read_text())
+    manifest = _train_tiny_baseline(tmp_path / 'model', '--subjects', '0,1',
+                                    '--gestures', 'click,zoom,5')
     assert manifest['training_data']['gestures'] == ['click', 'zoom', '5']
     assert manifest['n_training_frames'] == 6
 
