@@ -352,48 +352,38 @@ def palm_from_mask(mask: np.ndarray) -> tuple[np.ndarray, float]:
 
 def surface_points_mm(u: np.ndarray, v: np.ndarray, z: np.ndarray, fx: float, fy: float,
                       cx: float, cy: float) -> np.ndarray:
-    """Camera-frame points (N, 3) float64 mm of pixels ``(u, v)`` (N,) at depths ``z`` (N,) mm,
-    through the intrinsics ``fx, fy, cx, cy`` of their image."""
-    z = np.asarray(z, np.float64)
-    points = np.empty((z.size, 3))
-    points[:, 0] = (np.asarray(u, np.float64) - cx) * z / fx
-    points[:, 1] = (np.asarray(v, np.float64) - cy) * z / fy
-    points[:, 2] = z
+    """Camera-frame points of pixels ``(u, v)`` (N,) at depths ``z`` (N,) mm, through the
+    intrinsics ``fx, fy, cx, cy`` of their image: (3, N) float64 mm, rows x, y, z (so that the
+    sums over the points run on contiguous memory)."""
+    points = np.empty((3, np.size(z)))
+    np.copyto(points[2], z)
+    np.subtract(u, cx, out=points[0])
+    np.subtract(v, cy, out=points[1])
+    points[0] *= points[2] / fx
+    points[1] *= points[2] / fy
     return points
 
 
+def _centroid_and_covariance(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean (3,) and covariance (3, 3) of (3, N) points."""
+    centroid = points.sum(axis=1) / points.shape[1]
+    centred = points - centroid[:, None]
+    return centroid, (centred @ centred.T) / points.shape[1]
+
+
 def fit_plane(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Least-squares plane of (N, 3) points, mm: ``(centroid (3,), unit normal (3,))``."""
-    centroid = points.mean(axis=0)
-    centred = points - centroid
-    return centroid, np.linalg.eigh(centred.T @ centred)[1][:, 0]
+    """Least-squares plane of (3, N) points, mm: ``(centroid (3,), unit normal (3,))``."""
+    centroid, cov = _centroid_and_covariance(points)
+    return centroid, np.linalg.eigh(cov)[1][:, 0]
 
 
-def plane_rms_mm(u: np.ndarray, v: np.ndarray, z: np.ndarray, fx: float, fy: float, cx: float,
-                 cy: float, max_points: int = 512) -> float:
-    """RMS distance (mm) of the surface points of pixels ``(u, v)`` (N,) at depths ``z`` (N,)
-    mm to their least-squares plane: the square root of the smallest eigenvalue of the points'
-    covariance (closed form for a symmetric 3x3 matrix); inf for fewer than three points.
-
-    Of more than ``max_points`` points, every k-th is used (the smallest k that leaves at most
-    that many): the same surface, sampled evenly, at a fraction of the cost.
-    """
-    n = int(np.size(z))
-    if n < 3:
+def plane_rms_mm(points: np.ndarray) -> float:
+    """RMS distance (mm) of (3, N) points to their least-squares plane: the square root of the
+    smallest eigenvalue of their covariance (closed form for a symmetric 3x3 matrix); inf for
+    fewer than three points."""
+    if points.shape[1] < 3:
         return math.inf
-    if n > max_points:
-        k = -(-n // max_points)
-        u, v, z = u[::k], v[::k], z[::k]
-        n = int(z.size)
-    # (3, N) rows x, y, z: row sums and the product below run on contiguous memory.
-    rows = np.empty((3, n))
-    np.copyto(rows[2], z)
-    np.subtract(u, cx, out=rows[0])
-    np.subtract(v, cy, out=rows[1])
-    rows[0] *= rows[2] / fx
-    rows[1] *= rows[2] / fy
-    rows -= (rows.sum(axis=1) / n)[:, None]
-    cov = (rows @ rows.T) / n
+    cov = _centroid_and_covariance(points)[1]
     a, b, c = float(cov[0, 0]), float(cov[1, 1]), float(cov[2, 2])
     d, e, f = float(cov[0, 1]), float(cov[0, 2]), float(cov[1, 2])
     off = d * d + e * e + f * f
@@ -613,9 +603,13 @@ def _hand_region_in_band(comp: np.ndarray, dc: np.ndarray, near: float,
                     # The rim left over from a removed large structure (a torso's edge).
                     continue
             if params.max_flat_rms_mm > 0:
+                # Every k-th pixel, at most 512: the same surface sampled evenly, a few times
+                # cheaper on a large piece.
                 pv, pu = _nonzero(piece)
-                if plane_rms_mm(pu + sl[1].start, pv + sl[0].start, z, fx, fy, cx,
-                                cy) < params.max_flat_rms_mm:
+                step = max(1, -(-z.size // 512))
+                points = surface_points_mm(pu[::step] + sl[1].start, pv[::step] + sl[0].start,
+                                           z[::step], fx, fy, cx, cy)
+                if plane_rms_mm(points) < params.max_flat_rms_mm:
                     flat = piece if flat is None else flat | piece
                     continue
             return (float(z_min[k]), sl, comp, band, piece, band_mm + near - float(z_min[k]),
@@ -646,7 +640,7 @@ def _hand_region(comp: np.ndarray, dc: np.ndarray, near: float, sl: tuple[slice,
             pu + origin[0], pv + origin[1], dc[region], fx, fy, cx, cy))
         cv_, cu_ = _nonzero(comp)
         points = surface_points_mm(cu_ + origin[0], cv_ + origin[1], dc[comp], fx, fy, cx, cy)
-        on_plane = np.abs((points - centroid) @ normal) <= params.flat_inlier_mm
+        on_plane = np.abs(normal @ (points - centroid[:, None])) <= params.flat_inlier_mm
         comp = comp.copy()
         comp[cv_[on_plane], cu_[on_plane]] = False
         n, lab = cv2.connectedComponents(comp.view(np.uint8), connectivity=8)

@@ -17,6 +17,7 @@ from ihpe_ros.errors import ImageDecodeError
 from ihpe_ros.segmentation import (
     HandSegment,
     SegmentationParams,
+    fit_plane,
     palm_from_mask,
     plane_rms_mm,
     regrow_fingers,
@@ -260,7 +261,7 @@ def test_hand_whose_forearm_joins_a_table_is_found():
     assert not (seg.mask & table).any()
 
 
-def test_plane_rms_is_the_distance_to_the_best_plane():
+def test_plane_fit_and_rms_are_the_distance_to_the_best_plane():
     rng = np.random.default_rng(3)
     intr = MSRA_INTRINSICS
     u = rng.uniform(0, 320, 3000)
@@ -271,21 +272,24 @@ def test_plane_rms_is_the_distance_to_the_best_plane():
     ray = np.stack([(u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, np.ones_like(u)])
     z_plane = 420.0 / (n @ ray)
     noise = rng.normal(0.0, 0.7, u.size)
-    rms = plane_rms_mm(u, v, z_plane + noise, intr.fx, intr.fy, intr.cx, intr.cy,
-                       max_points=10**6)
-    points = surface_points_mm(u, v, z_plane + noise, intr.fx, intr.fy, intr.cx, intr.cy)
-    points -= points.mean(axis=0)
-    reference = np.sqrt(np.linalg.eigvalsh(points.T @ points / len(points))[0])
+
+    def points(z):
+        return surface_points_mm(u, v, z, intr.fx, intr.fy, intr.cx, intr.cy)
+
+    assert np.allclose(points(z_plane), ray * z_plane)
+    rms = plane_rms_mm(points(z_plane + noise))
+    centred = points(z_plane + noise).T - points(z_plane + noise).mean(axis=1)
+    reference = np.sqrt(np.linalg.eigvalsh(centred.T @ centred / len(centred))[0])
     assert rms == pytest.approx(reference, rel=1e-6)
     # Depth noise of 0.7 mm moves the points ~0.7 |n_z| mm off the plane.
     assert 0.3 < rms < 0.7
-    assert plane_rms_mm(u, v, z_plane, intr.fx, intr.fy, intr.cx, intr.cy) < 1e-6
-    # Every k-th point of 3000 (at most 512) gives the same answer to within the noise.
-    assert plane_rms_mm(u, v, z_plane + noise, intr.fx, intr.fy, intr.cx, intr.cy) == (
-        pytest.approx(rms, rel=0.15))
-    bumpy = z_plane + 10.0 * np.sin(u / 15.0)
-    assert plane_rms_mm(u, v, bumpy, intr.fx, intr.fy, intr.cx, intr.cy) > 4.0
-    assert plane_rms_mm(u[:2], v[:2], z_plane[:2], intr.fx, intr.fy, intr.cx, intr.cy) == np.inf
+    assert plane_rms_mm(points(z_plane)) < 1e-3    # float rounding of a covariance ~1e5 mm^2
+    centroid, normal = fit_plane(points(z_plane))
+    assert abs(abs(normal @ n) - 1.0) < 1e-9 and abs(n @ centroid - 420.0) < 1e-6
+    # Every 6th point gives the same answer to within the noise (the segmentation samples so).
+    assert plane_rms_mm(points(z_plane + noise)[:, ::6]) == pytest.approx(rms, rel=0.15)
+    assert plane_rms_mm(points(z_plane + 10.0 * np.sin(u / 15.0))) > 4.0
+    assert plane_rms_mm(points(z_plane)[:, :2]) == np.inf
 
 
 # Frames of the live-like evaluation set (``ihpe-ros evaluate --synthetic --scene --cameras
