@@ -25,8 +25,9 @@ index+little; ``L`` thumb+index; ``MP`` middle+little; ``RP`` ring+little; ``T``
 Besides these, the two poses the gestures node reads (:data:`HMI_GESTURES`): ``click``, a
 thumb-index pinch anywhere between touching and ~50 mm open with the other three fingers relaxed,
 and ``zoom``, index and thumb straight at any spread with the other three folded. They are the
-key poses of the scripted click and zoom sequences (:mod:`ihpe_ros.synth.sequences`); training
-on them too teaches the baseline the poses its users make.
+key poses of the scripted click and zoom sequences (:mod:`ihpe_ros.synth.sequences`), which
+``ihpe-ros train --gestures all`` adds to the training set (measured in the README: within a
+retrain's noise, so the shipped models keep the 17).
 """
 
 from __future__ import annotations
@@ -47,6 +48,7 @@ __all__ = [
     'HMI_GESTURES',
     'click_key_angles',
     'hmi_angles',
+    'zoom_key_angles',
     'STRETCH_FLEX_DEG',
     'gesture_angles',
     'pinch_angles',
