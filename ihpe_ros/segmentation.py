@@ -634,15 +634,13 @@ def _hand_region(comp: np.ndarray, dc: np.ndarray, near: float, sl: tuple[slice,
         region = _hand_region_in_band(comp, dc, near, sl, shape, fx, fy, params, big, cx, cy)
         if not isinstance(region, np.ndarray):
             return region
-        pv, pu = _nonzero(region)
-        origin = np.array([sl[1].start, sl[0].start])
-        centroid, normal = fit_plane(surface_points_mm(
-            pu + origin[0], pv + origin[1], dc[region], fx, fy, cx, cy))
-        cv_, cu_ = _nonzero(comp)
-        points = surface_points_mm(cu_ + origin[0], cv_ + origin[1], dc[comp], fx, fy, cx, cy)
+        # The blob's pixels (box coordinates, row-major as ``dc[comp]``), the flat ones among them.
+        bv, bu = _nonzero(comp)
+        points = surface_points_mm(bu + sl[1].start, bv + sl[0].start, dc[comp], fx, fy, cx, cy)
+        centroid, normal = fit_plane(points[:, region[bv, bu]])
         on_plane = np.abs(normal @ (points - centroid[:, None])) <= params.flat_inlier_mm
         comp = comp.copy()
-        comp[cv_[on_plane], cu_[on_plane]] = False
+        comp[bv[on_plane], bu[on_plane]] = False
         n, lab = cv2.connectedComponents(comp.view(np.uint8), connectivity=8)
         if n <= 1:
             return None
