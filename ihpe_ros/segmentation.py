@@ -546,6 +546,21 @@ def _drop_big_structures(fg: np.ndarray, dz: np.ndarray, f: float, params: Segme
     return fg & ~big, big
 
 
+def _is_flat(piece: np.ndarray, z: np.ndarray, sl: tuple[slice, slice], fx: float, fy: float,
+             cx: float, cy: float, params: SegmentationParams) -> bool:
+    """Whether a piece (bool mask on the box ``sl``, depths ``z`` = ``dc[piece]``) is a flat
+    surface: its points within ``max_flat_rms_mm`` RMS of one plane (never, when that is 0)."""
+    if params.max_flat_rms_mm <= 0:
+        return False
+    # Every k-th pixel, at most 512: the same surface sampled evenly, a few times cheaper on a
+    # large piece.
+    pv, pu = _nonzero(piece)
+    step = max(1, -(-z.size // 512))
+    points = surface_points_mm(pu[::step] + sl[1].start, pv[::step] + sl[0].start, z[::step],
+                               fx, fy, cx, cy)
+    return plane_rms_mm(points) < params.max_flat_rms_mm
+
+
 def _hand_region_in_band(comp: np.ndarray, dc: np.ndarray, near: float,
                          sl: tuple[slice, slice], shape: tuple[int, int], fx: float, fy: float,
                          params: SegmentationParams, big: np.ndarray | None, cx: float,
@@ -602,16 +617,9 @@ def _hand_region_in_band(comp: np.ndarray, dc: np.ndarray, near: float,
                 if np.count_nonzero(piece & fringe) > params.max_fringe_fraction * z.size:
                     # The rim left over from a removed large structure (a torso's edge).
                     continue
-            if params.max_flat_rms_mm > 0:
-                # Every k-th pixel, at most 512: the same surface sampled evenly, a few times
-                # cheaper on a large piece.
-                pv, pu = _nonzero(piece)
-                step = max(1, -(-z.size // 512))
-                points = surface_points_mm(pu[::step] + sl[1].start, pv[::step] + sl[0].start,
-                                           z[::step], fx, fy, cx, cy)
-                if plane_rms_mm(points) < params.max_flat_rms_mm:
-                    flat = piece if flat is None else flat | piece
-                    continue
+            if _is_flat(piece, z32, sl, fx, fy, cx, cy, params):
+                flat = piece if flat is None else flat | piece
+                continue
             return (float(z_min[k]), sl, comp, band, piece, band_mm + near - float(z_min[k]),
                     touch)
         if not too_big:
@@ -1076,6 +1084,7 @@ def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
     d = np.ascontiguousarray(d_full[::step, ::step])
     h, w = d.shape
     fx, fy = float(intrinsics.fx) / step, float(intrinsics.fy) / step
+    cx, cy = float(intrinsics.cx) / step, float(intrinsics.cy) / step
     # cv2.inRange is False for NaN; the bounds rounded to float32 as numpy would compare them.
     lo32, hi32 = float(np.float32(params.min_depth_mm)), float(np.float32(params.max_depth_mm))
     valid8 = cv2.inRange(d, lo32, hi32)
@@ -1133,8 +1142,7 @@ def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
         sl = (slice(int(at[0]) // w, int(at[-1]) // w + 1),
               slice(int(xs.min()), int(xs.max()) + 1))
         comp = labels[sl] == lab
-        r = _hand_region(comp, dbig[sl], near, sl, (h, w), fx, fy, params, big,
-                         float(intrinsics.cx) / step, float(intrinsics.cy) / step)
+        r = _hand_region(comp, dbig[sl], near, sl, (h, w), fx, fy, params, big, cx, cy)
         if r is not None:
             found.append(r)
     best = found[0] if found else None
@@ -1157,6 +1165,9 @@ def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
     zz = dc[hand]
     z_ref = float(_median(zz))
     moved = _reanchor_on_fingers(comp, dc, band, hand, near, fx, fy, params, z_ref)
+    if moved is not None and _is_flat(moved[1], dc[moved[1]], sl, fx, fy, cx, cy, params):
+        # The "fingers" beyond the band were the speckle of a flat surface (a table's edge).
+        moved = None
     if moved is not None:
         band, hand, near, far_mm = moved
         vv, uu = _nonzero(hand)

@@ -292,21 +292,25 @@ def test_plane_fit_and_rms_are_the_distance_to_the_best_plane():
     assert plane_rms_mm(points(z_plane)[:, :2]) == np.inf
 
 
-# Frames of the live-like evaluation set (``ihpe-ros evaluate --synthetic --scene --cameras
-# both``, seed 8008) in which a patch of the table's near edge, cut off the rest of the table by
-# dropouts and nearer than the hand, was taken for the hand (IoU 0), and in the first its blob
-# also held the hand (IoU 0.11): (camera, gesture, frame).
-TABLE_PATCH_FRAMES = (('msra', '2', 2), ('msra', 'MP', 0), ('realsense', 'I', 1),
-                      ('realsense', 'RP', 4), ('realsense', 'Y', 0))
+# Frames in which a patch of the table's near edge, cut off the rest of the table by dropouts and
+# nearer than the hand, was taken for the hand (IoU 0; in the first, its blob also held the hand:
+# IoU 0.11): (subject, seed, camera, gesture, frame). The first five are of the live-like
+# evaluation set (``ihpe-ros evaluate --synthetic --scene --cameras both``, seed 8008); in the
+# last two (a training subject's unseen frame, and subject 8 with another seed) the hand was
+# found, but the band then moved to the table's speckle, which looked like fingers beyond it.
+TABLE_PATCH_FRAMES = ((8, 8008, 'msra', '2', 2), (8, 8008, 'msra', 'MP', 0),
+                      (8, 8008, 'realsense', 'I', 1), (8, 8008, 'realsense', 'RP', 4),
+                      (8, 8008, 'realsense', 'Y', 0), (1, 77, 'realsense', '4', 0),
+                      (8, 2, 'realsense', '1', 0))
 
 
-@pytest.mark.parametrize('camera, gesture, k', TABLE_PATCH_FRAMES)
-def test_a_flat_patch_nearer_than_the_hand_is_not_the_hand(camera, gesture, k):
+@pytest.mark.parametrize('subject, seed, camera, gesture, k', TABLE_PATCH_FRAMES)
+def test_a_flat_patch_nearer_than_the_hand_is_not_the_hand(subject, seed, camera, gesture, k):
     synth = pytest.importorskip('ihpe_ros.synth')
     from ihpe_ros.tracker import TrackerConfig, decimate, decimation_factor
 
-    seed, intr = (8008, MSRA_INTRINSICS) if camera == 'msra' else (8008 + 7919, 'realsense')
-    frame = list(synth.generate_frames([8], k + 1, seed, intrinsics=intr, scene=True,
+    seed, intr = (seed, MSRA_INTRINSICS) if camera == 'msra' else (seed + 7919, 'realsense')
+    frame = list(synth.generate_frames([subject], k + 1, seed, intrinsics=intr, scene=True,
                                        gestures=[gesture]))[k]
     depth, intr = frame.depth_mm.astype(np.float32), frame.intrinsics
     factor = decimation_factor(intr.width, TrackerConfig().max_width)
