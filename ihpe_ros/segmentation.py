@@ -546,6 +546,13 @@ def _drop_big_structures(fg: np.ndarray, dz: np.ndarray, f: float, params: Segme
     return fg & ~big, big
 
 
+def _near_end(z: np.ndarray, params: SegmentationParams) -> float:
+    """A blob's near end: the ``near_percentile`` percentile of its depths ``z`` (N,) mm,
+    robust to single spikes."""
+    kth = min(z.size - 1, int(z.size * params.near_percentile / 100.0))
+    return float(np.partition(z, kth)[kth])
+
+
 def _is_flat(piece: np.ndarray, z: np.ndarray, sl: tuple[slice, slice], fx: float, fy: float,
              cx: float, cy: float, params: SegmentationParams) -> bool:
     """Whether a piece (bool mask on the box ``sl``, depths ``z`` = ``dc[piece]``) is a flat
@@ -658,8 +665,7 @@ def _hand_region(comp: np.ndarray, dc: np.ndarray, near: float, sl: tuple[slice,
             z = dc[piece]
             area = float(np.add.reduce(z.astype(np.float64) ** 2)) / (fx * fy)
             if area >= params.min_hand_area_mm2:
-                kth = min(z.size - 1, int(z.size * params.near_percentile / 100.0))
-                comp, near = piece, float(np.partition(z, kth)[kth])
+                comp, near = piece, _near_end(z, params)
                 break
         else:
             return None
@@ -1127,8 +1133,7 @@ def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
     for lab in cands:
         sel = lab_on == lab
         zc = z_on[sel]
-        kth = min(zc.size - 1, int(zc.size * params.near_percentile / 100.0))
-        crops.append((float(np.partition(zc, kth)[kth]), sel, lab))
+        crops.append((_near_end(zc, params), sel, lab))
     # Nearest first; the first hand-like region wins unless one a little behind it has far more
     # fingers (the nearest is a bare arm hanging beside the body, a ball).
     crops.sort(key=lambda c: c[0])

@@ -147,6 +147,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     verify.set_defaults(train=_train_fingers)
 
 
+def _gestures_trained(args) -> list[str] | None:
+    """The manifest's record of ``--gestures``: the synthetic gesture names, None for real data."""
+    return list(args.gestures) if args.format == 'synthetic' else None
+
+
 def _counted(frames, total: int, desc: str):
     from ihpe_ros.progress import Progress
 
@@ -240,7 +245,7 @@ def _train_baseline(args) -> int:
         'training_data': {'format': args.format, 'data': args.data, 'subjects': subjects,
                           'frames_per_gesture': args.frames_per_gesture
                           if args.format == 'synthetic' else None,
-                          'gestures': list(args.gestures) if args.format == 'synthetic' else None,
+                          'gestures': _gestures_trained(args),
                           'stride': args.stride, 'seed': args.seed,
                           'n_frames': model.n_training_frames_},
         'held_out': {'subject': args.test_subject, 'metrics': metrics},
@@ -278,7 +283,7 @@ def _train_voting(args) -> int:
                           'frames_per_gesture': args.frames_per_gesture
                           if args.format == 'synthetic' else None,
                           'scene': args.scene,
-                          'gestures': list(args.gestures) if args.format == 'synthetic' else None,
+                          'gestures': _gestures_trained(args),
                           'cameras': args.cameras, 'seed': args.seed,
                           'n_frames': model.n_training_frames_,
                           'n_samples': model.n_training_samples_},
@@ -358,7 +363,7 @@ def _train_fingers(args) -> int:
                           'frames_per_gesture': args.frames_per_gesture
                           if args.format == 'synthetic' else None,
                           'scene': args.scene,
-                          'gestures': list(args.gestures) if args.format == 'synthetic' else None,
+                          'gestures': _gestures_trained(args),
                           'cameras': args.cameras, 'seed': args.seed, 'n_frames': n_frames,
                           'n_candidates': int(len(y)),
                           'positive_fraction': float(y.mean()) if len(y) else 0.0,
