@@ -148,10 +148,13 @@ class TipMatch:
         Per true tip, the distance to its reported partner, mm; NaN where it has none.
     false_tips : int
         Reported tips left without a true partner.
+    partners : ndarray of shape (M,), int
+        Per true tip, the index of its reported partner; -1 where it has none.
     """
 
     errors_mm: np.ndarray
     false_tips: int
+    partners: np.ndarray
 
 
 def match_tips_one_to_one(tips_mm: np.ndarray, truth_mm: np.ndarray,
@@ -178,8 +181,9 @@ def match_tips_one_to_one(tips_mm: np.ndarray, truth_mm: np.ndarray,
     tips = np.asarray(tips_mm, np.float64).reshape(-1, 3)
     truth = np.asarray(truth_mm, np.float64).reshape(-1, 3)
     errors = np.full(len(truth), np.nan)
+    partners = np.full(len(truth), -1, dtype=np.intp)
     if len(tips) == 0 or len(truth) == 0:
-        return TipMatch(errors, len(tips))
+        return TipMatch(errors, len(tips), partners)
     dist = np.linalg.norm(truth[:, None, :] - tips[None, :, :], axis=2)     # (M, K)
     dist[~np.isfinite(dist)] = np.inf       # a NaN tip pairs with nothing (and counts false)
     truth_free, tip_free = np.ones(len(truth), bool), np.ones(len(tips), bool)
@@ -189,5 +193,6 @@ def match_tips_one_to_one(tips_mm: np.ndarray, truth_mm: np.ndarray,
             break
         if truth_free[row] and tip_free[col]:
             errors[row] = dist[row, col]
+            partners[row] = col
             truth_free[row] = tip_free[col] = False
-    return TipMatch(errors, int(tip_free.sum()))
+    return TipMatch(errors, int(tip_free.sum()), partners)

@@ -44,10 +44,12 @@ def test_one_to_one_matching_pairs_each_tip_once_within_the_gate():
     np.testing.assert_allclose(match.errors_mm[:2], [1.0, 2.0])
     assert np.isnan(match.errors_mm[2])          # nothing within 40 mm of the third
     assert match.false_tips == 2                 # the second near-duplicate and the far one
+    assert match.partners.tolist() == [0, 2, -1]  # which reported tip each true tip took
     # Nearest-tip matching, by contrast, lets one reported tip serve two true tips.
     assert match_tips_to_truth(tips[:1], truth[:2]).tolist() == [1.0, 29.0]
     empty = match_tips_one_to_one(np.zeros((0, 3)), truth)
     assert np.isnan(empty.errors_mm).all() and empty.false_tips == 0
+    assert empty.partners.tolist() == [-1, -1, -1]
     # A NaN tip pairs with nothing and counts as false.
     nan_tip = match_tips_one_to_one(np.array([[np.nan, 0.0, 400.0], [1.0, 0.0, 400.0]]),
                                     truth[:1])

@@ -36,11 +36,10 @@ def tip_pairs(tracker: HandTracker, frames: list) -> np.ndarray:
         estimates = result.joints_mm[FINGERTIPS][reported].astype(np.float64)
         truth = frame.joints_mm[FINGERTIPS][wanted].astype(np.float64)
         match = match_tips_one_to_one(estimates, truth, 40.0)
-        for j, error in enumerate(np.asarray(match.errors_mm)):
-            if not np.isfinite(error):
+        for j, (error, k) in enumerate(zip(match.errors_mm, match.partners)):
+            if k < 0:
                 continue
             finger = int(np.flatnonzero(wanted)[j])
-            k = int(np.argmin(np.linalg.norm(estimates - truth[j], axis=1)))
             direction = truth[j] - frame.joints_mm[FINGER_JOINTS[finger, 2]]
             direction = direction / np.linalg.norm(direction)
             offset = estimates[k] - truth[j]
