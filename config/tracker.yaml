@@ -16,6 +16,7 @@ hand_tracker:
     max_depth_m: 1.2             # read-only; m, 0.1..10
     refine: true                 # read-only; false = cascade baseline only
     verify_fingers: true         # read-only; false = finger detector thresholds only
+    learned_naming: true         # read-only; false = fingers named by Eq. 3 (nearest baseline)
     vote_radius_mm: 10.0         # read-only; mm, 2..50
     model_dir: ''                # read-only; '' = models shipped with the package
 hand_gestures:

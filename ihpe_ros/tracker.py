@@ -17,6 +17,8 @@ import numpy as np
 
 from ihpe_ros.camera import Intrinsics
 from ihpe_ros.cascade import CascadedHandRegressor
+from ihpe_ros.finger_namer import MODEL_NAME as NAMER_NAME
+from ihpe_ros.finger_namer import FingerNamer
 from ihpe_ros.finger_verifier import MODEL_NAME as VERIFIER_NAME
 from ihpe_ros.finger_verifier import FingerVerifier
 from ihpe_ros.fingers import FingerParams, assign_fingers, detect_stretched_fingers
@@ -43,6 +45,10 @@ class TrackerConfig:
         its loose candidate settings and keep the candidates that pass ``fingers``' thresholds
         or that the verifier accepts (:mod:`ihpe_ros.finger_verifier`); False uses the
         thresholds alone.
+    learned_naming : bool
+        With a finger namer loaded (``finger_namer.*`` in the model folder), name the detected
+        fingers by its learned probabilities (:mod:`ihpe_ros.finger_namer`); False (or no
+        namer) names them by the paper's Eq. 3.
     voting : VotingParams
     refine : bool
         Run the stretched-finger refinement (False gives the paper's baseline).
@@ -57,6 +63,7 @@ class TrackerConfig:
     segmentation: SegmentationParams = field(default_factory=SegmentationParams)
     fingers: FingerParams = field(default_factory=FingerParams)
     verify_fingers: bool = True
+    learned_naming: bool = True
     voting: VotingParams = field(default_factory=VotingParams)
     refine: bool = True
     near_mm: float = 50.0
@@ -177,9 +184,9 @@ class HandTracker:
     ----------
     model_dir : str or Path, optional
         Folder with ``cascade.npz/json`` and ``voting.npz/json`` (and, optionally,
-        ``finger_verifier.npz/json``); the shipped ``models/`` by default. Loading validates
-        every file (no pickle) and raises :class:`~ihpe_ros.errors.ModelFileError` naming the
-        file when one is missing or corrupt.
+        ``finger_verifier.npz/json`` and ``finger_namer.npz/json``); the shipped ``models/`` by
+        default. Loading validates every file (no pickle) and raises
+        :class:`~ihpe_ros.errors.ModelFileError` naming the file when one is missing or corrupt.
     config : TrackerConfig, optional
     cascade : CascadedHandRegressor, optional
         An already loaded baseline (instead of reading it from ``model_dir``).
@@ -189,12 +196,16 @@ class HandTracker:
         An already loaded finger verifier; by default read from ``model_dir`` when it holds
         one, else the detector's thresholds decide alone (so a tracker built from a ``cascade``
         and ``voting`` without ``model_dir`` has no verifier unless one is given here).
+    namer : FingerNamer, optional
+        An already loaded finger namer; read from ``model_dir`` like the verifier, else the
+        detected fingers are named by Eq. 3.
     """
 
     def __init__(self, model_dir: str | Path | None = None, config: TrackerConfig | None = None,
                  cascade: CascadedHandRegressor | None = None,
                  voting: VotingForest | None = None,
-                 verifier: FingerVerifier | None = None) -> None:
+                 verifier: FingerVerifier | None = None,
+                 namer: FingerNamer | None = None) -> None:
         if model_dir is None and (cascade is None or voting is None):
             from ihpe_ros.resources import models_dir
             model_dir = models_dir()
@@ -206,6 +217,10 @@ class HandTracker:
                 Path(model_dir) / f'{VERIFIER_NAME}.json').exists():
             verifier = FingerVerifier.load(model_dir)
         self.verifier = verifier
+        if namer is None and model_dir is not None and (
+                Path(model_dir) / f'{NAMER_NAME}.json').exists():
+            namer = FingerNamer.load(model_dir)
+        self.namer = namer
         self.model_load_s = time.perf_counter() - t0
         self.model_dir = Path(model_dir) if model_dir is not None else None
 
@@ -247,6 +262,42 @@ class HandTracker:
         detected = detect_stretched_fingers(segment.mask, depth, intr, params,
                                             segment.palm_center_uv)
         return detected, baseline
+
+    def detected_fingers(self, depth_mm: np.ndarray, intrinsics: Intrinsics
+                         ) -> tuple[list, np.ndarray] | None:
+        """The steps of :meth:`track_mm` up to the naming of the fingers, for training a namer.
+
+        Returns
+        -------
+        (list of DetectedFinger, ndarray of shape (21, 3)) or None
+            The stretched fingers as :meth:`track_mm` detects them (verifier included) before
+            it names them, and the baseline joints, mm; None without a hand.
+        """
+        prepared, _ = self._segment_and_baseline(depth_mm, intrinsics, {})
+        if prepared is None:
+            return None
+        depth, intr, segment, baseline, _ = prepared
+        return self._stretched_fingers(depth, intr, segment, baseline), baseline
+
+    def _stretched_fingers(self, depth_mm: np.ndarray, intrinsics: Intrinsics, segment,
+                           baseline: np.ndarray) -> list:
+        """The detector (with the verifier when loaded and enabled) on a segmented frame."""
+        config = self.config
+        verify = self.verifier is not None and config.verify_fingers
+        params = self.verifier.candidate_params if verify else config.fingers
+        detected = detect_stretched_fingers(segment.mask, depth_mm, intrinsics, params,
+                                            segment.palm_center_uv)
+        if verify:
+            detected = self.verifier.keep(detected, baseline, config.fingers)
+        return detected
+
+    def _name_fingers(self, detected: list, baseline: np.ndarray) -> dict:
+        """Finger index -> detection: the learned namer when loaded and enabled, else Eq. 3."""
+        if not detected:
+            return {}
+        if self.namer is not None and self.config.learned_naming:
+            return self.namer.assign(detected, baseline)
+        return assign_fingers(detected, baseline)
 
     def _segment_and_baseline(self, depth_mm: np.ndarray, intrinsics: Intrinsics,
                               timings: dict[str, float]) -> tuple[tuple | None, str]:
@@ -321,13 +372,8 @@ class HandTracker:
         spread = np.zeros(NUM_JOINTS, np.float32)
         stretched = np.zeros(NUM_FINGERS, bool)
         if refine:
-            verify = self.verifier is not None and config.verify_fingers
-            params = self.verifier.candidate_params if verify else config.fingers
-            detected = detect_stretched_fingers(segment.mask, depth_mm, intrinsics, params,
-                                                segment.palm_center_uv)
-            if verify:
-                detected = self.verifier.keep(detected, baseline, config.fingers)
-            assigned = assign_fingers(detected, baseline) if detected else {}
+            detected = self._stretched_fingers(depth_mm, intrinsics, segment, baseline)
+            assigned = self._name_fingers(detected, baseline)
             t3 = time.perf_counter()
             timings['finger_detection'] = (t3 - t2) * 1e3
             update = []

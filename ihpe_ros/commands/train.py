@@ -11,8 +11,8 @@ import time
 from ihpe_ros.commands import add_synthetic_view_arguments
 
 HELP = ('Train a model: "baseline" (cascaded hierarchical regression), "voting" '
-        '(neighbour-pixel voting forest) or "fingers" (stretched-finger verifier), on synthetic, '
-        'MSRA15 or ICVL data.')
+        '(neighbour-pixel voting forest), "fingers" (stretched-finger verifier) or "names" '
+        '(stretched-finger namer), on synthetic, MSRA15 or ICVL data.')
 
 _EPILOG = """\
 examples:
@@ -25,6 +25,8 @@ examples:
   ihpe-ros train voting --format synthetic --subjects 0-7 --frames-per-gesture 20 --out models/
   ihpe-ros train fingers --format synthetic --subjects 0-7 --frames-per-gesture 14 \\
       --models models/ --out models/      # needs the baseline in --models
+  ihpe-ros train names --format synthetic --subjects 0-7 --frames-per-gesture 40 \
+      --models models/ --out models/      # needs the baseline (and verifier) in --models
 """
 
 
@@ -145,6 +147,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='lowest score that adds a candidate the thresholds reject '
                              '(default 0.5)')
     verify.set_defaults(train=_train_fingers)
+    names = kinds.add_parser('names', help='stretched-finger namer (extension of Eq. 3)',
+                             description='Train the forest that names the detected stretched '
+                                         'fingers (ihpe_ros.finger_namer); runs the baseline '
+                                         'and verifier from --models on every frame.',
+                             epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_data_arguments(names)
+    names.add_argument('--models', metavar='DIR', default=None,
+                       help='folder with the baseline cascade, voting forest and verifier '
+                            '(default: the shipped models)')
+    names.add_argument('--trees', type=int, default=32, help='trees (default 32)')
+    names.add_argument('--max-depth', type=int, default=20, help='tree depth (default 20)')
+    names.add_argument('--min-samples-leaf', type=int, default=3, help='(default 3)')
+    names.set_defaults(train=_train_names)
 
 
 def _gestures_trained(args) -> list[str] | None:
@@ -377,6 +392,101 @@ def _train_fingers(args) -> int:
     npz, _ = verifier.save(args.out, extra_manifest=manifest)
     print(f'wrote {npz} ({npz.stat().st_size / 1e3:.0f} kB) from {len(y)} candidates of '
           f'{n_frames} frames ({100 * float(y.mean()):.0f} % positive) after {train_s:.0f} s')
+    return 0
+
+
+def _naming_with_and_without(tracker, namer, frames) -> dict:
+    """Naming accuracy and stretched-finger precision/recall with ``namer`` and with Eq. 3."""
+    import numpy as np
+
+    from ihpe_ros.experiment import detection_scores
+    from ihpe_ros.finger_namer import match_detections
+    from ihpe_ros.fingers import assign_fingers
+
+    truth, named = [], {'namer': [], 'eq3': []}
+    correct, matched = {'namer': 0, 'eq3': 0}, 0
+    for frame in frames:
+        truth.append(np.asarray(frame.stretched, bool))
+        out = tracker.detected_fingers(frame.depth_mm.astype('float32'), frame.intrinsics)
+        detected, baseline = out if out is not None else ([], None)
+        label = match_detections(detected[:5], frame.joints_mm, frame.stretched)
+        matched += int(np.sum(label >= 0))
+        for key in named:
+            names = ({} if not detected else namer.assign(detected, baseline) if key == 'namer'
+                     else assign_fingers(detected, baseline))
+            flags = np.zeros(5, bool)
+            flags[list(names)] = True
+            named[key].append(flags)
+            index = {id(d): f for f, d in names.items()}
+            correct[key] += sum(int(index.get(id(d)) == label[i])
+                                for i, d in enumerate(detected[:5]) if label[i] >= 0)
+    out = {'n_frames': len(truth), 'matched_detections': matched}
+    for key in named:
+        scores = detection_scores(np.array(truth).reshape(-1, 5),
+                                  np.array(named[key]).reshape(-1, 5))
+        out[key] = {k: scores[k] for k in ('precision', 'recall', 'tp', 'fp', 'fn')}
+        out[key]['naming_accuracy'] = correct[key] / matched if matched else float('nan')
+    return out
+
+
+def _train_names(args) -> int:
+    from ihpe_ros.errors import IhpeError
+    from ihpe_ros.finger_namer import NAMING_FEATURES, namer_samples, train_finger_namer
+    from ihpe_ros.tracker import HandTracker
+
+    subjects = parse_subjects(args.subjects)
+    if args.test_subject is not None:
+        subjects = [s for s in subjects if s != args.test_subject]
+    tracker = HandTracker(args.models)
+    frames, total = _frames(args, subjects, args.frames_per_gesture, args.seed)
+    labelled = (f for f in _counted(frames, total, 'frames')
+                if f.joints_mm is not None and f.layout.name == 'msra')
+
+    def pipeline(frame):
+        return tracker.detected_fingers(frame.depth_mm.astype('float32'), frame.intrinsics)
+
+    t0 = time.perf_counter()
+    x, y, n_frames = namer_samples(labelled, pipeline)
+    try:
+        namer = train_finger_namer(x, y, n_trees=args.trees, max_depth=args.max_depth,
+                                   min_samples_leaf=args.min_samples_leaf,
+                                   random_state=args.seed)
+    except ValueError as err:
+        raise IhpeError(f'cannot train the finger namer: {err}') from err
+    train_s = time.perf_counter() - t0
+    held_out = {}
+    if args.test_subject is not None:
+        test, n_test = _frames(args, [args.test_subject], args.test_frames_per_gesture,
+                               args.seed + 1000, held_out=True)
+        held_out = _naming_with_and_without(tracker, namer,
+                                            list(_counted(test, n_test, 'held-out frames')))
+        held_out['subject'] = args.test_subject
+        for key in ('namer', 'eq3'):
+            print(f'held-out subject {args.test_subject}, {key}: naming accuracy '
+                  f'{held_out[key]["naming_accuracy"]:.3f}, stretched-finger precision '
+                  f'{held_out[key]["precision"]:.3f}, recall {held_out[key]["recall"]:.3f}')
+    counts = [int((y == k).sum()) for k in range(5)]
+    manifest = {
+        'command': 'ihpe-ros train ' + ' '.join(sys.argv[2:]) if len(sys.argv) > 2 else '',
+        'held_out': held_out,
+        'training_data': {'format': args.format, 'data': args.data, 'subjects': subjects,
+                          'frames_per_gesture': args.frames_per_gesture
+                          if args.format == 'synthetic' else None,
+                          'scene': args.scene,
+                          'gestures': _gestures_trained(args),
+                          'cameras': args.cameras, 'seed': args.seed, 'n_frames': n_frames,
+                          'n_samples': int(len(y)), 'samples_per_finger': counts,
+                          'baseline': str(tracker.model_dir)},
+        'forest': {'type': 'scikit-learn RandomForestRegressor on one-hot labels',
+                   'trees': args.trees, 'max_depth': args.max_depth,
+                   'min_samples_leaf': args.min_samples_leaf, 'max_features': 0.5},
+        'n_features': len(NAMING_FEATURES),
+        'training_wall_s': train_s,
+    }
+    npz, _ = namer.save(args.out, extra_manifest=manifest)
+    print(f'wrote {npz} ({npz.stat().st_size / 1e3:.0f} kB) from {len(y)} detected fingers of '
+          f'{n_frames} frames (index, middle, ring, little, thumb: {counts}) after '
+          f'{train_s:.0f} s')
     return 0
 
 

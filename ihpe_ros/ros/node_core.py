@@ -68,6 +68,7 @@ class TrackerConfig:
     max_depth_m: float = 1.2
     refine: bool = True
     verify_fingers: bool = True
+    learned_naming: bool = True
     vote_radius_mm: float = 10.0
 
 
@@ -114,7 +115,7 @@ def default_tracker_factory(config: TrackerConfig) -> Any:
         segmentation=SegmentationParams(min_depth_mm=1000.0 * config.min_depth_m,
                                         max_depth_mm=1000.0 * config.max_depth_m),
         voting=VotingParams(radius_mm=config.vote_radius_mm), refine=config.refine,
-        verify_fingers=config.verify_fingers)
+        verify_fingers=config.verify_fingers, learned_naming=config.learned_naming)
     return tracking.HandTracker(model_dir=config.model_dir or None, config=settings)
 
 

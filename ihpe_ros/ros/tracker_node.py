@@ -75,6 +75,8 @@ PARAMETERS: dict[str, tuple[Any, str, tuple | None, bool]] = {
                'false gives the cascade baseline only', None, True),
     'verify_fingers': (True, 'Let the learned verifier add stretched-finger candidates the '
                        'detector thresholds reject (false: the thresholds alone)', None, True),
+    'learned_naming': (True, 'Name the stretched fingers with the learned namer (false: by '
+                       'the nearest baseline fingers, Eq. 3 of the paper)', None, True),
     'vote_radius_mm': (10.0, 'Pixels closer than this to a joint of a stretched finger vote '
                        'for it, mm', (2.0, 50.0), True),
     'model_dir': ('', 'Tracker model folder; empty: the models shipped with the package',
@@ -163,6 +165,7 @@ class TrackerNode(Node):
             model_dir=str(values['model_dir']),
             min_depth_m=float(values['min_depth_m']), max_depth_m=float(values['max_depth_m']),
             refine=bool(values['refine']), verify_fingers=bool(values['verify_fingers']),
+            learned_naming=bool(values['learned_naming']),
             vote_radius_mm=float(values['vote_radius_mm']))
 
     def _log_rejection(self, reason: str, text: str) -> None:

@@ -1,0 +1,229 @@
+# Copyright 2026 The ihpe_ros authors. Licensed under the Apache License, Version 2.0.
+"""The learned stretched-finger namer: features, labels, training, model file, tracker use."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from ihpe_ros.errors import ModelFileError
+from ihpe_ros.finger_namer import (
+    NAMING_FEATURES,
+    FingerNamer,
+    match_detections,
+    namer_samples,
+    naming_features,
+    train_finger_namer,
+)
+from ihpe_ros.fingers import DetectedFinger, assign_fingers
+from ihpe_ros.joints import FINGER_JOINTS
+from ihpe_ros.synth import generate_camera_mix
+from ihpe_ros.tracker import HandTracker, TrackerConfig
+
+
+def _hand(rng: np.random.Generator | None = None) -> np.ndarray:
+    """(21, 3) mm: wrist at the origin, roots 20 mm apart at y = -80, fingers along -y, z 400;
+    the thumb from the index side, sideways. ``rng`` moves every joint by up to 3 mm."""
+    joints = np.zeros((21, 3))
+    joints[:, 2] = 400.0
+    for finger in range(4):
+        chain = FINGER_JOINTS[finger]
+        joints[chain, 0] = 20.0 * finger - 30.0
+        joints[chain, 1] = -80.0 - 25.0 * np.arange(4)
+    thumb = FINGER_JOINTS[4]
+    joints[thumb, 0] = -45.0 - 20.0 * np.arange(4)
+    joints[thumb, 1] = -30.0 - 10.0 * np.arange(4)
+    if rng is not None:
+        joints += rng.uniform(-3.0, 3.0, joints.shape)
+    return joints
+
+
+def _detection(joints_mm: np.ndarray) -> DetectedFinger:
+    return DetectedFinger(tip_uv=np.zeros(2, np.float32), root_uv=np.zeros(2, np.float32),
+                          joints_uv=np.zeros((4, 2), np.float32),
+                          joints_mm=np.asarray(joints_mm, np.float32), width_mm=15.0,
+                          length_mm=75.0)
+
+
+def test_features_describe_each_detection_in_the_palm_frame():
+    hand = _hand()
+    on_ring = _detection(hand[FINGER_JOINTS[2]])
+    on_index = _detection(hand[FINGER_JOINTS[0]] + [0.0, 0.0, 4.0])
+    rows = naming_features([on_ring, on_index], hand)
+    assert rows.shape == (2, len(NAMING_FEATURES))
+    col = {name: k for k, name in enumerate(NAMING_FEATURES)}
+    # The ring finger's tip: to the little finger's side of the index's (palm x), beyond the
+    # roots (palm y > 1), on the ring's own baseline tip.
+    assert rows[0, col['tip_x']] > rows[1, col['tip_x']]
+    assert rows[0, col['tip_y']] > 1.0 and rows[1, col['tip_y']] > 1.0
+    assert rows[0, col['tip_to_ring_tip']] == pytest.approx(0.0, abs=1e-6)
+    assert rows[1, col['chain_excess_index_mm']] == pytest.approx(0.0, abs=1e-6)
+    assert rows[1, col['chain_to_index']] * np.hypot(10.0, 80.0) == pytest.approx(8.0, rel=1e-5)
+    # Eq. 3's names, and the order among the detections.
+    assert rows[0, col['eq3_ring']] == 1.0 and rows[1, col['eq3_index']] == 1.0
+    assert rows[0, col['n_lower_x']] == 1 and rows[0, col['n_higher_x']] == 0
+    assert rows[1, col['rank_x']] == 0.0 and rows[0, col['n_detected']] == 2
+    broken = _detection(np.full((4, 3), np.nan))
+    assert not np.isfinite(naming_features([broken], hand)).all()
+    assert naming_features([], hand).shape == (0, len(NAMING_FEATURES))
+
+
+def test_detections_are_matched_one_to_one_nearest_first():
+    hand = _hand()
+    stretched = np.array([True, True, False, False, False])
+    near_middle = _detection(hand[FINGER_JOINTS[1]] + [2.0, 0.0, 0.0])
+    nearer_middle = _detection(hand[FINGER_JOINTS[1]] + [1.0, 0.0, 0.0])
+    on_ring = _detection(hand[FINGER_JOINTS[2]])        # not stretched: no match
+    far = _detection(hand[FINGER_JOINTS[0]] + [0.0, 0.0, 60.0])
+    labels = match_detections([near_middle, nearer_middle, on_ring, far], hand, stretched,
+                              match_mm=10.0)
+    assert labels.tolist() == [-1, 1, -1, -1]
+    assert match_detections([far], hand, stretched, match_mm=80.0).tolist() == [0]
+    assert match_detections([], hand, stretched).size == 0
+
+
+def _toy_samples(n_frames: int, seed: int):
+    """Frames of the toy hand with one to three stretched fingers, detected at their true
+    joints (plus noise), and a baseline whose roots are right but whose other finger joints
+    are all off sideways by one amount of up to 30 mm (more than the fingers' spacing)."""
+    rng = np.random.default_rng(seed)
+    frames = []
+    for _ in range(n_frames):
+        truth = _hand(rng)
+        baseline = truth.copy()
+        baseline[FINGER_JOINTS[:, 1:].ravel(), 0] += rng.uniform(-30.0, 30.0)
+        fingers = rng.choice(5, size=int(rng.integers(1, 4)), replace=False)
+        detected = [_detection(truth[FINGER_JOINTS[f]] + rng.normal(0, 2.0, (4, 3)))
+                    for f in fingers]
+        rng.shuffle(detected)
+        stretched = np.zeros(5, bool)
+        stretched[fingers] = True
+        frames.append((truth, stretched, detected, baseline))
+    return frames
+
+
+def _replay(outputs):
+    """A stand-in pipeline: the given (detected, baseline) of each frame in turn."""
+    it = iter(outputs)
+    return lambda frame: next(it)
+
+
+class _Frame:
+    def __init__(self, joints_mm, stretched):
+        self.joints_mm, self.stretched = joints_mm, stretched
+
+
+def _naming_accuracy(name, frames) -> float:
+    right = total = 0
+    for truth, stretched, detected, baseline in frames:
+        labels = match_detections(detected, truth, stretched)
+        names = {id(d): f for f, d in name(detected, baseline).items()}
+        right += sum(int(names[id(d)] == labels[i]) for i, d in enumerate(detected))
+        total += len(detected)
+    return right / total
+
+
+def test_a_trained_namer_names_better_than_eq3_where_the_baseline_tips_are_off(tmp_path):
+    train = _toy_samples(400, 0)
+    x, y, n = namer_samples([_Frame(t, s) for t, s, _, _ in train],
+                            _replay([(d, b) for _, _, d, b in train]))
+    assert n == 400 and x.shape == (len(y), len(NAMING_FEATURES)) and len(y) > 600
+    namer = train_finger_namer(x, y, n_trees=8, max_depth=10)
+    test = _toy_samples(150, 1)
+    learned = _naming_accuracy(namer.assign, test)
+    eq3 = _naming_accuracy(assign_fingers, test)
+    # The roots carry the name; Eq. 3 is misled by the baseline's other joints.
+    assert learned > 0.9 and learned > eq3 + 0.1
+    for _, _, detected, baseline in test[:20]:
+        names = namer.assign(detected, baseline)
+        assert len(names) == len(detected) and len({id(d) for d in names.values()}) == len(names)
+    namer.save(tmp_path)
+    loaded = FingerNamer.load(tmp_path)
+    _, _, detected, baseline = test[0]
+    np.testing.assert_array_equal(loaded.probabilities(detected, baseline),
+                                  namer.probabilities(detected, baseline))
+
+
+def test_a_namer_falls_back_to_eq3_on_non_finite_joints():
+    train = _toy_samples(60, 2)
+    x, y, _ = namer_samples([_Frame(t, s) for t, s, _, _ in train],
+                            _replay([(d, b) for _, _, d, b in train]))
+    namer = train_finger_namer(x, y, n_trees=2, max_depth=4)
+    hand = _hand()
+    detected = [_detection(hand[FINGER_JOINTS[3]]),
+                _detection(np.r_[hand[FINGER_JOINTS[1]][:3], [[np.nan] * 3]])]
+    assert np.isnan(namer.probabilities(detected, hand)[1]).all()
+    assert namer.assign(detected, hand) == assign_fingers(detected, hand)
+    assert namer.assign([], hand) == {}
+
+
+def test_training_needs_labels_of_two_fingers_and_the_right_width():
+    x = np.zeros((10, len(NAMING_FEATURES)), np.float32)
+    with pytest.raises(ValueError, match='two fingers'):
+        train_finger_namer(x, np.zeros(10, int))
+    with pytest.raises(ValueError, match='need x of shape'):
+        train_finger_namer(x[:, :3], np.arange(10) % 5)
+    with pytest.raises(ValueError, match='labels in'):
+        train_finger_namer(x, np.full(10, 7))
+
+
+def test_a_tampered_namer_file_is_a_model_file_error(tmp_path):
+    train = _toy_samples(40, 3)
+    x, y, _ = namer_samples([_Frame(t, s) for t, s, _, _ in train],
+                            _replay([(d, b) for _, _, d, b in train]))
+    train_finger_namer(x, y, n_trees=2, max_depth=4).save(tmp_path)
+    manifest_path = tmp_path / 'finger_namer.json'
+    manifest = json.loads(manifest_path.read_text())
+    manifest['features'] = manifest['features'][:-1]
+    manifest_path.write_text(json.dumps(manifest))
+    with pytest.raises(ModelFileError, match='finger namer'):
+        FingerNamer.load(tmp_path)
+    (tmp_path / 'finger_namer.npz').write_bytes(b'not a zip archive')
+    with pytest.raises(ModelFileError):
+        FingerNamer.load(tmp_path)
+
+
+def test_the_shipped_namer_names_held_out_fingers_at_least_as_well_as_eq3():
+    frames = list(generate_camera_mix(['8'], 4, seed=517, cameras='both', scene=True)[0])
+    tracker = HandTracker()
+    assert tracker.namer is not None and tracker.config.learned_naming
+    right = {'namer': 0, 'eq3': 0}
+    total = 0
+    for frame in frames:
+        out = tracker.detected_fingers(frame.depth_mm.astype(np.float32), frame.intrinsics)
+        if out is None or not out[0]:
+            continue
+        detected, baseline = out[0][:5], out[1]
+        labels = match_detections(detected, frame.joints_mm, frame.stretched)
+        for key, names in (('namer', tracker.namer.assign(detected, baseline)),
+                           ('eq3', assign_fingers(detected, baseline))):
+            index = {id(d): f for f, d in names.items()}
+            right[key] += sum(int(index[id(d)] == labels[i])
+                              for i, d in enumerate(detected) if labels[i] >= 0)
+        total += int(np.sum(labels >= 0))
+    assert total > 60
+    assert right['namer'] >= right['eq3'] and right['namer'] / total > 0.85
+
+
+def test_the_tracker_names_with_the_namer_only_when_told():
+    learned = HandTracker()
+    frame = next(f for f in generate_camera_mix(['8'], 2, seed=518, cameras='msra', scene=True)[0]
+                 if len((learned.detected_fingers(f.depth_mm.astype(np.float32), f.intrinsics)
+                         or ([], None))[0]) >= 2)
+    calls = []
+    real = learned.namer
+
+    class CountingNamer:
+        def assign(self, detected, baseline):
+            calls.append(len(detected))
+            return real.assign(detected, baseline)
+
+    learned.namer = CountingNamer()
+    result = learned.track_mm(frame.depth_mm.astype(np.float32), frame.intrinsics)
+    assert result.hand and len(calls) == 1 and calls[0] == int(result.stretched.sum())
+    plain = HandTracker(config=TrackerConfig(learned_naming=False))
+    plain.namer = CountingNamer()
+    plain.track_mm(frame.depth_mm.astype(np.float32), frame.intrinsics)
+    assert len(calls) == 1
