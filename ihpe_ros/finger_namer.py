@@ -4,25 +4,26 @@
 Eq. 3 names each detected finger after the baseline finger whose four joints are nearest
 (:func:`ihpe_ros.fingers.assign_fingers`). The baseline's fingertips are 20-25 mm off in the
 median, so about one detected finger in nine gets another finger's name, and then both that
-finger's refined joints and the other's baseline joints are wrong. Here a small forest estimates,
-for each detected finger, the probability that it is the index, middle, ring, little finger or
-thumb, from where it lies in the baseline's palm frame (wrist and finger roots, the cascade's
-most accurate joints), its distances to each baseline finger (Eq. 3's own cost among them), its
-shape, the name Eq. 3 gives it and where it lies among the other detected fingers
-(:data:`NAMING_FEATURES`). The names are then the assignment, no finger claimed twice, of the
-highest joint probability (the least sum of ``-log p``): Eq. 3 with a learned cost.
+finger's refined joints and the other's baseline joints are wrong. Here a multinomial logistic
+regression estimates, for each detected finger, the probability that it is the index, middle,
+ring, little finger or thumb, from where it lies in the baseline's palm frame (wrist and finger
+roots, the cascade's most accurate joints), its distances to each baseline finger (Eq. 3's own
+cost among them), its shape, the name Eq. 3 gives it and where it lies among the other detected
+fingers (:data:`NAMING_FEATURES`). The names are then the assignment, no finger claimed twice,
+of the highest joint probability (the least sum of ``-log p``): Eq. 3 with a learned cost.
 
 Training (:func:`namer_samples`, :func:`train_finger_namer`) runs the tracker's own steps
 (segmentation, cascade, detection and verifier) on labelled frames; a detected finger whose tip
 is within ``match_mm`` of a true stretched fingertip (one to one, nearest first) is a sample
-labelled with that finger. The forest is scikit-learn's ``RandomForestRegressor`` on one-hot
-labels (its squared-error splits are the Gini splits of a classifier, and its averaged leaves
-are class frequencies), exported to :class:`ihpe_ros.forest.CompactForest` and saved with a
-manifest like every other model. Measured in the README.
+labelled with that finger. The model is scikit-learn's ``LogisticRegression`` on standardised
+features, saved as plain arrays (feature means and scales, a (5, F) weight matrix, 5 intercepts)
+with a manifest like every other model: a forest named the held-out fingers about as well
+(within a point of accuracy) at ten times the cost per frame. Measured in the README.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable
@@ -31,7 +32,6 @@ import numpy as np
 
 from ihpe_ros.errors import ModelFileError
 from ihpe_ros.fingers import _PERMUTATIONS, DetectedFinger, assign_fingers
-from ihpe_ros.forest import CompactForest
 from ihpe_ros.joints import FINGER_JOINTS, FINGER_NAMES, FINGERTIPS, NUM_FINGERS, WRIST
 from ihpe_ros.model_io import load_model, save_model
 
@@ -66,19 +66,33 @@ _MIN_PROBABILITY = 1e-3
 def _palm_frame(baseline: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     """Origin (3,), rotation (3, 3) (rows x, y, z) and palm length (mm) of a (21, 3) pose."""
     origin = baseline[WRIST]
-    roots = baseline[FINGER_JOINTS[:, 0]]
-    y = roots[1] - origin
-    length = float(np.linalg.norm(y))
-    y = y / max(length, 1e-6)
-    x = roots[3] - roots[0]
-    x = x - (x @ y) * y
-    norm = float(np.linalg.norm(x))
-    if norm < 1e-6:
+    y = (baseline[FINGER_JOINTS[1, 0]] - origin).tolist()
+    length = math.sqrt(y[0] * y[0] + y[1] * y[1] + y[2] * y[2])
+    y = [c / max(length, 1e-6) for c in y]
+    x = (baseline[FINGER_JOINTS[3, 0]] - baseline[FINGER_JOINTS[0, 0]]).tolist()
+    along = x[0] * y[0] + x[1] * y[1] + x[2] * y[2]
+    x = [a - along * b for a, b in zip(x, y)]
+    if x[0] * x[0] + x[1] * x[1] + x[2] * x[2] < 1e-12:
         # Degenerate palm (all roots on one line with the wrist): any x normal to y.
-        x = np.cross(y, [0.0, 0.0, 1.0] if abs(y[2]) < 0.9 else [1.0, 0.0, 0.0])
-        norm = float(np.linalg.norm(x))
-    x = x / norm
-    return origin, np.stack([x, y, np.cross(x, y)]), max(length, 1e-6)
+        x = _cross(y, [0.0, 0.0, 1.0] if abs(y[2]) < 0.9 else [1.0, 0.0, 0.0])
+    norm = math.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2])
+    x = [c / norm for c in x]
+    return origin, np.array([x, y, _cross(x, y)]), max(length, 1e-6)
+
+
+def _cross(a: list[float], b: list[float]) -> list[float]:
+    """Cross product of two 3-vectors given as lists (np.cross costs far more on these)."""
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
+def _eq3_names(squared: np.ndarray) -> np.ndarray:
+    """Eq. 3's finger for each detection, from the (D, 5) summed squared joint distances (the
+    assignment :func:`ihpe_ros.fingers.assign_fingers` makes)."""
+    cost = squared if np.isfinite(squared).all() else np.where(np.isfinite(squared), squared,
+                                                                 1e18)
+    perms = _PERMUTATIONS[squared.shape[0]]
+    totals = cost[np.arange(squared.shape[0])[None, :], perms].sum(axis=1)
+    return perms[int(np.argmin(totals))]
 
 
 def naming_features(detected: list[DetectedFinger], baseline_joints_mm: np.ndarray) -> np.ndarray:
@@ -97,29 +111,34 @@ def naming_features(detected: list[DetectedFinger], baseline_joints_mm: np.ndarr
         Non-finite where a joint is.
     """
     det = list(detected)[:NUM_FINGERS]
-    rows = np.zeros((len(det), len(NAMING_FEATURES)), np.float32)
-    if not det:
+    n = len(det)
+    rows = np.zeros((n, len(NAMING_FEATURES)), np.float32)
+    if not n:
         return rows
     base = np.asarray(baseline_joints_mm, np.float64).reshape(-1, 3)
     chains = base[FINGER_JOINTS]                                            # (5, 4, 3)
-    joints = np.stack([np.asarray(f.joints_mm, np.float64) for f in det])  # (D, 4, 3)
+    joints = np.array([f.joints_mm for f in det], np.float64)               # (D, 4, 3)
     origin, rotation, palm = _palm_frame(base)
-    tip_h = (joints[:, 3] - origin) @ rotation.T / palm                     # (D, 3)
-    root_h = (joints[:, 0] - origin) @ rotation.T / palm
-    tip_d = np.linalg.norm(joints[:, None, 3] - chains[None, :, 3], axis=2)   # (D, 5)
-    root_d = np.linalg.norm(joints[:, None, 0] - chains[None, :, 0], axis=2)
-    squared = np.sum((joints[:, None] - chains[None]) ** 2, axis=(2, 3))      # (D, 5)
+    tip = (joints[:, 3] - origin) @ rotation.T / palm
+    rows[:, 0:3] = tip
+    rows[:, 3:6] = (joints[:, 0] - origin) @ rotation.T / palm              # root
+    offsets = joints[:, None] - chains[None]                                # (D, 5, 4, 3)
+    joint_d2 = np.einsum('dfjk,dfjk->dfj', offsets, offsets)                # (D, 5, 4)
+    rows[:, 6:11] = np.sqrt(joint_d2[:, :, 3]) / palm                       # tip to tips
+    rows[:, 11:16] = np.sqrt(joint_d2[:, :, 0]) / palm                      # root to roots
+    squared = joint_d2.sum(axis=2)                                          # (D, 5)
     chain = np.sqrt(squared)
-    eq3 = np.zeros((len(det), NUM_FINGERS))
-    for finger, detection in assign_fingers(det, base).items():
-        eq3[next(i for i, d in enumerate(det) if d is detection), finger] = 1.0
-    lower = np.sum(tip_h[None, :, 0] < tip_h[:, None, 0], axis=1)
-    higher = np.sum(tip_h[None, :, 0] > tip_h[:, None, 0], axis=1)
-    shape = np.array([[f.length_mm, f.width_mm] for f in det], np.float64) / palm
-    rows[:] = np.column_stack([
-        tip_h, root_h, tip_d / palm, root_d / palm, chain / palm,
-        chain - chain.min(axis=1, keepdims=True), shape, np.full(len(det), len(det)), eq3,
-        lower / max(len(det) - 1, 1), lower, higher])
+    rows[:, 16:21] = chain / palm
+    rows[:, 21:26] = chain - chain.min(axis=1, keepdims=True)
+    rows[:, 26:28] = np.array([[f.length_mm, f.width_mm] for f in det], np.float64) / palm
+    rows[:, 28] = n
+    rows[np.arange(n), 29 + _eq3_names(squared)] = 1.0
+    tip_x = tip[:, 0]
+    below = tip_x[None, :] < tip_x[:, None]            # [i, j]: tip j has a smaller palm x
+    lower = below.sum(axis=1)
+    rows[:, 34] = lower / max(n - 1, 1)
+    rows[:, 35] = lower
+    rows[:, 36] = below.sum(axis=0)
     return rows
 
 
@@ -166,36 +185,55 @@ class FingerNamer:
 
     Attributes
     ----------
-    forest : CompactForest
-        Five outputs: the probability of index, middle, ring, little finger and thumb.
-    columns : ndarray of shape (forest.n_features,), int
-        The columns of :func:`naming_features` the forest reads, in its order.
+    mean, scale : ndarray of shape (len(NAMING_FEATURES),), float64
+        Standardisation of the features (``(x - mean) / scale``).
+    coef : ndarray of shape (5, len(NAMING_FEATURES)), float64
+        Weights of the five fingers (index, middle, ring, little, thumb) ...
+    intercept : ndarray of shape (5,), float64
+        ... and their intercepts: the probabilities are the softmax of
+        ``coef @ standardised + intercept``.
     match_mm : float
         The training label's gate (see :func:`match_detections`).
     manifest : dict
         The model file's manifest (training data and metrics), empty when not loaded.
     """
 
-    forest: CompactForest
-    columns: np.ndarray
+    mean: np.ndarray
+    scale: np.ndarray
+    coef: np.ndarray
+    intercept: np.ndarray
     match_mm: float = 25.0
     manifest: dict = field(default_factory=dict)
 
+    def __post_init__(self) -> None:
+        n = len(NAMING_FEATURES)
+        shapes = {'mean': (n,), 'scale': (n,), 'coef': (NUM_FINGERS, n),
+                  'intercept': (NUM_FINGERS,)}
+        for name, shape in shapes.items():
+            value = np.asarray(getattr(self, name), np.float64)
+            if value.shape != shape or not np.isfinite(value).all():
+                raise ValueError(f'finger namer {name} must be finite of shape {shape}, got '
+                                 f'{value.shape}')
+            setattr(self, name, value)
+        if np.any(self.scale <= 0):
+            raise ValueError('finger namer scales must be positive')
+        # The standardisation folded into the weights: logits = x @ weight + bias.
+        self._weight = (self.coef / self.scale).T                         # (F, 5)
+        self._bias = self.intercept - self._weight.T @ self.mean
+
     def probabilities(self, detected: list[DetectedFinger],
                       baseline_joints_mm: np.ndarray) -> np.ndarray:
-        """``(min(len(detected), 5), 5)`` float32: each detected finger's name probabilities.
+        """``(min(len(detected), 5), 5)`` float64: each detected finger's name probabilities.
 
         NaN rows where a detected finger cannot be described (non-finite joints).
         """
-        rows = naming_features(detected, baseline_joints_mm)
-        if not len(rows):
-            return np.zeros((0, NUM_FINGERS), np.float32)
-        x = rows[:, self.columns]
-        finite = np.isfinite(x).all(axis=1)
-        p = self.forest.predict(np.where(np.isfinite(x), x, 0.0))[:, :NUM_FINGERS]
-        p = np.clip(p, 0.0, 1.0).astype(np.float32)
-        p[~finite] = np.nan
-        return p
+        return self._softmax(naming_features(detected, baseline_joints_mm))
+
+    def _softmax(self, rows: np.ndarray) -> np.ndarray:
+        logits = rows.astype(np.float64) @ self._weight + self._bias
+        logits -= logits.max(axis=1, keepdims=True)
+        p = np.exp(logits)
+        return p / p.sum(axis=1, keepdims=True)
 
     def assign(self, detected: list[DetectedFinger],
                baseline_joints_mm: np.ndarray) -> dict[int, DetectedFinger]:
@@ -228,36 +266,32 @@ class FingerNamer:
             'kind': MODEL_KIND,
             'features': list(NAMING_FEATURES),
             'outputs': list(FINGER_NAMES),
+            'model': 'multinomial logistic regression on standardised features',
             'match_mm': float(self.match_mm),
             'joint_layout': 'msra',
         }
         manifest.update(extra_manifest or {})
         directory = Path(directory)
         directory.mkdir(parents=True, exist_ok=True)
-        arrays = self.forest.to_arrays('forest_')
-        arrays['columns'] = np.asarray(self.columns, np.int16)
+        arrays = {'mean': self.mean, 'scale': self.scale, 'coef': self.coef,
+                  'intercept': self.intercept}
         return save_model(directory, arrays, manifest, name=MODEL_NAME)
 
     @classmethod
     def load(cls, directory: str | Path) -> FingerNamer:
         """Load from ``directory``; :class:`~ihpe_ros.errors.ModelFileError` if bad."""
-        arrays, manifest = load_model(directory, kind=MODEL_KIND, name=MODEL_NAME)
+        n = len(NAMING_FEATURES)
+        arrays, manifest = load_model(directory, kind=MODEL_KIND, name=MODEL_NAME, expected={
+            'mean': ((n,), 'f'), 'scale': ((n,), 'f'), 'coef': ((NUM_FINGERS, n), 'f'),
+            'intercept': ((NUM_FINGERS,), 'f')})
         try:
             if list(manifest['features']) != list(NAMING_FEATURES):
                 raise ValueError(f'features {manifest["features"]} are not this version\'s '
                                  f'{list(NAMING_FEATURES)}')
             if list(manifest['outputs']) != list(FINGER_NAMES):
                 raise ValueError(f'outputs {manifest["outputs"]} are not {list(FINGER_NAMES)}')
-            forest = CompactForest.from_arrays(arrays, 'forest_')
-            columns = arrays['columns'].astype(np.intp)
-            if (forest.n_outputs != NUM_FINGERS or columns.shape != (forest.n_features,)
-                    or columns.min(initial=0) < 0
-                    or columns.max(initial=0) >= len(NAMING_FEATURES)):
-                raise ValueError(f'the forest reads {forest.n_features} features (columns '
-                                 f'{columns.tolist()}) and gives {forest.n_outputs} outputs; '
-                                 f'expected columns of {len(NAMING_FEATURES)} features and '
-                                 f'{NUM_FINGERS} outputs')
-            return cls(forest=forest, columns=columns, match_mm=float(manifest['match_mm']),
+            return cls(mean=arrays['mean'], scale=arrays['scale'], coef=arrays['coef'],
+                       intercept=arrays['intercept'], match_mm=float(manifest['match_mm']),
                        manifest=manifest)
         except (KeyError, TypeError, ValueError) as err:
             raise ModelFileError(f'finger namer in {str(directory)!r} is inconsistent: '
@@ -306,35 +340,49 @@ def namer_samples(frames: Iterable[Any], pipeline: Callable[[Any], tuple | None]
     return np.concatenate(xs), np.concatenate(ys), n_frames
 
 
-def train_finger_namer(x: np.ndarray, y: np.ndarray, n_trees: int = 32, max_depth: int = 20,
-                       min_samples_leaf: int = 3, match_mm: float = 25.0,
-                       random_state: int = 0) -> FingerNamer:
-    """Fit the namer's forest (scikit-learn RandomForestRegressor on one-hot labels).
+def train_finger_namer(x: np.ndarray, y: np.ndarray, c: float = 1.0, match_mm: float = 25.0,
+                       max_iter: int = 2000) -> FingerNamer:
+    """Fit the namer (scikit-learn LogisticRegression, multinomial, on standardised features).
 
     Parameters
     ----------
     x : ndarray of shape (N, len(NAMING_FEATURES))
     y : ndarray of shape (N,), int in 0..4
-    n_trees, max_depth, min_samples_leaf, random_state : int
-        Forest settings (half the features tried per split).
+        Samples of at least two fingers; a finger without samples gets probability ~0.
+    c : float
+        Inverse L2 regularisation strength (scikit-learn's ``C``).
     match_mm : float
         Stored in the model.
+    max_iter : int
+        L-BFGS iterations.
     """
-    from sklearn.ensemble import RandomForestRegressor
+    from sklearn.linear_model import LogisticRegression
 
-    x = np.asarray(x, np.float32)
+    x = np.asarray(x, np.float64)
     y = np.asarray(y)
     if x.ndim != 2 or x.shape[1] != len(NAMING_FEATURES) or len(x) != len(y):
         raise ValueError(f'need x of shape (N, {len(NAMING_FEATURES)}) and y of shape (N,), '
                          f'got {x.shape} and {y.shape}')
     if len(y) == 0 or y.min() < 0 or y.max() >= NUM_FINGERS:
         raise ValueError(f'need labels in 0..{NUM_FINGERS - 1}, got {len(y)} samples')
-    if len(np.unique(y)) < 2:
+    if not np.isfinite(x).all():
+        raise ValueError('need finite features')
+    present = np.unique(y)
+    if present.size < 2:
         raise ValueError(f'need samples of at least two fingers, got only '
                          f'{FINGER_NAMES[int(y[0])]}')
-    model = RandomForestRegressor(n_estimators=n_trees, max_depth=max_depth,
-                                  min_samples_leaf=min_samples_leaf, max_features=0.5,
-                                  random_state=random_state, n_jobs=1)
-    model.fit(x, np.eye(NUM_FINGERS, dtype=np.float64)[y])
-    forest, columns = CompactForest.from_sklearn(model)
-    return FingerNamer(forest=forest, columns=np.asarray(columns, np.intp), match_mm=match_mm)
+    mean = x.mean(axis=0)
+    scale = x.std(axis=0)
+    scale[scale < 1e-9] = 1.0                  # a constant column: weight 0 either way
+    model = LogisticRegression(C=c, max_iter=max_iter)
+    model.fit((x - mean) / scale, y)
+    coef = np.zeros((NUM_FINGERS, x.shape[1]))
+    intercept = np.full(NUM_FINGERS, -30.0)    # fingers never seen: probability ~0
+    if present.size == 2:
+        # scikit-learn keeps one row for two classes: the logit of the second.
+        coef[present[1]], intercept[present[1]] = model.coef_[0], model.intercept_[0]
+        intercept[present[0]] = 0.0
+    else:
+        coef[present], intercept[present] = model.coef_, model.intercept_
+    return FingerNamer(mean=mean, scale=scale, coef=coef, intercept=intercept,
+                       match_mm=match_mm)

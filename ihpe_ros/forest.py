@@ -95,14 +95,15 @@ class CompactForest:
         if n and int(self.leaf_index.max()) >= self.values.shape[0]:
             raise ValueError('forest leaf_index points past the values array')
         # Traversal arrays: leaves loop onto themselves, so a fixed number of steps suffices.
-        # int32 (not intp): a shipped cascade has millions of nodes, and these tables are most
-        # of the tracker's memory.
-        ids = np.arange(n, dtype=np.int32)
-        self._feature = np.where(leaf, 0, self.feature).astype(np.int32)
+        # intp, not int32: ndarray.take converts int32 indices on every call, a quarter of a
+        # traversal's time on these small index arrays (the cost: 8 more bytes a node, about
+        # 23 MB for a shipped cascade).
+        ids = np.arange(n, dtype=np.intp)
+        self._feature = np.where(leaf, 0, self.feature).astype(np.intp)
         self._threshold = np.where(leaf, np.float32(np.inf), self.threshold).astype(np.float32)
         self._is_split = ~leaf
         # child[2 * node + (x > threshold)]: one gather per level instead of two and a select.
-        self._child = np.empty(2 * n, dtype=np.int32)
+        self._child = np.empty(2 * n, dtype=np.intp)
         self._child[0::2] = np.where(leaf, ids, self.children_left)
         self._child[1::2] = np.where(leaf, ids, self.children_right)
         self._roots = self.roots.astype(np.intp)
@@ -325,6 +326,9 @@ class CompactForest:
             kids = np.empty((parents.size, 2), dtype=np.int64)
             kids[:, 0] = child[2 * parents]
             kids[:, 1] = child[2 * parents + 1]
+            if count + kids.size > n:
+                raise ValueError('forest nodes are reached more than once from the roots (a '
+                                 'cycle or a shared child)')
             old_ids[count:count + kids.size] = kids.reshape(-1)
             first, count = count, count + kids.size
             level = kids.reshape(-1)

@@ -130,7 +130,7 @@ def test_a_trained_namer_names_better_than_eq3_where_the_baseline_tips_are_off(t
     x, y, n = namer_samples([_Frame(t, s) for t, s, _, _ in train],
                             _replay([(d, b) for _, _, d, b in train]))
     assert n == 400 and x.shape == (len(y), len(NAMING_FEATURES)) and len(y) > 600
-    namer = train_finger_namer(x, y, n_trees=8, max_depth=10)
+    namer = train_finger_namer(x, y)
     test = _toy_samples(150, 1)
     learned = _naming_accuracy(namer.assign, test)
     eq3 = _naming_accuracy(assign_fingers, test)
@@ -150,7 +150,7 @@ def test_a_namer_falls_back_to_eq3_on_non_finite_joints():
     train = _toy_samples(60, 2)
     x, y, _ = namer_samples([_Frame(t, s) for t, s, _, _ in train],
                             _replay([(d, b) for _, _, d, b in train]))
-    namer = train_finger_namer(x, y, n_trees=2, max_depth=4)
+    namer = train_finger_namer(x, y)
     hand = _hand()
     detected = [_detection(hand[FINGER_JOINTS[3]]),
                 _detection(np.r_[hand[FINGER_JOINTS[1]][:3], [[np.nan] * 3]])]
@@ -173,7 +173,7 @@ def test_a_tampered_namer_file_is_a_model_file_error(tmp_path):
     train = _toy_samples(40, 3)
     x, y, _ = namer_samples([_Frame(t, s) for t, s, _, _ in train],
                             _replay([(d, b) for _, _, d, b in train]))
-    train_finger_namer(x, y, n_trees=2, max_depth=4).save(tmp_path)
+    train_finger_namer(x, y).save(tmp_path)
     manifest_path = tmp_path / 'finger_namer.json'
     manifest = json.loads(manifest_path.read_text())
     manifest['features'] = manifest['features'][:-1]

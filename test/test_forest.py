@@ -171,3 +171,24 @@ def test_a_forest_deeper_than_its_recorded_depth_is_an_error_not_a_wrong_answer(
     shallow = CompactForest.from_arrays(arrays)
     with pytest.raises(ValueError, match='deeper than its recorded max_depth'):
         shallow.predict(X[:20, used])
+
+
+def test_a_cycle_or_a_shared_child_is_an_error_not_a_hang():
+    """Node arrays that are not a forest: the level-order numbering fails instead of looping, and
+    a traversal that ends on an inner node is an error, not a wrong answer."""
+    X, y = _data()
+    forest, _ = CompactForest.from_sklearn(train_forest(X, y, n_trees=2, max_depth=6,
+                                                        max_features=10))
+    inner = np.flatnonzero(forest.children_left >= 0)
+    fields = dict(feature=forest.feature, threshold=forest.threshold,
+                  leaf_index=forest.leaf_index, values=forest.values, roots=forest.roots,
+                  tree_group=forest.tree_group, n_features=forest.n_features,
+                  max_depth=forest.max_depth)
+    # Every split's right child is its tree's root: cycles everywhere.
+    right = forest.children_right.copy()
+    right[inner] = np.where(inner >= forest.roots[-1], forest.roots[-1], forest.roots[0])
+    looped = CompactForest(forest.children_left, right, **fields)
+    with pytest.raises(ValueError, match='more than once'):
+        looped.level_order()
+    with pytest.raises(ValueError, match='ended on an inner node'):
+        looped.predict(np.full((4, forest.n_features), 1e9, np.float32))

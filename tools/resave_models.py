@@ -15,13 +15,14 @@ import json
 from pathlib import Path
 
 from ihpe_ros.cascade import CascadedHandRegressor
+from ihpe_ros.finger_namer import FingerNamer
 from ihpe_ros.finger_verifier import FingerVerifier
 from ihpe_ros.model_io import load_model
 from ihpe_ros.voting import VotingForest
 
 #: Manifest kind -> model class with load(folder) and save(folder, extra_manifest).
 _CLASSES = {'cascade': CascadedHandRegressor, 'voting': VotingForest,
-            'finger_verifier': FingerVerifier}
+            'finger_verifier': FingerVerifier, 'finger_namer': FingerNamer}
 
 #: Manifest fields save_model fills in itself.
 _AUTO = ('format_version', 'arrays', 'npz_file', 'npz_sha256', 'npz_bytes')

@@ -148,17 +148,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              '(default 0.5)')
     verify.set_defaults(train=_train_fingers)
     names = kinds.add_parser('names', help='stretched-finger namer (extension of Eq. 3)',
-                             description='Train the forest that names the detected stretched '
-                                         'fingers (ihpe_ros.finger_namer); runs the baseline '
-                                         'and verifier from --models on every frame.',
+                             description='Train the logistic regression that names the detected '
+                                         'stretched fingers (ihpe_ros.finger_namer); runs the '
+                                         'baseline and verifier from --models on every frame.',
                              epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_data_arguments(names)
     names.add_argument('--models', metavar='DIR', default=None,
                        help='folder with the baseline cascade, voting forest and verifier '
                             '(default: the shipped models)')
-    names.add_argument('--trees', type=int, default=32, help='trees (default 32)')
-    names.add_argument('--max-depth', type=int, default=20, help='tree depth (default 20)')
-    names.add_argument('--min-samples-leaf', type=int, default=3, help='(default 3)')
+    names.add_argument('--c', type=float, default=1.0,
+                       help="inverse L2 regularisation strength, scikit-learn's C (default 1)")
     names.set_defaults(train=_train_names)
 
 
@@ -448,9 +447,7 @@ def _train_names(args) -> int:
     t0 = time.perf_counter()
     x, y, n_frames = namer_samples(labelled, pipeline)
     try:
-        namer = train_finger_namer(x, y, n_trees=args.trees, max_depth=args.max_depth,
-                                   min_samples_leaf=args.min_samples_leaf,
-                                   random_state=args.seed)
+        namer = train_finger_namer(x, y, c=args.c)
     except ValueError as err:
         raise IhpeError(f'cannot train the finger namer: {err}') from err
     train_s = time.perf_counter() - t0
@@ -477,14 +474,13 @@ def _train_names(args) -> int:
                           'cameras': args.cameras, 'seed': args.seed, 'n_frames': n_frames,
                           'n_samples': int(len(y)), 'samples_per_finger': counts,
                           'baseline': str(tracker.model_dir)},
-        'forest': {'type': 'scikit-learn RandomForestRegressor on one-hot labels',
-                   'trees': args.trees, 'max_depth': args.max_depth,
-                   'min_samples_leaf': args.min_samples_leaf, 'max_features': 0.5},
+        'classifier': {'type': 'scikit-learn LogisticRegression (multinomial, L-BFGS) on '
+                               'standardised features', 'C': args.c},
         'n_features': len(NAMING_FEATURES),
         'training_wall_s': train_s,
     }
     npz, _ = namer.save(args.out, extra_manifest=manifest)
-    print(f'wrote {npz} ({npz.stat().st_size / 1e3:.0f} kB) from {len(y)} detected fingers of '
+    print(f'wrote {npz} ({npz.stat().st_size / 1e3:.1f} kB) from {len(y)} detected fingers of '
           f'{n_frames} frames (index, middle, ring, little, thumb: {counts}) after '
           f'{train_s:.0f} s')
     return 0
