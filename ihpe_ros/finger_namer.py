@@ -17,8 +17,9 @@ Training (:func:`namer_samples`, :func:`train_finger_namer`) runs the tracker's 
 is within ``match_mm`` of a true stretched fingertip (one to one, nearest first) is a sample
 labelled with that finger. The model is scikit-learn's ``LogisticRegression`` on standardised
 features, saved as plain arrays (feature means and scales, a (5, F) weight matrix, 5 intercepts)
-with a manifest like every other model: a forest named the held-out fingers about as well
-(within a point of accuracy) at ten times the cost per frame. Measured in the README.
+with a manifest like every other model: a 32-tree forest on the same features named the
+held-out fingers about as well (within a point of accuracy) in 0.18 ms per frame against 0.07.
+Measured in the README.
 """
 
 from __future__ import annotations
