@@ -32,7 +32,7 @@ from typing import Any, Callable, Iterable
 import numpy as np
 
 from ihpe_ros.errors import ModelFileError
-from ihpe_ros.fingers import _PERMUTATIONS, DetectedFinger, assign_fingers
+from ihpe_ros.fingers import DetectedFinger, assign_fingers, best_assignment
 from ihpe_ros.joints import FINGER_JOINTS, FINGER_NAMES, FINGERTIPS, NUM_FINGERS, WRIST
 from ihpe_ros.model_io import load_model, save_model
 
@@ -60,16 +60,36 @@ NAMING_FEATURES = (
     + tuple(f'eq3_{n}' for n in FINGER_NAMES)
     + ('rank_x', 'n_lower_x', 'n_higher_x'))
 
+
+def _columns(first: str, count: int = 1) -> slice:
+    """The slice of :data:`NAMING_FEATURES` from column ``first``, ``count`` wide."""
+    start = NAMING_FEATURES.index(first)
+    return slice(start, start + count)
+
+
+_TIP, _ROOT = _columns('tip_x', 3), _columns('root_x', 3)
+_TIP_TO_TIPS, _ROOT_TO_ROOTS = _columns('tip_to_index_tip', 5), _columns('root_to_index_root', 5)
+_CHAIN, _EXCESS = _columns('chain_to_index', 5), _columns('chain_excess_index_mm', 5)
+_SHAPE, _COUNT = _columns('length', 2), NAMING_FEATURES.index('n_detected')
+_EQ3 = NAMING_FEATURES.index('eq3_index')
+_RANK, _LOWER, _HIGHER = (NAMING_FEATURES.index(n) for n in ('rank_x', 'n_lower_x', 'n_higher_x'))
+
 #: Least probability a name is given, so that ``-log p`` stays finite.
 _MIN_PROBABILITY = 1e-3
 
 
 def _palm_frame(baseline: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """Origin (3,), rotation (3, 3) (rows x, y, z) and palm length (mm) of a (21, 3) pose."""
+    """Origin (3,), rotation (3, 3) (rows x, y, z) and palm length (mm) of a (21, 3) pose.
+
+    The rotation is NaN when the palm has no direction (the middle finger's root on the wrist,
+    or a non-finite pose): the features are then non-finite and the namer falls back to Eq. 3.
+    """
     origin = baseline[WRIST]
     y = (baseline[FINGER_JOINTS[1, 0]] - origin).tolist()
     length = math.sqrt(y[0] * y[0] + y[1] * y[1] + y[2] * y[2])
-    y = [c / max(length, 1e-6) for c in y]
+    if not length > 1e-6:                      # (also NaN)
+        return origin, np.full((3, 3), np.nan), 1.0
+    y = [c / length for c in y]
     x = (baseline[FINGER_JOINTS[3, 0]] - baseline[FINGER_JOINTS[0, 0]]).tolist()
     along = x[0] * y[0] + x[1] * y[1] + x[2] * y[2]
     x = [a - along * b for a, b in zip(x, y)]
@@ -77,23 +97,15 @@ def _palm_frame(baseline: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
         # Degenerate palm (all roots on one line with the wrist): any x normal to y.
         x = _cross(y, [0.0, 0.0, 1.0] if abs(y[2]) < 0.9 else [1.0, 0.0, 0.0])
     norm = math.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2])
+    if not norm > 1e-9:
+        return origin, np.full((3, 3), np.nan), length
     x = [c / norm for c in x]
-    return origin, np.array([x, y, _cross(x, y)]), max(length, 1e-6)
+    return origin, np.array([x, y, _cross(x, y)]), length
 
 
 def _cross(a: list[float], b: list[float]) -> list[float]:
     """Cross product of two 3-vectors given as lists (np.cross costs far more on these)."""
     return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-
-
-def _eq3_names(squared: np.ndarray) -> np.ndarray:
-    """Eq. 3's finger for each detection, from the (D, 5) summed squared joint distances (the
-    assignment :func:`ihpe_ros.fingers.assign_fingers` makes)."""
-    cost = squared if np.isfinite(squared).all() else np.where(np.isfinite(squared), squared,
-                                                                 1e18)
-    perms = _PERMUTATIONS[squared.shape[0]]
-    totals = cost[np.arange(squared.shape[0])[None, :], perms].sum(axis=1)
-    return perms[int(np.argmin(totals))]
 
 
 def naming_features(detected: list[DetectedFinger], baseline_joints_mm: np.ndarray) -> np.ndarray:
@@ -121,25 +133,25 @@ def naming_features(detected: list[DetectedFinger], baseline_joints_mm: np.ndarr
     joints = np.array([f.joints_mm for f in det], np.float64)               # (D, 4, 3)
     origin, rotation, palm = _palm_frame(base)
     tip = (joints[:, 3] - origin) @ rotation.T / palm
-    rows[:, 0:3] = tip
-    rows[:, 3:6] = (joints[:, 0] - origin) @ rotation.T / palm              # root
+    rows[:, _TIP] = tip
+    rows[:, _ROOT] = (joints[:, 0] - origin) @ rotation.T / palm
     offsets = joints[:, None] - chains[None]                                # (D, 5, 4, 3)
     joint_d2 = np.einsum('dfjk,dfjk->dfj', offsets, offsets)                # (D, 5, 4)
-    rows[:, 6:11] = np.sqrt(joint_d2[:, :, 3]) / palm                       # tip to tips
-    rows[:, 11:16] = np.sqrt(joint_d2[:, :, 0]) / palm                      # root to roots
+    rows[:, _TIP_TO_TIPS] = np.sqrt(joint_d2[:, :, 3]) / palm
+    rows[:, _ROOT_TO_ROOTS] = np.sqrt(joint_d2[:, :, 0]) / palm
     squared = joint_d2.sum(axis=2)                                          # (D, 5)
     chain = np.sqrt(squared)
-    rows[:, 16:21] = chain / palm
-    rows[:, 21:26] = chain - chain.min(axis=1, keepdims=True)
-    rows[:, 26:28] = np.array([[f.length_mm, f.width_mm] for f in det], np.float64) / palm
-    rows[:, 28] = n
-    rows[np.arange(n), 29 + _eq3_names(squared)] = 1.0
+    rows[:, _CHAIN] = chain / palm
+    rows[:, _EXCESS] = chain - chain.min(axis=1, keepdims=True)
+    rows[:, _SHAPE] = np.array([[f.length_mm, f.width_mm] for f in det], np.float64) / palm
+    rows[:, _COUNT] = n
+    rows[np.arange(n), _EQ3 + best_assignment(squared)] = 1.0
     tip_x = tip[:, 0]
     below = tip_x[None, :] < tip_x[:, None]            # [i, j]: tip j has a smaller palm x
     lower = below.sum(axis=1)
-    rows[:, 34] = lower / max(n - 1, 1)
-    rows[:, 35] = lower
-    rows[:, 36] = below.sum(axis=0)
+    rows[:, _RANK] = lower / max(n - 1, 1)
+    rows[:, _LOWER] = lower
+    rows[:, _HIGHER] = below.sum(axis=0)
     return rows
 
 
@@ -207,6 +219,9 @@ class FingerNamer:
     manifest: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        if not (math.isfinite(self.match_mm) and self.match_mm > 0):
+            raise ValueError(f'finger namer match_mm must be a positive number, got '
+                             f'{self.match_mm!r}')
         n = len(NAMING_FEATURES)
         shapes = {'mean': (n,), 'scale': (n,), 'coef': (NUM_FINGERS, n),
                   'intercept': (NUM_FINGERS,)}
@@ -231,6 +246,7 @@ class FingerNamer:
         return self._softmax(naming_features(detected, baseline_joints_mm))
 
     def _softmax(self, rows: np.ndarray) -> np.ndarray:
+        """(D, F) feature rows -> (D, 5) probabilities (NaN rows where a feature is)."""
         logits = rows.astype(np.float64) @ self._weight + self._bias
         logits -= logits.max(axis=1, keepdims=True)
         p = np.exp(logits)
@@ -254,10 +270,7 @@ class FingerNamer:
         p = self.probabilities(det, baseline_joints_mm)
         if not np.isfinite(p).all():
             return assign_fingers(det, baseline_joints_mm)
-        cost = -np.log(np.maximum(p, _MIN_PROBABILITY))
-        perms = _PERMUTATIONS[len(det)]
-        totals = cost[np.arange(len(det))[None, :], perms].sum(axis=1)
-        best = perms[int(np.argmin(totals))]
+        best = best_assignment(-np.log(np.maximum(p, _MIN_PROBABILITY)))
         return {int(f): det[i] for i, f in enumerate(best)}
 
     def save(self, directory: str | Path, extra_manifest: dict | None = None

@@ -32,8 +32,8 @@ from ihpe_ros.joints import FINGER_JOINTS
 from ihpe_ros.segmentation import palm_from_mask
 
 __all__ = ['CANDIDATE_FEATURES', 'DetectedFinger', 'FingerParams', 'assign_fingers',
-           'bridge_dropout_gaps', 'detect_stretched_fingers', 'meets_thresholds',
-           'thresholds_met']
+           'best_assignment', 'bridge_dropout_gaps', 'detect_stretched_fingers',
+           'meets_thresholds', 'thresholds_met']
 
 
 @dataclass(frozen=True)
@@ -681,8 +681,25 @@ def assign_fingers(detected: list[DetectedFinger],
     base = np.asarray(baseline_joints_mm, np.float64).reshape(-1, 3)[FINGER_JOINTS]  # (5, 4, 3)
     dj = np.stack([np.asarray(f.joints_mm, np.float64) for f in det])  # (D, 4, 3)
     cost = np.sum((dj[:, None] - base[None]) ** 2, axis=(2, 3))  # (D, 5)
-    cost = np.where(np.isfinite(cost), cost, 1e18)
-    perms = _PERMUTATIONS[len(det)]
-    totals = cost[np.arange(len(det))[None, :], perms].sum(axis=1)
-    best = perms[int(np.argmin(totals))]
+    best = best_assignment(cost)
     return {int(f): det[i] for i, f in enumerate(best)}
+
+
+def best_assignment(cost: np.ndarray) -> np.ndarray:
+    """The fingers of the least total cost, no finger claimed twice.
+
+    Parameters
+    ----------
+    cost : ndarray of shape (D, 5), D <= 5
+        Cost of naming detection ``i`` finger ``f``; non-finite counts as 1e18.
+
+    Returns
+    -------
+    ndarray of shape (D,), intp
+        The finger of each detection (ties: the first in ``itertools.permutations`` order).
+    """
+    if not np.isfinite(cost).all():
+        cost = np.where(np.isfinite(cost), cost, 1e18)
+    perms = _PERMUTATIONS[cost.shape[0]]
+    totals = cost[np.arange(cost.shape[0])[None, :], perms].sum(axis=1)
+    return perms[int(np.argmin(totals))]

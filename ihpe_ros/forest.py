@@ -96,8 +96,8 @@ class CompactForest:
             raise ValueError('forest leaf_index points past the values array')
         # Traversal arrays: leaves loop onto themselves, so a fixed number of steps suffices.
         # intp, not int32: ndarray.take converts int32 indices on every call, a quarter of a
-        # traversal's time on these small index arrays (the cost: 8 more bytes a node, about
-        # 23 MB for a shipped cascade).
+        # traversal's time on these small index arrays (the cost: 12 more bytes a node, about
+        # 27 MB for the shipped models).
         ids = np.arange(n, dtype=np.intp)
         self._feature = np.where(leaf, 0, self.feature).astype(np.intp)
         self._threshold = np.where(leaf, np.float32(np.inf), self.threshold).astype(np.float32)

@@ -227,3 +227,63 @@ def test_the_tracker_names_with_the_namer_only_when_told():
     plain.namer = CountingNamer()
     plain.track_mm(frame.depth_mm.astype(np.float32), frame.intrinsics)
     assert len(calls) == 1
+
+
+def test_a_degenerate_baseline_palm_falls_back_to_eq3_and_the_tracker_does_not_crash():
+    hand = _hand()
+    detected = [_detection(hand[FINGER_JOINTS[0]]), _detection(hand[FINGER_JOINTS[2]])]
+    train = _toy_samples(60, 4)
+    x, y, _ = namer_samples([_Frame(t, s) for t, s, _, _ in train],
+                            _replay([(d, b) for _, _, d, b in train]))
+    namer = train_finger_namer(x, y)
+    # The middle finger's root on the wrist; then also the index root on the little finger's.
+    on_wrist = hand.copy()
+    on_wrist[FINGER_JOINTS[1, 0]] = on_wrist[0]
+    flat = on_wrist.copy()
+    flat[FINGER_JOINTS[0, 0]] = flat[FINGER_JOINTS[3, 0]]
+    for baseline in (on_wrist, flat, np.full((21, 3), 400.0)):
+        assert not np.isfinite(naming_features(detected, baseline)).all()
+        assert namer.assign(detected, baseline) == assign_fingers(detected, baseline)
+    # Through the tracker: a cascade that puts every joint on one point.
+    tracker = HandTracker()
+    frame = next(f for f in generate_camera_mix(['8'], 1, seed=519, cameras='msra',
+                                                scene=True)[0] if f.stretched.any())
+
+    class OnePoint:
+        def predict(self, depth, intrinsics, segment=None):
+            return np.tile(np.asarray(segment.center_mm, np.float32), (21, 1))
+
+    tracker.cascade = OnePoint()
+    result = tracker.track_mm(frame.depth_mm.astype(np.float32), frame.intrinsics)
+    # A finger was detected, so the namer ran on the degenerate baseline.
+    assert result.hand and result.stretched.any() and np.isfinite(result.joints_mm).all()
+
+
+def test_training_maps_the_fingers_seen_to_their_rows_whatever_is_missing():
+    """Samples of only some fingers (two, or three with gaps): the regression's rows go to those
+    fingers, the others get a probability of about 0, and assign never picks them alone."""
+    train = _toy_samples(400, 5)
+    x, y, _ = namer_samples([_Frame(t, s) for t, s, _, _ in train],
+                            _replay([(d, b) for _, _, d, b in train]))
+    for kept in ([1, 3], [0, 2, 4]):
+        sel = np.isin(y, kept)
+        namer = train_finger_namer(x[sel], y[sel])
+        p = namer._softmax(x[sel])
+        assert p.shape == (int(sel.sum()), 5)
+        np.testing.assert_allclose(p.sum(axis=1), 1.0, rtol=1e-9)
+        absent = [f for f in range(5) if f not in kept]
+        assert p[:, absent].max() < 1e-6
+        assert np.mean(np.asarray(kept)[np.argmax(p[:, kept], axis=1)] == y[sel]) > 0.9
+
+
+def test_a_namer_file_with_a_bad_gate_is_a_model_file_error(tmp_path):
+    train = _toy_samples(40, 6)
+    x, y, _ = namer_samples([_Frame(t, s) for t, s, _, _ in train],
+                            _replay([(d, b) for _, _, d, b in train]))
+    train_finger_namer(x, y).save(tmp_path)
+    manifest_path = tmp_path / 'finger_namer.json'
+    manifest = json.loads(manifest_path.read_text())
+    manifest['match_mm'] = float('nan')
+    manifest_path.write_text(json.dumps(manifest))
+    with pytest.raises(ModelFileError, match='match_mm'):
+        FingerNamer.load(tmp_path)

@@ -25,7 +25,7 @@ examples:
   ihpe-ros train voting --format synthetic --subjects 0-7 --frames-per-gesture 20 --out models/
   ihpe-ros train fingers --format synthetic --subjects 0-7 --frames-per-gesture 14 \\
       --models models/ --out models/      # needs the baseline in --models
-  ihpe-ros train names --format synthetic --subjects 0-7 --frames-per-gesture 40 \
+  ihpe-ros train names --format synthetic --subjects 0-7 --frames-per-gesture 40 \\
       --models models/ --out models/      # needs the baseline (and verifier) in --models
 """
 
@@ -322,6 +322,7 @@ def _detection_with_and_without(tracker, verifier, frames) -> dict:
     out = {'n_frames': len(frames)}
     for key, verify in (('verifier', True), ('thresholds', False)):
         variant = HandTracker(cascade=tracker.cascade, voting=tracker.voting, verifier=verifier,
+                              namer=tracker.namer,
                               config=replace(tracker.config, verify_fingers=verify))
         detected = np.array([variant.track_mm(f.depth_mm.astype(np.float32),
                                               f.intrinsics).stretched for f in frames])
@@ -394,8 +395,15 @@ def _train_fingers(args) -> int:
     return 0
 
 
-def _naming_with_and_without(tracker, namer, frames) -> dict:
-    """Naming accuracy and stretched-finger precision/recall with ``namer`` and with Eq. 3."""
+def naming_with_and_without(tracker, namer, frames) -> dict:
+    """Naming accuracy and stretched-finger precision/recall with ``namer`` and with Eq. 3.
+
+    ``tracker`` detects (:meth:`~ihpe_ros.tracker.HandTracker.detected_fingers`) on each labelled
+    frame; naming accuracy is over the detected fingers paired with a true stretched finger
+    (:func:`ihpe_ros.finger_namer.match_detections`). Returns ``{'n_frames',
+    'matched_detections', 'namer': {...}, 'eq3': {...}}``, each with ``naming_accuracy``,
+    ``precision``, ``recall``, ``tp``, ``fp``, ``fn``.
+    """
     import numpy as np
 
     from ihpe_ros.experiment import detection_scores
@@ -455,7 +463,7 @@ def _train_names(args) -> int:
     if args.test_subject is not None:
         test, n_test = _frames(args, [args.test_subject], args.test_frames_per_gesture,
                                args.seed + 1000, held_out=True)
-        held_out = _naming_with_and_without(tracker, namer,
+        held_out = naming_with_and_without(tracker, namer,
                                             list(_counted(test, n_test, 'held-out frames')))
         held_out['subject'] = args.test_subject
         for key in ('namer', 'eq3'):

@@ -1,0 +1,43 @@
+# Copyright 2026 The ihpe_ros authors. Licensed under the Apache License, Version 2.0.
+"""How well the shipped finger namer and the paper's Eq. 3 name the detected stretched fingers.
+
+    python tools/naming_accuracy.py --subjects 8 --frames-per-gesture 12 --seed 8008
+
+Renders live-like frames (body, table and objects; both cameras, as ``ihpe-ros evaluate
+--synthetic --scene --cameras both``), runs the tracker's segmentation, cascade, detector and
+verifier on each, and names the detected fingers both ways. Naming accuracy counts the detected
+fingers whose tip is within 25 mm of a true stretched fingertip (one to one) and that get that
+finger's name; precision and recall are the identity-aware detection scores of the experiment,
+here over every frame (the stretched fingers of a frame without a hand found count as missed,
+where ``ihpe-ros evaluate`` leaves such frames out). Prints JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from ihpe_ros.commands.train import naming_with_and_without, parse_subjects
+from ihpe_ros.synth import generate_camera_mix
+from ihpe_ros.tracker import HandTracker
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--subjects', default='8')
+    parser.add_argument('--frames-per-gesture', type=int, default=12)
+    parser.add_argument('--seed', type=int, default=8008)
+    parser.add_argument('--models', default=None, help='model folder (default: the shipped one)')
+    args = parser.parse_args()
+    tracker = HandTracker(args.models)
+    if tracker.namer is None:
+        parser.error('the model folder holds no finger namer')
+    frames, _ = generate_camera_mix(parse_subjects(args.subjects), args.frames_per_gesture,
+                                    args.seed, cameras='both', scene=True)
+    out = naming_with_and_without(tracker, tracker.namer, list(frames))
+    print(json.dumps(out, indent=1))
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
