@@ -110,6 +110,13 @@ def _replay(outputs):
     return lambda frame: next(it)
 
 
+def _toy_training_set(n_frames: int, seed: int):
+    """:func:`namer_samples` of :func:`_toy_samples`: (x, y, n_frames)."""
+    frames = _toy_samples(n_frames, seed)
+    return namer_samples([_Frame(t, s) for t, s, _, _ in frames],
+                         _replay([(d, b) for _, _, d, b in frames]))
+
+
 class _Frame:
     def __init__(self, joints_mm, stretched):
         self.joints_mm, self.stretched = joints_mm, stretched
@@ -126,9 +133,7 @@ def _naming_accuracy(name, frames) -> float:
 
 
 def test_a_trained_namer_names_better_than_eq3_where_the_baseline_tips_are_off(tmp_path):
-    train = _toy_samples(400, 0)
-    x, y, n = namer_samples([_Frame(t, s) for t, s, _, _ in train],
-                            _replay([(d, b) for _, _, d, b in train]))
+    x, y, n = _toy_training_set(400, 0)
     assert n == 400 and x.shape == (len(y), len(NAMING_FEATURES)) and len(y) > 600
     namer = train_finger_namer(x, y)
     test = _toy_samples(150, 1)
@@ -147,9 +152,7 @@ def test_a_trained_namer_names_better_than_eq3_where_the_baseline_tips_are_off(t
 
 
 def test_a_namer_falls_back_to_eq3_on_non_finite_joints():
-    train = _toy_samples(60, 2)
-    x, y, _ = namer_samples([_Frame(t, s) for t, s, _, _ in train],
-                            _replay([(d, b) for _, _, d, b in train]))
+    x, y, _ = _toy_training_set(60, 2)
     namer = train_finger_namer(x, y)
     hand = _hand()
     detected = [_detection(hand[FINGER_JOINTS[3]]),
@@ -170,9 +173,7 @@ def test_training_needs_labels_of_two_fingers_and_the_right_width():
 
 
 def test_a_tampered_namer_file_is_a_model_file_error(tmp_path):
-    train = _toy_samples(40, 3)
-    x, y, _ = namer_samples([_Frame(t, s) for t, s, _, _ in train],
-                            _replay([(d, b) for _, _, d, b in train]))
+    x, y, _ = _toy_training_set(40, 3)
     train_finger_namer(x, y).save(tmp_path)
     manifest_path = tmp_path / 'finger_namer.json'
     manifest = json.loads(manifest_path.read_text())
@@ -232,9 +233,7 @@ def test_the_tracker_names_with_the_namer_only_when_told():
 def test_a_degenerate_baseline_palm_falls_back_to_eq3_and_the_tracker_does_not_crash():
     hand = _hand()
     detected = [_detection(hand[FINGER_JOINTS[0]]), _detection(hand[FINGER_JOINTS[2]])]
-    train = _toy_samples(60, 4)
-    x, y, _ = namer_samples([_Frame(t, s) for t, s, _, _ in train],
-                            _replay([(d, b) for _, _, d, b in train]))
+    x, y, _ = _toy_training_set(60, 4)
     namer = train_finger_namer(x, y)
     # The middle finger's root on the wrist; then also the index root on the little finger's.
     on_wrist = hand.copy()
@@ -262,9 +261,7 @@ def test_a_degenerate_baseline_palm_falls_back_to_eq3_and_the_tracker_does_not_c
 def test_training_maps_the_fingers_seen_to_their_rows_whatever_is_missing():
     """Samples of only some fingers (two, or three with gaps): the regression's rows go to those
     fingers, the others get a probability of about 0, and assign never picks them alone."""
-    train = _toy_samples(400, 5)
-    x, y, _ = namer_samples([_Frame(t, s) for t, s, _, _ in train],
-                            _replay([(d, b) for _, _, d, b in train]))
+    x, y, _ = _toy_training_set(400, 5)
     for kept in ([1, 3], [0, 2, 4]):
         sel = np.isin(y, kept)
         namer = train_finger_namer(x[sel], y[sel])
@@ -277,9 +274,7 @@ def test_training_maps_the_fingers_seen_to_their_rows_whatever_is_missing():
 
 
 def test_a_namer_file_with_a_bad_gate_is_a_model_file_error(tmp_path):
-    train = _toy_samples(40, 6)
-    x, y, _ = namer_samples([_Frame(t, s) for t, s, _, _ in train],
-                            _replay([(d, b) for _, _, d, b in train]))
+    x, y, _ = _toy_training_set(40, 6)
     train_finger_namer(x, y).save(tmp_path)
     manifest_path = tmp_path / 'finger_namer.json'
     manifest = json.loads(manifest_path.read_text())
@@ -287,3 +282,26 @@ def test_a_namer_file_with_a_bad_gate_is_a_model_file_error(tmp_path):
     manifest_path.write_text(json.dumps(manifest))
     with pytest.raises(ModelFileError, match='match_mm'):
         FingerNamer.load(tmp_path)
+
+
+def test_train_names_command_writes_a_namer_the_tracker_loads(tmp_path, tiny_models_dir):
+    import shutil
+
+    from ihpe_ros.cli import main
+
+    for path in tiny_models_dir.iterdir():
+        shutil.copy(path, tmp_path / path.name)
+    code = main(['train', 'names', '--format', 'synthetic', '--subjects', '0-1',
+                 '--frames-per-gesture', '2', '--test-subject', '8',
+                 '--test-frames-per-gesture', '1', '--models', str(tmp_path),
+                 '--out', str(tmp_path)])
+    assert code == 0
+    namer = FingerNamer.load(tmp_path)
+    data = namer.manifest['training_data']
+    assert data['subjects'] == ['0', '1'] and data['n_frames'] == 68
+    assert data['n_samples'] == sum(data['samples_per_finger']) > 20
+    held_out = namer.manifest['held_out']
+    assert held_out['subject'] == '8' and held_out['n_frames'] == 17
+    for key in ('namer', 'eq3'):
+        assert 0.0 <= held_out[key]['naming_accuracy'] <= 1.0
+    assert HandTracker(tmp_path).namer is not None

@@ -309,6 +309,18 @@ def _train_voting(args) -> int:
     return 0
 
 
+def _held_out_check(args, evaluate) -> dict:
+    """``evaluate(frames)`` on the ``--test-subject``'s held-out frames, with its ``subject``
+    added; empty without a test subject."""
+    if args.test_subject is None:
+        return {}
+    test, n_test = _frames(args, [args.test_subject], args.test_frames_per_gesture,
+                           args.seed + 1000, held_out=True)
+    result = evaluate(list(_counted(test, n_test, 'held-out frames')))
+    result['subject'] = args.test_subject
+    return result
+
+
 def _detection_with_and_without(tracker, verifier, frames) -> dict:
     """Stretched-finger precision/recall of the tracker with ``verifier`` and with thresholds."""
     from dataclasses import replace
@@ -361,13 +373,9 @@ def _train_fingers(args) -> int:
     except ValueError as err:
         raise IhpeError(f'cannot train the finger verifier: {err}') from err
     train_s = time.perf_counter() - t0
-    held_out = {}
-    if args.test_subject is not None:
-        test, n_test = _frames(args, [args.test_subject], args.test_frames_per_gesture,
-                               args.seed + 1000, held_out=True)
-        held_out = _detection_with_and_without(tracker, verifier,
-                                               list(_counted(test, n_test, 'held-out frames')))
-        held_out['subject'] = args.test_subject
+    held_out = _held_out_check(args, lambda frames: _detection_with_and_without(
+        tracker, verifier, frames))
+    if held_out:
         for key in ('verifier', 'thresholds'):
             print(f'held-out subject {args.test_subject}, {key}: stretched-finger precision '
                   f'{held_out[key]["precision"]:.3f}, recall {held_out[key]["recall"]:.3f}')
@@ -459,13 +467,9 @@ def _train_names(args) -> int:
     except ValueError as err:
         raise IhpeError(f'cannot train the finger namer: {err}') from err
     train_s = time.perf_counter() - t0
-    held_out = {}
-    if args.test_subject is not None:
-        test, n_test = _frames(args, [args.test_subject], args.test_frames_per_gesture,
-                               args.seed + 1000, held_out=True)
-        held_out = naming_with_and_without(tracker, namer,
-                                            list(_counted(test, n_test, 'held-out frames')))
-        held_out['subject'] = args.test_subject
+    held_out = _held_out_check(args, lambda frames: naming_with_and_without(
+        tracker, namer, frames))
+    if held_out:
         for key in ('namer', 'eq3'):
             print(f'held-out subject {args.test_subject}, {key}: naming accuracy '
                   f'{held_out[key]["naming_accuracy"]:.3f}, stretched-finger precision '
