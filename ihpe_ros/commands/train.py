@@ -7,6 +7,7 @@ import argparse
 import itertools
 import sys
 import time
+from typing import Any
 
 from ihpe_ros.commands import add_synthetic_view_arguments
 
@@ -309,6 +310,25 @@ def _train_voting(args) -> int:
     return 0
 
 
+def _labelled_frames(args) -> tuple[list[str], Any]:
+    """The training subjects (without ``--test-subject``) and their MSRA-labelled frames, with a
+    progress bar."""
+    subjects = parse_subjects(args.subjects)
+    if args.test_subject is not None:
+        subjects = [s for s in subjects if s != args.test_subject]
+    frames, total = _frames(args, subjects, args.frames_per_gesture, args.seed)
+    return subjects, (f for f in _counted(frames, total, 'frames')
+                      if f.joints_mm is not None and f.layout.name == 'msra')
+
+
+def _data_description(args, subjects: list[str], n_frames: int, tracker) -> dict:
+    """The manifest's ``training_data`` of a model trained on the tracker's own outputs."""
+    return {'format': args.format, 'data': args.data, 'subjects': subjects,
+            'frames_per_gesture': args.frames_per_gesture if args.format == 'synthetic' else None,
+            'scene': args.scene, 'gestures': _gestures_trained(args), 'cameras': args.cameras,
+            'seed': args.seed, 'n_frames': n_frames, 'baseline': str(tracker.model_dir)}
+
+
 def _held_out_check(args, evaluate) -> dict:
     """``evaluate(frames)`` on the ``--test-subject``'s held-out frames, with its ``subject``
     added; empty without a test subject."""
@@ -353,13 +373,8 @@ def _train_fingers(args) -> int:
     )
     from ihpe_ros.tracker import HandTracker
 
-    subjects = parse_subjects(args.subjects)
-    if args.test_subject is not None:
-        subjects = [s for s in subjects if s != args.test_subject]
     tracker = HandTracker(args.models)
-    frames, total = _frames(args, subjects, args.frames_per_gesture, args.seed)
-    labelled = (f for f in _counted(frames, total, 'frames')
-                if f.joints_mm is not None and f.layout.name == 'msra')
+    subjects, labelled = _labelled_frames(args)
 
     def pipeline(frame):
         return tracker.finger_candidates(frame.depth_mm.astype('float32'), frame.intrinsics,
@@ -382,15 +397,9 @@ def _train_fingers(args) -> int:
     manifest = {
         'command': 'ihpe-ros train ' + ' '.join(sys.argv[2:]) if len(sys.argv) > 2 else '',
         'held_out': held_out,
-        'training_data': {'format': args.format, 'data': args.data, 'subjects': subjects,
-                          'frames_per_gesture': args.frames_per_gesture
-                          if args.format == 'synthetic' else None,
-                          'scene': args.scene,
-                          'gestures': _gestures_trained(args),
-                          'cameras': args.cameras, 'seed': args.seed, 'n_frames': n_frames,
-                          'n_candidates': int(len(y)),
-                          'positive_fraction': float(y.mean()) if len(y) else 0.0,
-                          'baseline': str(tracker.model_dir)},
+        'training_data': dict(_data_description(args, subjects, n_frames, tracker),
+                              n_candidates=int(len(y)),
+                              positive_fraction=float(y.mean()) if len(y) else 0.0),
         'forest': {'type': 'scikit-learn RandomForestRegressor on 0/1 labels',
                    'trees': args.trees, 'max_depth': args.max_depth,
                    'min_samples_leaf': 5, 'max_features': 0.5},
@@ -449,13 +458,8 @@ def _train_names(args) -> int:
     from ihpe_ros.finger_namer import NAMING_FEATURES, namer_samples, train_finger_namer
     from ihpe_ros.tracker import HandTracker
 
-    subjects = parse_subjects(args.subjects)
-    if args.test_subject is not None:
-        subjects = [s for s in subjects if s != args.test_subject]
     tracker = HandTracker(args.models)
-    frames, total = _frames(args, subjects, args.frames_per_gesture, args.seed)
-    labelled = (f for f in _counted(frames, total, 'frames')
-                if f.joints_mm is not None and f.layout.name == 'msra')
+    subjects, labelled = _labelled_frames(args)
 
     def pipeline(frame):
         return tracker.detected_fingers(frame.depth_mm.astype('float32'), frame.intrinsics)
@@ -478,14 +482,8 @@ def _train_names(args) -> int:
     manifest = {
         'command': 'ihpe-ros train ' + ' '.join(sys.argv[2:]) if len(sys.argv) > 2 else '',
         'held_out': held_out,
-        'training_data': {'format': args.format, 'data': args.data, 'subjects': subjects,
-                          'frames_per_gesture': args.frames_per_gesture
-                          if args.format == 'synthetic' else None,
-                          'scene': args.scene,
-                          'gestures': _gestures_trained(args),
-                          'cameras': args.cameras, 'seed': args.seed, 'n_frames': n_frames,
-                          'n_samples': int(len(y)), 'samples_per_finger': counts,
-                          'baseline': str(tracker.model_dir)},
+        'training_data': dict(_data_description(args, subjects, n_frames, tracker),
+                              n_samples=int(len(y)), samples_per_finger=counts),
         'classifier': {'type': 'scikit-learn LogisticRegression (multinomial, L-BFGS) on '
                                'standardised features', 'C': args.c},
         'n_features': len(NAMING_FEATURES),
