@@ -31,6 +31,7 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
+from ihpe_ros.convex_hull_peer import match_tips_one_to_one
 from ihpe_ros.errors import ModelFileError
 from ihpe_ros.fingers import DetectedFinger, assign_fingers, best_assignment
 from ihpe_ros.joints import FINGER_JOINTS, FINGER_NAMES, FINGERTIPS, NUM_FINGERS, WRIST
@@ -160,7 +161,7 @@ def match_detections(detected: list[DetectedFinger], joints_mm: np.ndarray,
     """The true finger of each detected finger, or -1.
 
     Detected tips and true stretched tips are paired one to one, nearest first, within
-    ``match_mm``.
+    ``match_mm`` (:func:`ihpe_ros.convex_hull_peer.match_tips_one_to_one`, the bench's rule).
 
     Parameters
     ----------
@@ -180,15 +181,9 @@ def match_detections(detected: list[DetectedFinger], joints_mm: np.ndarray,
         return out
     tips = np.stack([np.asarray(f.joints_mm[3], np.float64) for f in detected])
     truth = np.asarray(joints_mm, np.float64)[FINGERTIPS[fingers]]
-    distance = np.linalg.norm(tips[:, None] - truth[None], axis=2)            # (D, S)
-    distance = np.where(np.isfinite(distance), distance, np.inf)
-    taken_d, taken_f = np.zeros(len(detected), bool), np.zeros(fingers.size, bool)
-    for flat in np.argsort(distance, axis=None, kind='stable'):
-        i, k = divmod(int(flat), fingers.size)
-        if distance[i, k] > match_mm:
-            break
-        if not taken_d[i] and not taken_f[k]:
-            out[i], taken_d[i], taken_f[k] = fingers[k], True, True
+    partners = match_tips_one_to_one(tips, truth, match_mm).partners      # per true tip
+    paired = partners >= 0
+    out[partners[paired]] = fingers[paired]
     return out
 
 

@@ -187,25 +187,15 @@ def test_a_tampered_namer_file_is_a_model_file_error(tmp_path):
 
 
 def test_the_shipped_namer_names_held_out_fingers_at_least_as_well_as_eq3():
+    from ihpe_ros.commands.train import naming_with_and_without
+
     frames = list(generate_camera_mix(['8'], 4, seed=517, cameras='both', scene=True)[0])
     tracker = HandTracker()
     assert tracker.namer is not None and tracker.config.learned_naming
-    right = {'namer': 0, 'eq3': 0}
-    total = 0
-    for frame in frames:
-        out = tracker.detected_fingers(frame.depth_mm.astype(np.float32), frame.intrinsics)
-        if out is None or not out[0]:
-            continue
-        detected, baseline = out[0][:5], out[1]
-        labels = match_detections(detected, frame.joints_mm, frame.stretched)
-        for key, names in (('namer', tracker.namer.assign(detected, baseline)),
-                           ('eq3', assign_fingers(detected, baseline))):
-            index = {id(d): f for f, d in names.items()}
-            right[key] += sum(int(index[id(d)] == labels[i])
-                              for i, d in enumerate(detected) if labels[i] >= 0)
-        total += int(np.sum(labels >= 0))
-    assert total > 60
-    assert right['namer'] >= right['eq3'] and right['namer'] / total > 0.85
+    scores = naming_with_and_without(tracker, tracker.namer, frames)
+    assert scores['matched_detections'] > 60
+    learned, eq3 = scores['namer']['naming_accuracy'], scores['eq3']['naming_accuracy']
+    assert learned >= eq3 and learned > 0.85
 
 
 def test_the_tracker_names_with_the_namer_only_when_told():
