@@ -42,10 +42,12 @@ from ihpe_ros.joints import JointLayout, layout_by_name
 from ihpe_ros.model_io import load_model, save_model
 from ihpe_ros.segmentation import segment_hand
 
-__all__ = ['CascadedHandRegressor', 'SimpleSegment', 'segment_from_mask']
+__all__ = ['MAX_STARTS', 'CascadedHandRegressor', 'SimpleSegment', 'segment_from_mask']
 
 MODEL_KIND = 'cascade'
 MODEL_NAME = 'cascade'
+#: Most initial palms :meth:`CascadedHandRegressor.predict` can start from (``n_starts``).
+MAX_STARTS = 9
 
 
 @dataclass
@@ -454,8 +456,57 @@ class CascadedHandRegressor:
         if not hasattr(self, 'palm_stages_'):
             raise RuntimeError('CascadedHandRegressor is not fitted; call fit() or load()')
 
+    def start_perturbations(self, n_starts: int) -> np.ndarray:
+        """The initial palms :meth:`predict` starts from with ``n_starts`` > 1.
+
+        A fixed pattern on the scale of the training's perturbations (``init_rotation_deg``,
+        ``init_translation_mm``, ``init_scale``): unperturbed, rotated both ways, shifted left,
+        right, up and down, scaled up and down, in that order, the first ``n_starts`` of them.
+
+        Returns
+        -------
+        ndarray of shape (n_starts, 4), float64
+            Per start: in-plane rotation about the segment's centre (radians), scale about it,
+            and shift along the camera's x and y (mm).
+        """
+        if not 1 <= n_starts <= MAX_STARTS:
+            raise ValueError(f'n_starts must be 1 to {MAX_STARTS}, got {n_starts}')
+        r, t, s = math.radians(self.init_rotation_deg), self.init_translation_mm, self.init_scale
+        pattern = np.array([[0, 1, 0, 0], [r, 1, 0, 0], [-r, 1, 0, 0], [0, 1, t, 0],
+                            [0, 1, -t, 0], [0, 1, 0, t], [0, 1, 0, -t], [0, 1 + s, 0, 0],
+                            [0, 1 - s, 0, 0]], dtype=np.float64)
+        return pattern[:n_starts]
+
+    def _poses_from_starts(self, image: np.ndarray, intr: Intrinsics, segment: Any,
+                           starts: np.ndarray) -> np.ndarray:
+        """All stages from each initial palm of ``starts`` ((K, 4) as
+        :meth:`start_perturbations` gives them), batched: (K, J, 3) float64 mm."""
+        palm, _ = self._initial_palm(segment)
+        center = np.asarray(segment.center_mm, dtype=np.float64)
+        n_starts = starts.shape[0]
+        joints = np.zeros((n_starts, self.layout_.num_joints, 3), dtype=np.float64)
+        palm_idx, rest = self._palm_idx, self._finger_rest
+        shift = np.zeros((n_starts, 1, 3))
+        shift[:, 0, :2] = starts[:, 2:]
+        joints[:, palm_idx] = (center + starts[:, 1, None, None]
+                               * _rotate(palm - center, starts[:, :1]) + shift)
+        for stage in self.palm_stages_:
+            theta = self._palm_angle(joints[:, palm_idx])
+            X = pose_indexed_features(image, intr, joints, theta, stage['joint'],
+                                      stage['offsets'], stage['use_ref_depth'], padded=True)
+            delta = stage['forest'].predict(X).reshape(n_starts, -1, 3)
+            joints[:, palm_idx] += _rotate(delta, theta[:, None])
+        theta = self._palm_angle(joints[:, palm_idx])
+        joints[:, rest] = self._initial_fingers(joints[:, palm_idx])
+        for stage in self.finger_stages_:
+            X = pose_indexed_features(image, intr, joints, theta, stage['joint'],
+                                      stage['offsets'], stage['use_ref_depth'], padded=True)
+            delta = stage['forest'].predict(X).reshape(n_starts, -1, 3)
+            joints[:, rest.reshape(-1)] += _rotate(delta, theta[:, None])
+        return joints
+
     def predict(self, depth_mm: np.ndarray, intrinsics: Intrinsics, segment: Any = None,
-                return_timings: bool = False):
+                return_timings: bool = False, n_starts: int = 1):
         """Estimate the joints of the hand in one depth frame.
 
         Parameters
@@ -468,6 +519,10 @@ class CascadedHandRegressor:
             computed with :func:`ihpe_ros.segmentation.segment_hand` when None.
         return_timings : bool
             Also return a dict of stage times in ms.
+        n_starts : int
+            1 (the paper's cascade) to :data:`MAX_STARTS`: run the whole cascade from this many
+            initial palms (:meth:`start_perturbations`) and take the per-coordinate median of
+            the results; more accurate and slower (figures in the README's Accuracy section).
 
         Returns
         -------
@@ -487,6 +542,12 @@ class CascadedHandRegressor:
             return (out, timings) if return_timings else out
         t1 = time.perf_counter()
         image, intr = _crop(depth, segment.mask, intrinsics, getattr(segment, 'bbox', None))
+        if n_starts != 1:
+            poses = self._poses_from_starts(image, intr, segment,
+                                            self.start_perturbations(n_starts))
+            out[:] = np.median(poses, axis=0)
+            timings['cascade_ms'] = (time.perf_counter() - t1) * 1e3
+            return (out, timings) if return_timings else out
         palm, _ = self._initial_palm(segment)
         joints = np.zeros((1, self.layout_.num_joints, 3), dtype=np.float64)
         view = joints[0]

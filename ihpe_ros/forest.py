@@ -363,8 +363,12 @@ class CompactForest:
         leaf_values = self.values.take(rows, axis=0).astype(np.float32, copy=False)
         g, o = self._n_groups, self.values.shape[1]
         if self._regular:
-            leaf_values = leaf_values.reshape(n_samples, g, self.n_trees // g, o)
-            return leaf_values.mean(axis=2, dtype=np.float32).reshape(n_samples, g * o)
+            per_group = self.n_trees // g
+            leaf_values = leaf_values.reshape(n_samples, g, per_group, o)
+            # ``mean(axis=2, dtype=np.float32)``: the same float32 sum and division, without
+            # the overhead of ``ndarray.mean`` (called 18 times a frame on one sample).
+            total = np.add.reduce(leaf_values, axis=2, dtype=np.float32)
+            return (total / np.float32(per_group)).reshape(n_samples, g * o)
         leaf_values = leaf_values.reshape(n_samples, self.n_trees, o)
         weighted = leaf_values * self._tree_weight[None, :, None]
         out = np.zeros((n_samples, g, o), dtype=np.float32)

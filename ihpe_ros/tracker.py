@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ihpe_ros.camera import Intrinsics
-from ihpe_ros.cascade import CascadedHandRegressor
+from ihpe_ros.cascade import MAX_STARTS, CascadedHandRegressor
 from ihpe_ros.finger_namer import MODEL_NAME as NAMER_NAME
 from ihpe_ros.finger_namer import FingerNamer
 from ihpe_ros.finger_verifier import MODEL_NAME as VERIFIER_NAME
@@ -54,6 +54,11 @@ class TrackerConfig:
         Run the stretched-finger refinement (False gives the paper's baseline).
     near_mm, far_mm : float
         Depth range joints are kept in (the frustum's near and far planes), mm.
+    cascade_starts : int
+        Initial palms the baseline cascade starts from, 1 (the paper's cascade) to
+        :data:`~ihpe_ros.cascade.MAX_STARTS` (9). More starts, fused by the median, give a more
+        accurate baseline at about 0.4 ms per extra start at 320x240
+        (:meth:`~ihpe_ros.cascade.CascadedHandRegressor.predict`; figures in the README).
     max_width : int
         Wider images are processed decimated by the smallest integer factor that brings them to
         at most this width (640x480 -> 320x240): features are metric, so the models do not care,
@@ -68,7 +73,13 @@ class TrackerConfig:
     refine: bool = True
     near_mm: float = 50.0
     far_mm: float = 5000.0
+    cascade_starts: int = 1
     max_width: int = 400
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.cascade_starts <= MAX_STARTS:
+            raise ValueError(f'cascade_starts must be 1 to {MAX_STARTS}, got '
+                             f'{self.cascade_starts}')
 
 
 def depth_to_mm(depth: np.ndarray) -> np.ndarray:
@@ -332,7 +343,9 @@ class HandTracker:
         if not segment.found:
             return None, segment.reason
 
-        baseline = self.cascade.predict(depth_mm, intrinsics, segment=segment)
+        # (n_starts only when asked for: a cascade given to the constructor may not take it.)
+        starts = {} if config.cascade_starts == 1 else {'n_starts': config.cascade_starts}
+        baseline = self.cascade.predict(depth_mm, intrinsics, segment=segment, **starts)
         timings['cascade'] = (time.perf_counter() - t1) * 1e3
         if baseline.shape != (NUM_JOINTS, 3) or not np.all(np.isfinite(baseline)):
             return None, 'the cascade gave no finite estimate'

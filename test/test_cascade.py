@@ -207,3 +207,40 @@ def test_train_command_gestures(tmp_path):
     assert manifest['training_data']['gestures'] == ['click', 'zoom', '5']
     assert manifest['n_training_frames'] == 6
 
+
+
+def test_start_perturbations_follow_the_training_scale(trained):
+    model, _ = trained
+    starts = model.start_perturbations(9)
+    assert starts.shape == (9, 4)
+    np.testing.assert_array_equal(starts[0], [0.0, 1.0, 0.0, 0.0])
+    assert np.isclose(np.degrees(starts[1, 0]), model.init_rotation_deg)
+    assert np.isclose(np.abs(starts[3:7, 2:4]).max(), model.init_translation_mm)
+    assert np.isclose(starts[7, 1] - 1.0, model.init_scale)
+    np.testing.assert_array_equal(model.start_perturbations(3), starts[:3])
+    for bad in (0, 10):
+        with pytest.raises(ValueError, match='n_starts'):
+            model.start_perturbations(bad)
+
+
+def test_starts_run_batched_as_alone_and_fuse_by_the_median(trained):
+    """The multi-start path (batched features, forests and rotations) is the same cascade."""
+    from ihpe_ros.cascade import _crop
+
+    model, frames = trained
+    for frame in frames[:4]:
+        seg = segment_from_mask(frame.depth_mm, frame.intrinsics, frame.mask)
+        single = model.predict(frame.depth_mm, frame.intrinsics, segment=seg)
+        image, intr = _crop(np.asarray(frame.depth_mm), seg.mask, frame.intrinsics, seg.bbox)
+        starts = model.start_perturbations(5)
+        alone = model._poses_from_starts(image, intr, seg, starts[:1])
+        assert_allclose(alone[0], single, atol=1e-3)
+        # Batched, each start runs as it would alone; predict fuses them by the median.
+        poses = model._poses_from_starts(image, intr, seg, starts)
+        for k in (1, 4):
+            assert_allclose(poses[k], model._poses_from_starts(image, intr, seg,
+                                                               starts[k:k + 1])[0], atol=1e-6)
+        several = model.predict(frame.depth_mm, frame.intrinsics, segment=seg, n_starts=5)
+        assert several.dtype == np.float32
+        assert_allclose(several, np.median(poses, axis=0), atol=1e-4)
+        assert not np.allclose(several, single)

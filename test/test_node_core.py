@@ -172,3 +172,16 @@ def test_smoothing_reduces_jitter():
                               nanosec=k * 33_000_000))
         zs.append(out.result.joints_mm[0, 2])
     assert np.ptp(zs[20:]) < 8.0
+
+
+def test_node_settings_reach_the_real_tracker():
+    from ihpe_ros.ros.node_core import default_tracker_factory
+
+    tracker = default_tracker_factory(TrackerConfig(
+        min_depth_m=0.2, max_depth_m=0.9, refine=False, verify_fingers=False,
+        learned_naming=False, cascade_starts=5, vote_radius_mm=12.0))
+    settings = tracker.config
+    assert settings.segmentation.min_depth_mm == pytest.approx(200.0)
+    assert settings.segmentation.max_depth_mm == pytest.approx(900.0)
+    assert not (settings.refine or settings.verify_fingers or settings.learned_naming)
+    assert settings.cascade_starts == 5 and settings.voting.radius_mm == 12.0

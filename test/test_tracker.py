@@ -122,6 +122,26 @@ def test_shipped_models_on_the_held_out_subject(test_frames):
     assert np.mean(errors) < 45.0
 
 
+def test_more_cascade_starts_lower_the_shipped_models_error():
+    """Five starts fused by the median: a lower mean joint error than one, on 34 scene frames of
+    the held-out subject (measured 1.1-2.6 mm lower on each of ten such sets, seeds 20-29; on
+    the clean frames of ``test_frames`` it is neutral)."""
+    from ihpe_ros.synth import generate_frames
+    from ihpe_ros.tracker import TrackerConfig
+
+    frames = list(generate_frames(['8'], 2, 20, scene=True))
+    errors = {}
+    for starts in (1, 5):
+        tracker = HandTracker(config=TrackerConfig(cascade_starts=starts, refine=False))
+        errors[starts] = [np.linalg.norm(r.joints_mm - f.joints_mm, axis=1).mean()
+                          for f in frames
+                          for r in [tracker.track(f.depth_mm, f.intrinsics)] if r.hand]
+    assert len(errors[1]) == len(errors[5]) >= 30
+    assert np.mean(errors[5]) < np.mean(errors[1])
+    with pytest.raises(ValueError, match='cascade_starts'):
+        TrackerConfig(cascade_starts=0)
+
+
 def test_decimation_keeps_pixels_and_their_rays():
     from ihpe_ros.tracker import decimate, decimation_factor
 

@@ -69,6 +69,7 @@ class TrackerConfig:
     refine: bool = True
     verify_fingers: bool = True
     learned_naming: bool = True
+    cascade_starts: int = 1
     vote_radius_mm: float = 10.0
 
 
@@ -115,7 +116,8 @@ def default_tracker_factory(config: TrackerConfig) -> Any:
         segmentation=SegmentationParams(min_depth_mm=1000.0 * config.min_depth_m,
                                         max_depth_mm=1000.0 * config.max_depth_m),
         voting=VotingParams(radius_mm=config.vote_radius_mm), refine=config.refine,
-        verify_fingers=config.verify_fingers, learned_naming=config.learned_naming)
+        verify_fingers=config.verify_fingers, learned_naming=config.learned_naming,
+        cascade_starts=config.cascade_starts)
     return tracking.HandTracker(model_dir=config.model_dir or None, config=settings)
 
 
