@@ -20,6 +20,7 @@ Conventions
 from __future__ import annotations
 
 import math
+import operator
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -115,6 +116,13 @@ def _rotate_fast(v: np.ndarray, theta: float) -> np.ndarray:
     c, s = math.cos(theta), math.sin(theta)
     rot = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
     return v @ rot
+
+
+def _rotate_batch(v: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """Rotate the x-y components of (B, K, 3) vectors by one angle per batch ``theta`` (B,)."""
+    if v.shape[0] == 1:
+        return _rotate_fast(v[0], float(theta[0]))[None]
+    return _rotate(v, theta[:, None])
 
 
 def _angle_of(direction_xy: np.ndarray) -> np.ndarray:
@@ -457,11 +465,18 @@ class CascadedHandRegressor:
             raise RuntimeError('CascadedHandRegressor is not fitted; call fit() or load()')
 
     def start_perturbations(self, n_starts: int) -> np.ndarray:
-        """The initial palms :meth:`predict` starts from with ``n_starts`` > 1.
+        """The initial palms :meth:`predict` starts from.
 
         A fixed pattern on the scale of the training's perturbations (``init_rotation_deg``,
-        ``init_translation_mm``, ``init_scale``): unperturbed, rotated both ways, shifted left,
-        right, up and down, scaled up and down, in that order, the first ``n_starts`` of them.
+        ``init_translation_mm``, ``init_scale``): unperturbed, rotated both ways, shifted right,
+        left, down and up, scaled up and down, in that order, the first ``n_starts`` of them.
+        Odd counts keep the set symmetric (3: the rotations; 5: and the x shifts; 7: and the y
+        shifts; 9: and the scales).
+
+        Parameters
+        ----------
+        n_starts : int
+            1 to :data:`MAX_STARTS`.
 
         Returns
         -------
@@ -469,6 +484,7 @@ class CascadedHandRegressor:
             Per start: in-plane rotation about the segment's centre (radians), scale about it,
             and shift along the camera's x and y (mm).
         """
+        n_starts = operator.index(n_starts)
         if not 1 <= n_starts <= MAX_STARTS:
             raise ValueError(f'n_starts must be 1 to {MAX_STARTS}, got {n_starts}')
         r, t, s = math.radians(self.init_rotation_deg), self.init_translation_mm, self.init_scale
@@ -477,33 +493,46 @@ class CascadedHandRegressor:
                             [0, 1 - s, 0, 0]], dtype=np.float64)
         return pattern[:n_starts]
 
-    def _poses_from_starts(self, image: np.ndarray, intr: Intrinsics, segment: Any,
-                           starts: np.ndarray) -> np.ndarray:
-        """All stages from each initial palm of ``starts`` ((K, 4) as
-        :meth:`start_perturbations` gives them), batched: (K, J, 3) float64 mm."""
+    def _initial_palms(self, segment: Any, starts: np.ndarray) -> np.ndarray:
+        """(K, P, 3) float64 mm: the initial palm perturbed by each of ``starts`` ((K, 4), as
+        :meth:`start_perturbations` gives them) as in training (rotation and scale about the
+        segment's centre, then the shift); the unperturbed start is the initial palm itself."""
         palm, _ = self._initial_palm(segment)
+        unperturbed = np.all(starts == (0.0, 1.0, 0.0, 0.0), axis=1)
         center = np.asarray(segment.center_mm, dtype=np.float64)
-        n_starts = starts.shape[0]
-        joints = np.zeros((n_starts, self.layout_.num_joints, 3), dtype=np.float64)
-        palm_idx, rest = self._palm_idx, self._finger_rest
-        shift = np.zeros((n_starts, 1, 3))
+        shift = np.zeros((starts.shape[0], 1, 3))
         shift[:, 0, :2] = starts[:, 2:]
-        joints[:, palm_idx] = (center + starts[:, 1, None, None]
-                               * _rotate(palm - center, starts[:, :1]) + shift)
+        palms = center + starts[:, 1, None, None] * _rotate(palm - center, starts[:, :1]) + shift
+        palms[unperturbed] = palm
+        return palms
+
+    def _hand_angles(self, joints: np.ndarray) -> np.ndarray:
+        """(K, J, 3) poses -> (K,) float64 in-plane angles (first palm joint -> middle root)."""
+        if joints.shape[0] == 1:
+            # The hot one-start case, with scalar math.
+            view, p0 = joints[0], self._palm_idx[0]
+            mid = self._palm_idx[self.middle_in_palm_]
+            return np.array([math.atan2(view[mid, 0] - view[p0, 0], view[p0, 1] - view[mid, 1])])
+        return self._palm_angle(joints[:, self._palm_idx])
+
+    def _run_stages(self, image: np.ndarray, intr: Intrinsics, joints: np.ndarray) -> None:
+        """Algorithm 1 on a batch of poses ``joints`` (K, J, 3) float64 mm, in place: the palm
+        stages from the palm joints it holds, then the fingers' initial joints and stages."""
+        n = joints.shape[0]
+        palm_idx, rest = self._palm_idx, self._finger_rest
         for stage in self.palm_stages_:
-            theta = self._palm_angle(joints[:, palm_idx])
+            theta = self._hand_angles(joints)
             X = pose_indexed_features(image, intr, joints, theta, stage['joint'],
                                       stage['offsets'], stage['use_ref_depth'], padded=True)
-            delta = stage['forest'].predict(X).reshape(n_starts, -1, 3)
-            joints[:, palm_idx] += _rotate(delta, theta[:, None])
-        theta = self._palm_angle(joints[:, palm_idx])
+            delta = stage['forest'].predict(X).reshape(n, -1, 3)
+            joints[:, palm_idx] += _rotate_batch(delta, theta)
+        theta = self._hand_angles(joints)
         joints[:, rest] = self._initial_fingers(joints[:, palm_idx])
         for stage in self.finger_stages_:
             X = pose_indexed_features(image, intr, joints, theta, stage['joint'],
                                       stage['offsets'], stage['use_ref_depth'], padded=True)
-            delta = stage['forest'].predict(X).reshape(n_starts, -1, 3)
-            joints[:, rest.reshape(-1)] += _rotate(delta, theta[:, None])
-        return joints
+            delta = stage['forest'].predict(X).reshape(n, -1, 3)
+            joints[:, rest.reshape(-1)] += _rotate_batch(delta, theta)
 
     def predict(self, depth_mm: np.ndarray, intrinsics: Intrinsics, segment: Any = None,
                 return_timings: bool = False, n_starts: int = 1):
@@ -542,34 +571,18 @@ class CascadedHandRegressor:
             return (out, timings) if return_timings else out
         t1 = time.perf_counter()
         image, intr = _crop(depth, segment.mask, intrinsics, getattr(segment, 'bbox', None))
-        if n_starts != 1:
-            poses = self._poses_from_starts(image, intr, segment,
-                                            self.start_perturbations(n_starts))
-            out[:] = np.median(poses, axis=0)
-            timings['cascade_ms'] = (time.perf_counter() - t1) * 1e3
-            return (out, timings) if return_timings else out
-        palm, _ = self._initial_palm(segment)
-        joints = np.zeros((1, self.layout_.num_joints, 3), dtype=np.float64)
-        view = joints[0]
-        palm_idx, p0, mid = self._palm_idx, self._palm_idx[0], self._palm_idx[self.middle_in_palm_]
-        view[palm_idx] = palm
-        for stage in self.palm_stages_:
-            theta = math.atan2(view[mid, 0] - view[p0, 0], view[p0, 1] - view[mid, 1])
-            X = pose_indexed_features(image, intr, joints, np.array([theta]), stage['joint'],
-                                      stage['offsets'], stage['use_ref_depth'], padded=True)
-            delta = stage['forest'].predict(X).reshape(-1, 3)
-            view[palm_idx] += _rotate_fast(delta, theta)
-        theta = math.atan2(view[mid, 0] - view[p0, 0], view[p0, 1] - view[mid, 1])
-        rest = self._finger_rest
-        view[rest] = self._initial_fingers(view[palm_idx][None])[0]
-        thetas = np.array([theta])
-        for stage in self.finger_stages_:
-            X = pose_indexed_features(image, intr, joints, thetas, stage['joint'],
-                                      stage['offsets'], stage['use_ref_depth'], padded=True)
-            delta = stage['forest'].predict(X).reshape(-1, 3)
-            view[rest.reshape(-1)] += _rotate_fast(delta, theta)
+        if n_starts == 1:
+            # The paper's cascade (the hot path): the unperturbed initial palm only.
+            joints = np.zeros((1, self.layout_.num_joints, 3), dtype=np.float64)
+            joints[0, self._palm_idx] = self._initial_palm(segment)[0]
+        else:
+            starts = self.start_perturbations(n_starts)
+            joints = np.zeros((starts.shape[0], self.layout_.num_joints, 3), dtype=np.float64)
+            joints[:, self._palm_idx] = self._initial_palms(segment, starts)
+        self._run_stages(image, intr, joints)
         timings['cascade_ms'] = (time.perf_counter() - t1) * 1e3
-        out[:] = joints[0]
+        # The per-coordinate median of the starts' poses (the pose itself for one start).
+        out[:] = joints[0] if len(joints) == 1 else np.median(joints, axis=0)
         return (out, timings) if return_timings else out
 
     def predict_frames(self, frames: Iterable[LabelledFrame], use_mask: bool = False

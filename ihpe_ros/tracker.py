@@ -9,6 +9,8 @@ call. It imports no ROS. One call maps a depth image and its intrinsics to a
 
 from __future__ import annotations
 
+import inspect
+import numbers
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -77,9 +79,22 @@ class TrackerConfig:
     max_width: int = 400
 
     def __post_init__(self) -> None:
-        if not 1 <= self.cascade_starts <= MAX_STARTS:
-            raise ValueError(f'cascade_starts must be 1 to {MAX_STARTS}, got '
-                             f'{self.cascade_starts}')
+        starts = self.cascade_starts
+        if (not isinstance(starts, numbers.Integral) or isinstance(starts, bool)
+                or not 1 <= starts <= MAX_STARTS):
+            raise ValueError(f'cascade_starts must be an integer from 1 to {MAX_STARTS}, got '
+                             f'{starts!r}')
+
+
+def _takes_n_starts(cascade) -> bool:
+    """Whether ``cascade.predict`` accepts ``n_starts`` (a cascade given to HandTracker may be
+    another object with a ``predict``)."""
+    try:
+        parameters = inspect.signature(cascade.predict).parameters
+    except (TypeError, ValueError):
+        return True         # not introspectable: let the first frame tell
+    return 'n_starts' in parameters or any(
+        p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters.values())
 
 
 def depth_to_mm(depth: np.ndarray) -> np.ndarray:
@@ -232,6 +247,9 @@ class HandTracker:
                 Path(model_dir) / f'{NAMER_NAME}.json').exists():
             namer = FingerNamer.load(model_dir)
         self.namer = namer
+        if self.config.cascade_starts != 1 and not _takes_n_starts(self.cascade):
+            raise ValueError(f'cascade_starts={self.config.cascade_starts} needs a cascade whose '
+                             'predict takes n_starts (CascadedHandRegressor does)')
         self.model_load_s = time.perf_counter() - t0
         self.model_dir = Path(model_dir) if model_dir is not None else None
 

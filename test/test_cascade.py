@@ -211,36 +211,63 @@ def test_train_command_gestures(tmp_path):
 
 def test_start_perturbations_follow_the_training_scale(trained):
     model, _ = trained
-    starts = model.start_perturbations(9)
-    assert starts.shape == (9, 4)
-    np.testing.assert_array_equal(starts[0], [0.0, 1.0, 0.0, 0.0])
-    assert np.isclose(np.degrees(starts[1, 0]), model.init_rotation_deg)
-    assert np.isclose(np.abs(starts[3:7, 2:4]).max(), model.init_translation_mm)
-    assert np.isclose(starts[7, 1] - 1.0, model.init_scale)
-    np.testing.assert_array_equal(model.start_perturbations(3), starts[:3])
+    r, t, s = np.radians(model.init_rotation_deg), model.init_translation_mm, model.init_scale
+    np.testing.assert_allclose(model.start_perturbations(9), [
+        [0, 1, 0, 0], [r, 1, 0, 0], [-r, 1, 0, 0], [0, 1, t, 0], [0, 1, -t, 0],
+        [0, 1, 0, t], [0, 1, 0, -t], [0, 1 + s, 0, 0], [0, 1 - s, 0, 0]])
+    np.testing.assert_array_equal(model.start_perturbations(3), model.start_perturbations(9)[:3])
     for bad in (0, 10):
         with pytest.raises(ValueError, match='n_starts'):
             model.start_perturbations(bad)
+    with pytest.raises(TypeError):
+        model.start_perturbations(2.5)
+
+
+def test_initial_palms_are_perturbed_as_in_training(trained):
+    """Without stages, each start's pose is its initial palm: rotated and scaled about the
+    segment's centre, then shifted, as ``fit`` perturbs its initialisations."""
+    import copy
+
+    from ihpe_ros.cascade import _rotate
+
+    model, frames = trained
+    bare = copy.copy(model)
+    bare.palm_stages_, bare.finger_stages_ = [], []
+    frame = frames[0]
+    seg = segment_from_mask(frame.depth_mm, frame.intrinsics, frame.mask)
+    palm, _ = model._initial_palm(seg)
+    center = np.asarray(seg.center_mm, np.float64)
+    starts = model.start_perturbations(9)
+    palms = bare._initial_palms(seg, starts)
+    for (angle, scale, dx, dy), got in zip(starts, palms):
+        want = center + scale * _rotate(palm - center, np.array(angle)) + [dx, dy, 0.0]
+        assert_allclose(got, want, atol=1e-9)
+    assert_allclose(palms[0], palm)
+    pose = bare.predict(frame.depth_mm, frame.intrinsics, segment=seg, n_starts=9)
+    assert_allclose(pose[model._palm_idx], np.median(palms, axis=0), atol=1e-4)
 
 
 def test_starts_run_batched_as_alone_and_fuse_by_the_median(trained):
-    """The multi-start path (batched features, forests and rotations) is the same cascade."""
+    """The batch of starts (features, forests and rotations) runs each start as it runs alone."""
     from ihpe_ros.cascade import _crop
 
     model, frames = trained
     for frame in frames[:4]:
         seg = segment_from_mask(frame.depth_mm, frame.intrinsics, frame.mask)
-        single = model.predict(frame.depth_mm, frame.intrinsics, segment=seg)
         image, intr = _crop(np.asarray(frame.depth_mm), seg.mask, frame.intrinsics, seg.bbox)
         starts = model.start_perturbations(5)
-        alone = model._poses_from_starts(image, intr, seg, starts[:1])
-        assert_allclose(alone[0], single, atol=1e-3)
-        # Batched, each start runs as it would alone; predict fuses them by the median.
-        poses = model._poses_from_starts(image, intr, seg, starts)
-        for k in (1, 4):
-            assert_allclose(poses[k], model._poses_from_starts(image, intr, seg,
-                                                               starts[k:k + 1])[0], atol=1e-6)
+        batch = np.zeros((5, 21, 3))
+        batch[:, model._palm_idx] = model._initial_palms(seg, starts)
+        alone = batch.copy()
+        model._run_stages(image, intr, batch)
+        for k in range(5):
+            one = alone[k:k + 1].copy()
+            model._run_stages(image, intr, one)
+            # One start takes the scalar path: the same cascade up to rounding.
+            assert_allclose(batch[k], one[0], atol=1e-3)
+        single = model.predict(frame.depth_mm, frame.intrinsics, segment=seg)
+        assert_allclose(single, batch[0], atol=1e-3)
         several = model.predict(frame.depth_mm, frame.intrinsics, segment=seg, n_starts=5)
         assert several.dtype == np.float32
-        assert_allclose(several, np.median(poses, axis=0), atol=1e-4)
+        assert_allclose(several, np.median(batch, axis=0), atol=1e-4)
         assert not np.allclose(several, single)

@@ -138,8 +138,31 @@ def test_more_cascade_starts_lower_the_shipped_models_error():
                           for r in [tracker.track(f.depth_mm, f.intrinsics)] if r.hand]
     assert len(errors[1]) == len(errors[5]) >= 30
     assert np.mean(errors[5]) < np.mean(errors[1])
-    with pytest.raises(ValueError, match='cascade_starts'):
-        TrackerConfig(cascade_starts=0)
+
+
+def test_cascade_starts_is_checked_up_front(tiny_models_dir):
+    from ihpe_ros.cascade import CascadedHandRegressor
+    from ihpe_ros.tracker import TrackerConfig
+
+    for bad in (0, 10, 5.0, 2.5, True, '3'):
+        with pytest.raises(ValueError, match='cascade_starts'):
+            TrackerConfig(cascade_starts=bad)
+    assert TrackerConfig(cascade_starts=np.int64(3)).cascade_starts == 3
+
+    class NoStarts:
+        """A cascade of another kind: predict without n_starts."""
+
+        def __init__(self, inner):
+            self.inner = inner
+
+        def predict(self, depth, intrinsics, segment=None):
+            return self.inner.predict(depth, intrinsics, segment=segment)
+
+    inner = CascadedHandRegressor.load(tiny_models_dir)
+    assert HandTracker(tiny_models_dir, cascade=NoStarts(inner)).config.cascade_starts == 1
+    with pytest.raises(ValueError, match='n_starts'):
+        HandTracker(tiny_models_dir, config=TrackerConfig(cascade_starts=3),
+                    cascade=NoStarts(inner))
 
 
 def test_decimation_keeps_pixels_and_their_rays():

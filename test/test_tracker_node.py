@@ -172,3 +172,13 @@ def test_launch_file_parses():
     for arg in ('camera_namespace', 'depth_topic', 'info_topic', 'config'):
         assert f"'{arg}'" in source
     np.testing.assert_equal('remappings' in source, True)
+
+
+def test_cascade_starts_parameter_reaches_the_tracker_settings():
+    from ihpe_ros.cascade import MAX_STARTS
+
+    node = make(cascade_starts=5)
+    assert node.core.config.cascade_starts == 5
+    (bounds,) = node.descriptors['cascade_starts'].integer_range
+    assert (bounds.from_value, bounds.to_value) == (1, MAX_STARTS)
+    assert node.descriptors['cascade_starts'].read_only
