@@ -23,7 +23,8 @@ from typing import Any, NamedTuple
 
 from ihpe_ros.errors import BagError
 
-__all__ = ['BagMessage', 'BagSource', 'SafeWriter', 'find_topic', 'jazzy_typestore']
+__all__ = ['BagMessage', 'BagSource', 'SafeWriter', 'find_topic', 'jazzy_typestore',
+           'prepare_types']
 
 _MCAP_MAGIC = b'\x89MCAP0\r\n'
 
@@ -32,6 +33,29 @@ def jazzy_typestore() -> Any:
     """The rosbags type store of ROS 2 Jazzy's standard messages."""
     from rosbags.typesys import Stores, get_typestore
     return get_typestore(Stores.ROS2_JAZZY)
+
+
+def prepare_types(typestore: Any, msgtype: str) -> None:
+    """Generate ``typestore``'s (de)serialisers of ``msgtype`` and of every type nested in it.
+
+    rosbags generates them on first use, about 25 ms for a MarkerArray; done here, that cost
+    falls in a replay's setup instead of on its first frame. Unknown types are left alone (the
+    first use reports them).
+    """
+    from rosbags.typesys.store import Nodetype
+
+    pending, seen = [msgtype], set()
+    while pending:
+        name = pending.pop()
+        if name in seen or name not in typestore.fielddefs:
+            continue
+        seen.add(name)
+        typestore.get_msgdef(name)
+        for _, (kind, rest) in typestore.fielddefs[name][1]:
+            if kind == Nodetype.NAME:
+                pending.append(rest)
+            elif kind in (Nodetype.ARRAY, Nodetype.SEQUENCE) and rest[0][0] == Nodetype.NAME:
+                pending.append(rest[0][1])
 
 
 class BagMessage(NamedTuple):
@@ -246,6 +270,12 @@ class BagSource:
             self.problems.append(f'{self.path}: read error after {count} messages, the rest of '
                                  f'the bag is skipped: {err!r}')
 
+    def prepare(self, msgtype: str) -> None:
+        """Generate the deserialiser of ``msgtype`` now (:func:`prepare_types`)."""
+        store = getattr(self._reader, 'typestore', None) if self._reader else self._typestore
+        if store is not None and hasattr(store, 'fielddefs'):
+            prepare_types(store, msgtype)
+
     def deserialize(self, msg: BagMessage) -> Any:
         """Deserialise a raw message (raises on corrupt data; callers count that)."""
         if self._reader is not None:
@@ -341,6 +371,7 @@ class SafeWriter:
             self._connections[topic] = self._writer.add_connection(
                 topic, msgtype, typestore=self.typestore)
             self.counts[topic] = 0
+            prepare_types(self.typestore, msgtype)
 
     def write(self, topic: str, timestamp_ns: int, msg: Any) -> None:
         """Serialise ``msg`` (a rosbags message of the topic's type) at ``timestamp_ns``."""

@@ -227,6 +227,7 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
         if depth is None:
             raise BagError(f'no sensor_msgs/msg/Image topic in {str(bag)!r}; topics: '
                            f'{source.topics}')
+        source.prepare(source.topics[depth])
         info = find_topic(source.topics, INFO, info_topic, prefer=_namespaces(depth))
         summary = ReplaySummary(str(bag), str(output), depth, info)
         factory = RosbagsFactory()

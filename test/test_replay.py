@@ -263,3 +263,21 @@ def test_compressed_output(tmp_path):
             for k in range(50):
                 w.write('/x', k, f.new('std_msgs/msg/String', data='hello ' * 100))
         assert [m.data for _, m in read_out(tmp_path / storage)['/x']] == ['hello ' * 100] * 50
+
+
+def test_serialisers_are_generated_before_the_first_frame(tmp_path):
+    """Writer topics and the depth type get their (de)serialisers at setup, nested types too."""
+    from ihpe_ros.bagio import prepare_types
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with SafeWriter(tmp_path / 'out', typestore=store) as writer:
+        writer.add_topic('/hand/fingertips', 'visualization_msgs/msg/MarkerArray')
+        for name in ('visualization_msgs/msg/MarkerArray', 'visualization_msgs/msg/Marker',
+                     'std_msgs/msg/Header', 'builtin_interfaces/msg/Time',
+                     'geometry_msgs/msg/Pose', 'std_msgs/msg/ColorRGBA'):
+            assert name in store.cache, name
+    prepare_types(store, 'no_such/msg/Type')       # unknown: left to the first use
+    assert 'no_such/msg/Type' not in store.cache
+    with BagSource(write_bag(tmp_path / 'in', n=2)) as source:
+        source.prepare('sensor_msgs/msg/Image')
+        assert 'sensor_msgs/msg/Image' in source._reader.typestore.cache
