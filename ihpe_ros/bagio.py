@@ -272,7 +272,8 @@ class BagSource:
 
     def prepare(self, msgtype: str) -> None:
         """Generate the deserialiser of ``msgtype`` now (:func:`prepare_types`)."""
-        store = getattr(self._reader, 'typestore', None) if self._reader else self._typestore
+        reader = self._reader
+        store = getattr(reader, 'typestore', None) if reader is not None else self._typestore
         if store is not None and hasattr(store, 'fielddefs'):
             prepare_types(store, msgtype)
 
