@@ -439,7 +439,7 @@ def compare_peer(frames: list, results: list, gate_mm: float = 40.0) -> dict:
 _REPLAY_CHILD = '''
 import json, sys
 from ihpe_ros.replay import replay_bag
-from ihpe_ros.tracker import HandTracker
+from ihpe_ros.tracker import HandTracker, TrackerConfig
 
 
 class ErrorRecordingTracker:
@@ -457,7 +457,8 @@ class ErrorRecordingTracker:
             raise
 
 
-tracker = ErrorRecordingTracker(HandTracker(sys.argv[3]))
+config = TrackerConfig(cascade_starts=int(sys.argv[4]))
+tracker = ErrorRecordingTracker(HandTracker(sys.argv[3], config=config))
 s = replay_bag(sys.argv[1], sys.argv[2], progress=False, tracker=tracker)
 import resource
 kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
@@ -468,12 +469,13 @@ except (OSError, IndexError, ValueError):
     pass
 print(json.dumps({"frames": s.frames, "hands": s.hands, "wall_s": s.wall_s,
                   "setup_s": s.setup_s, "maxrss_kb": kb,
-                  "rejected": dict(s.rejected), "first_error": tracker.first_error}))
+                  "rejected": dict(s.rejected), "first_error": tracker.first_error,
+                  "cascade_starts": config.cascade_starts}))
 '''
 
 
 def bench_replay(model_dir: Path, seed: int, seconds: float, workdir: Path,
-                 threads: int = 1) -> dict:
+                 threads: int = 1, cascade_starts: int = 1) -> dict:
     """Write a sample 'click' bag and replay it in a child process (like ``ihpe-ros replay``).
 
     Returns frames, hands, wall time, the setup part of it (opening the bag, building the
@@ -491,7 +493,8 @@ def bench_replay(model_dir: Path, seed: int, seconds: float, workdir: Path,
     root = str(Path(__file__).resolve().parents[1])
     env['PYTHONPATH'] = root + (os.pathsep + env['PYTHONPATH'] if env.get('PYTHONPATH') else '')
     proc = subprocess.run([sys.executable, '-c', _REPLAY_CHILD, str(bag),
-                           str(workdir / 'bench_click_out'), str(model_dir)],
+                           str(workdir / 'bench_click_out'), str(model_dir),
+                           str(int(cascade_starts))],
                           capture_output=True, text=True, env=env, check=False)
     if proc.returncode != 0:
         return {'error': proc.stderr.strip().splitlines()[-1:] or ['replay failed'],
@@ -503,13 +506,15 @@ def bench_replay(model_dir: Path, seed: int, seconds: float, workdir: Path,
             'fps': child['frames'] / loop_s if loop_s > 0 else math.nan,
             'fps_wall': child['frames'] / child['wall_s'] if child['wall_s'] > 0 else math.nan,
             'peak_rss_mb': child['maxrss_kb'] / 1024.0, 'rejected': child['rejected'],
-            'first_tracker_error': child['first_error']}
+            'first_tracker_error': child['first_error'],
+            'cascade_starts': child['cascade_starts']}
 
 
 # ---------------------------------------------------------------------------------- driver
 def run_bench(model_dir: str | Path | None = None, frames: int = 100, seed: int = 0,
               threads: int = 1, replay_seconds: float = 3.5, sklearn: bool = True,
-              progress: Callable[[str], None] | None = None, repeats: int = 3) -> dict:
+              progress: Callable[[str], None] | None = None, repeats: int = 3,
+              cascade_starts: int = 1) -> dict:
     """Run the whole benchmark and return its report (see :func:`format_report`).
 
     Parameters
@@ -527,6 +532,9 @@ def run_bench(model_dir: str | Path | None = None, frames: int = 100, seed: int 
         Run the scikit-learn comparison.
     progress : callable(str), optional
         Told what is being done.
+    cascade_starts : int
+        ``TrackerConfig.cascade_starts`` of the tracker timed (and replayed); 1 is the shipped
+        setting.
     repeats : int
         Passes over the frames for the per-frame best times (``best_of``, keys
         ``p99_ms_<res>_best_of`` and ``fps_<res>_best_of``); 1 skips them. The headline keys
@@ -541,21 +549,23 @@ def run_bench(model_dir: str | Path | None = None, frames: int = 100, seed: int 
     """
     from ihpe_ros.resources import models_dir
     from ihpe_ros.ros.messages import RosbagsFactory
-    from ihpe_ros.tracker import HandTracker
+    from ihpe_ros.tracker import HandTracker, TrackerConfig
 
     say = progress or (lambda text: None)
+    config = TrackerConfig(cascade_starts=cascade_starts)
     model_dir = Path(model_dir) if model_dir is not None else Path(models_dir())
     report: dict[str, Any] = {
         'frames': int(frames), 'seed': int(seed), 'threads': int(threads),
         'model_dir': str(model_dir), 'python': sys.version.split()[0],
         'numpy': np.__version__, 'cpu_count': os.cpu_count(),
+        'cascade_starts': int(cascade_starts),
         'load_average': list(os.getloadavg()) if hasattr(os, 'getloadavg') else None,
     }
     with limit_threads(threads):
         loads = []
         for _ in range(3):
             t0 = time.perf_counter()
-            tracker = HandTracker(model_dir)
+            tracker = HandTracker(model_dir, config=config)
             loads.append(time.perf_counter() - t0)
         report['model_load_s'] = float(np.median(loads))
         report['model_load_first_s'] = float(loads[0])
@@ -601,7 +611,8 @@ def run_bench(model_dir: str | Path | None = None, frames: int = 100, seed: int 
     if replay_seconds > 0:
         say(f'replaying a {replay_seconds:g} s sample bag in a child process')
         with tempfile.TemporaryDirectory(prefix='ihpe_bench_') as tmp:
-            replay = bench_replay(model_dir, seed, replay_seconds, Path(tmp), threads)
+            replay = bench_replay(model_dir, seed, replay_seconds, Path(tmp), threads,
+                                  cascade_starts)
         report['replay'] = replay
         report['replay_fps'] = replay['fps']
         report['replay_fps_wall'] = replay.get('fps_wall', math.nan)
@@ -622,7 +633,8 @@ def _fmt(value: Any, spec: str = '.2f') -> str:
 def format_report(report: dict) -> str:
     """The report as a table a person can read."""
     lines = [f"ihpe-ros bench: {report['frames']} frames per resolution, seed {report['seed']}, "
-             f"{report['threads']} thread(s), models {report['model_dir']}"]
+             f"{report['threads']} thread(s), models {report['model_dir']}, cascade starts "
+             f"{report.get('cascade_starts', 1)}"]
     if report.get('load_average'):
         lines.append('load average at start: ' + ' '.join(f'{x:.2f}' for x in
                                                            report['load_average'])

@@ -117,3 +117,23 @@ def test_command_rejects_bad_frame_count():
     bench.add_arguments(parser)
     with pytest.raises(IhpeError, match='--frames must be at least 1'):
         bench.run(parser.parse_args(['--frames', '0']))
+
+
+def test_command_times_the_tracker_with_more_cascade_starts(tiny_models_dir, tmp_path):
+    from ihpe_ros.commands import bench
+    from ihpe_ros.errors import IhpeError
+
+    parser = argparse.ArgumentParser()
+    bench.add_arguments(parser)
+    out = tmp_path / 'bench.json'
+    args = parser.parse_args(['--frames', '1', '--models', str(tiny_models_dir), '--json',
+                              str(out), '--replay-seconds', '0.2', '--no-sklearn',
+                              '--repeats', '1', '--cascade-starts', '3'])
+    assert bench.run(args) == 0
+    data = json.loads(out.read_text())
+    assert data['cascade_starts'] == 3
+    # The replay child tracked every frame with the same setting.
+    assert data['replay']['frames'] > 0 and data['replay']['first_tracker_error'] is None
+    assert data['replay']['cascade_starts'] == 3
+    with pytest.raises(IhpeError, match='--cascade-starts'):
+        bench.run(parser.parse_args(['--cascade-starts', '0']))

@@ -24,6 +24,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='length of the sample bag replayed at 30 frames/s (0: skip)')
     parser.add_argument('--no-sklearn', action='store_true',
                         help='skip the scikit-learn comparison')
+    parser.add_argument('--cascade-starts', type=int, default=1, metavar='K',
+                        help='initial palms of the cascade (TrackerConfig.cascade_starts, '
+                             '1 to 9; default: 1, the shipped setting)')
     parser.add_argument('--repeats', type=int, default=3, metavar='R',
                         help='passes over the frames for the best time of each frame, reported '
                              'beside the first pass (default: 3; 1: one pass)')
@@ -38,6 +41,8 @@ def run(args: argparse.Namespace) -> int:
         raise IhpeError(f'--threads must be at least 1, got {args.threads}')
     if args.repeats < 1:
         raise IhpeError(f'--repeats must be at least 1, got {args.repeats}')
+    if not 1 <= args.cascade_starts <= 9:
+        raise IhpeError(f'--cascade-starts must be 1 to 9, got {args.cascade_starts}')
     import os
 
     # Before numpy is imported (when it is not yet): BLAS/OpenMP read these once, at load time.
@@ -47,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
 
     report = run_bench(args.models, frames=args.frames, seed=args.seed, threads=args.threads,
                        replay_seconds=args.replay_seconds, sklearn=not args.no_sklearn,
-                       repeats=args.repeats,
+                       repeats=args.repeats, cascade_starts=args.cascade_starts,
                        progress=lambda text: print(f'... {text}', file=sys.stderr, flush=True))
     print(format_report(report))
     if args.json:
