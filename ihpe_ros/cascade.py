@@ -118,6 +118,14 @@ def _rotate_fast(v: np.ndarray, theta: float) -> np.ndarray:
     return v @ rot
 
 
+def _perturbed_palm(palm: np.ndarray, center: np.ndarray, angle: float, scale: float,
+                    shift_mm: np.ndarray) -> np.ndarray:
+    """Training's perturbation of an initial palm (P, 3) mm: turned by ``angle`` (radians) in
+    the image plane and scaled by ``scale`` about ``center`` (3,) mm, then shifted by
+    ``shift_mm`` (3,)."""
+    return center + scale * _rotate(palm - center, np.array(angle)) + shift_mm
+
+
 def _rotate_batch(v: np.ndarray, theta: np.ndarray) -> np.ndarray:
     """Rotate the x-y components of (B, K, 3) vectors by one angle per batch ``theta`` (B,)."""
     if v.shape[0] == 1:
@@ -339,8 +347,7 @@ class CascadedHandRegressor:
                     dtheta = math.radians(self.init_rotation_deg) * rng.standard_normal()
                     scale = 1.0 + self.init_scale * rng.uniform(-1.0, 1.0)
                     shift = self.init_translation_mm * rng.standard_normal(3)
-                    center = segs[i].center_mm
-                    p = center + scale * _rotate(base - center, np.array(dtheta)) + shift
+                    p = _perturbed_palm(base, segs[i].center_mm, dtheta, scale, shift)
                 palm[i * m + k] = p
         target_palm = gt_palm[owner]
         # Folds by frame (all initialisations of a frame in one fold) for out-of-fold updates.
@@ -498,12 +505,11 @@ class CascadedHandRegressor:
         :meth:`start_perturbations` gives them) as in training (rotation and scale about the
         segment's centre, then the shift); the unperturbed start is the initial palm itself."""
         palm, _ = self._initial_palm(segment)
-        unperturbed = np.all(starts == (0.0, 1.0, 0.0, 0.0), axis=1)
         center = np.asarray(segment.center_mm, dtype=np.float64)
-        shift = np.zeros((starts.shape[0], 1, 3))
-        shift[:, 0, :2] = starts[:, 2:]
-        palms = center + starts[:, 1, None, None] * _rotate(palm - center, starts[:, :1]) + shift
-        palms[unperturbed] = palm
+        palms = np.empty((starts.shape[0],) + palm.shape)
+        for k, (angle, scale, dx, dy) in enumerate(starts):
+            palms[k] = palm if (angle, scale, dx, dy) == (0.0, 1.0, 0.0, 0.0) else (
+                _perturbed_palm(palm, center, angle, scale, np.array([dx, dy, 0.0])))
         return palms
 
     def _hand_angles(self, joints: np.ndarray) -> np.ndarray:
