@@ -156,6 +156,21 @@ def read_feature_image(feature_image: np.ndarray, u: np.ndarray, v: np.ndarray,
     return feature_image.reshape(-1).take(vi)
 
 
+def _read_padded_consuming(feature_image: np.ndarray, u: np.ndarray, v: np.ndarray
+                           ) -> np.ndarray:
+    """``read_feature_image(feature_image, u, v, padded=True)`` for float32 ``u``, ``v`` that it
+    overwrites (the same values, without the temporaries of the large batched case)."""
+    hp, wp = feature_image.shape
+    u += np.float32(1.5)
+    np.clip(u, 0, wp - 1, out=u)
+    v += np.float32(1.5)
+    np.clip(v, 0, hp - 1, out=v)
+    vi = v.astype(np.intp)
+    vi *= wp
+    vi += u.astype(np.intp)
+    return feature_image.reshape(-1).take(vi)
+
+
 def pixel_features(feature_image: np.ndarray, pixels_uv: np.ndarray, depth_at_pixels: np.ndarray,
                    offsets: np.ndarray, focal_px: float = 1.0, padded: bool = False
                    ) -> np.ndarray:
@@ -298,11 +313,23 @@ def pose_indexed_features(feature_image: np.ndarray, intrinsics: Intrinsics,
         c = np.cos(angles).astype(np.float32)[sample_idx, None]
         s = np.sin(angles).astype(np.float32)[sample_idx, None]
         pick = (sample_idx, joint)
-    du = offsets[..., 0] * c - offsets[..., 1] * s                   # rotated offsets, mm
-    dv = offsets[..., 0] * s + offsets[..., 1] * c
-    z = z_j[pick]                                                    # (S, F) or (F,)
-    u = u0_j[pick][..., None] + du * kx_j[pick][..., None]
-    v = v0_j[pick][..., None] + dv * ky_j[pick][..., None]
-    reads = read_feature_image(feature_image, u, v, padded=True)     # (..., F, 2)
+    ox, oy = offsets[..., 0], offsets[..., 1]
+    # Rotated offsets (mm), then scaled to pixels and moved to the joint, in place:
+    # u = u0 + kx * (ox c - oy s), v = v0 + ky * (ox s + oy c), (..., F, 2).
+    u = ox * c
+    u -= oy * s
+    v = ox * s
+    v += oy * c
+    if sample_idx is None:
+        # The per-joint values of every feature's joint, one gather: (S, F, 5).
+        per_feature = np.stack((kx_j, u0_j, ky_j, v0_j, z_j), axis=-1).take(joint, axis=1)
+    else:
+        per_feature = np.stack((kx_j, u0_j, ky_j, v0_j, z_j), axis=-1)[pick]     # (F, 5)
+    z = per_feature[..., 4]                                          # (S, F) or (F,)
+    u *= per_feature[..., 0:1]
+    u += per_feature[..., 1:2]
+    v *= per_feature[..., 2:3]
+    v += per_feature[..., 3:4]
+    reads = _read_padded_consuming(feature_image, u, v)              # (..., F, 2)
     second = np.where(use_ref_depth, z, reads[..., 1])
     return (reads[..., 0] - second).astype(np.float32, copy=False)
