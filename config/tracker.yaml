@@ -17,7 +17,7 @@ hand_tracker:
     refine: true                 # read-only; false = cascade baseline only
     verify_fingers: true         # read-only; false = finger detector thresholds only
     learned_naming: true         # read-only; false = fingers named by Eq. 3 (nearest baseline)
-    cascade_starts: 1            # read-only; 1..9 initial palms (5: 4-9 % less error, ~1.7 ms more)
+    cascade_starts: 1            # read-only; 1..9 initial palms (5: 4-9 % less error, ~1.3 ms more)
     vote_radius_mm: 10.0         # read-only; mm, 2..50
     model_dir: ''                # read-only; '' = models shipped with the package
 hand_gestures:

@@ -59,7 +59,7 @@ class TrackerConfig:
     cascade_starts : int
         Initial palms the baseline cascade starts from, 1 (the paper's cascade) to
         :data:`~ihpe_ros.cascade.MAX_STARTS` (9). More starts, fused by the median, give a more
-        accurate baseline at about 0.4 ms per extra start at 320x240
+        accurate baseline at about 0.35 ms per extra start at 320x240
         (:meth:`~ihpe_ros.cascade.CascadedHandRegressor.predict`; figures in the README).
     max_width : int
         Wider images are processed decimated by the smallest integer factor that brings them to

@@ -79,7 +79,7 @@ PARAMETERS: dict[str, tuple[Any, str, tuple | None, bool]] = {
                        'the nearest baseline fingers, Eq. 3 of the paper)', None, True),
     'cascade_starts': (1, 'Initial palms the baseline cascade starts from, fused by the median; '
                        'more are more accurate and slower (5: 4-9 % less joint error for about '
-                       '1.7 ms more per frame at 320x240)', (1, 9), True),
+                       '1.3 ms more per frame at 320x240)', (1, 9), True),
     'vote_radius_mm': (10.0, 'Pixels closer than this to a joint of a stretched finger vote '
                        'for it, mm', (2.0, 50.0), True),
     'model_dir': ('', 'Tracker model folder; empty: the models shipped with the package',
