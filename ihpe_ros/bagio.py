@@ -36,26 +36,18 @@ def jazzy_typestore() -> Any:
 
 
 def prepare_types(typestore: Any, msgtype: str) -> None:
-    """Generate ``typestore``'s (de)serialisers of ``msgtype`` and of every type nested in it.
+    """Generate ``typestore``'s (de)serialisers of ``msgtype`` (and so of the types nested in it).
 
     rosbags generates them on first use, about 25 ms for a MarkerArray; done here, that cost
-    falls in a replay's setup instead of on its first frame. Unknown types are left alone (the
-    first use reports them).
+    falls in a replay's setup instead of on its first frame. Never raises: a type that cannot be
+    generated (unknown, or a bag's own definition missing a nested type) is left to its first
+    use, which reports it (a replay counts such frames as rejected).
     """
-    from rosbags.typesys.store import Nodetype
-
-    pending, seen = [msgtype], set()
-    while pending:
-        name = pending.pop()
-        if name in seen or name not in typestore.fielddefs:
-            continue
-        seen.add(name)
-        typestore.get_msgdef(name)
-        for _, (kind, rest) in typestore.fielddefs[name][1]:
-            if kind == Nodetype.NAME:
-                pending.append(rest)
-            elif kind in (Nodetype.ARRAY, Nodetype.SEQUENCE) and rest[0][0] == Nodetype.NAME:
-                pending.append(rest[0][1])
+    try:
+        if msgtype in typestore.fielddefs:
+            typestore.get_msgdef(msgtype)
+    except Exception:  # noqa: BLE001 - rosbags raises several types; the first use reports it
+        pass
 
 
 class BagMessage(NamedTuple):
@@ -274,7 +266,7 @@ class BagSource:
         """Generate the deserialiser of ``msgtype`` now (:func:`prepare_types`)."""
         reader = self._reader
         store = getattr(reader, 'typestore', None) if reader is not None else self._typestore
-        if store is not None and hasattr(store, 'fielddefs'):
+        if store is not None:
             prepare_types(store, msgtype)
 
     def deserialize(self, msg: BagMessage) -> Any:

@@ -532,13 +532,13 @@ def run_bench(model_dir: str | Path | None = None, frames: int = 100, seed: int 
         Run the scikit-learn comparison.
     progress : callable(str), optional
         Told what is being done.
-    cascade_starts : int
-        ``TrackerConfig.cascade_starts`` of the tracker timed (and replayed); 1 is the shipped
-        setting.
     repeats : int
         Passes over the frames for the per-frame best times (``best_of``, keys
         ``p99_ms_<res>_best_of`` and ``fps_<res>_best_of``); 1 skips them. The headline keys
         are those of the first pass.
+    cascade_starts : int
+        ``TrackerConfig.cascade_starts`` of the tracker timed (and replayed); 1 is the shipped
+        setting.
 
     Returns
     -------

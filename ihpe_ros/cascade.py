@@ -472,7 +472,7 @@ class CascadedHandRegressor:
             raise RuntimeError('CascadedHandRegressor is not fitted; call fit() or load()')
 
     def start_perturbations(self, n_starts: int) -> np.ndarray:
-        """The initial palms :meth:`predict` starts from.
+        """How :meth:`predict` perturbs the initial palm for each of ``n_starts`` starts.
 
         A fixed pattern on the scale of the training's perturbations (``init_rotation_deg``,
         ``init_translation_mm``, ``init_scale``): unperturbed, rotated both ways, shifted right,
@@ -566,6 +566,7 @@ class CascadedHandRegressor:
             found.
         """
         self._check_fitted()
+        starts = None if n_starts == 1 else self.start_perturbations(n_starts)
         timings: dict[str, float] = {}
         t0 = time.perf_counter()
         depth = np.asarray(depth_mm)
@@ -577,12 +578,11 @@ class CascadedHandRegressor:
             return (out, timings) if return_timings else out
         t1 = time.perf_counter()
         image, intr = _crop(depth, segment.mask, intrinsics, getattr(segment, 'bbox', None))
-        if n_starts == 1:
+        if starts is None:
             # The paper's cascade (the hot path): the unperturbed initial palm only.
             joints = np.zeros((1, self.layout_.num_joints, 3), dtype=np.float64)
             joints[0, self._palm_idx] = self._initial_palm(segment)[0]
         else:
-            starts = self.start_perturbations(n_starts)
             joints = np.zeros((starts.shape[0], self.layout_.num_joints, 3), dtype=np.float64)
             joints[:, self._palm_idx] = self._initial_palms(segment, starts)
         self._run_stages(image, intr, joints)

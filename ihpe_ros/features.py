@@ -147,20 +147,32 @@ def read_feature_image(feature_image: np.ndarray, u: np.ndarray, v: np.ndarray,
         flat = np.where(inside, vi * w + ui, 0).astype(np.intp)
         values = feature_image.reshape(-1).take(flat)
         return np.where(inside, values, np.float32(BACKGROUND_MM)).astype(np.float32, copy=False)
-    hp, wp = feature_image.shape
-    # floor(x + 0.5) + 1 for the border, clipped into the border: truncation is floor there.
-    ui = np.clip(np.asarray(u, dtype=np.float32) + np.float32(1.5), 0, wp - 1).astype(np.intp)
-    vi = np.clip(np.asarray(v, dtype=np.float32) + np.float32(1.5), 0, hp - 1).astype(np.intp)
-    vi *= wp
-    vi += ui
-    return feature_image.reshape(-1).take(vi)
+    return _read_padded_consuming(feature_image, np.array(u, dtype=np.float32),
+                                  np.array(v, dtype=np.float32))
 
 
 def _read_padded_consuming(feature_image: np.ndarray, u: np.ndarray, v: np.ndarray
                            ) -> np.ndarray:
-    """``read_feature_image(feature_image, u, v, padded=True)`` for float32 ``u``, ``v`` that it
-    overwrites (the same values, without the temporaries of the large batched case)."""
+    """:func:`read_feature_image` of a padded image, overwriting ``u`` and ``v``.
+
+    Parameters
+    ----------
+    feature_image : ndarray of shape (H + 2, W + 2), float32
+        From :func:`pad_feature_image`.
+    u, v : ndarray, same shape
+        Pixel column and row of the unpadded image. float32 arrays are used as scratch space
+        (their values are lost); others are first rounded to float32, as the reads round them.
+
+    Returns
+    -------
+    ndarray, float32, same shape as ``u``
+    """
+    if u.dtype != np.float32:
+        u = u.astype(np.float32)
+    if v.dtype != np.float32:
+        v = v.astype(np.float32)
     hp, wp = feature_image.shape
+    # floor(x + 0.5) + 1 for the border, clipped into the border: truncation is floor there.
     u += np.float32(1.5)
     np.clip(u, 0, wp - 1, out=u)
     v += np.float32(1.5)
@@ -306,6 +318,8 @@ def pose_indexed_features(feature_image: np.ndarray, intrinsics: Intrinsics,
         second = np.where(use_ref_depth, z_j[0].take(joint), reads[:, 1])
         return (reads[:, 0] - second)[None].astype(np.float32, copy=False)
     if sample_idx is None:
+        # (One angle for all samples broadcasts, as it always did.)
+        angles = np.broadcast_to(angles, (joints.shape[0],))
         c = np.cos(angles).astype(np.float32)[:, None, None]
         s = np.sin(angles).astype(np.float32)[:, None, None]
         pick = (slice(None), joint)

@@ -221,6 +221,11 @@ def test_start_perturbations_follow_the_training_scale(trained):
             model.start_perturbations(bad)
     with pytest.raises(TypeError):
         model.start_perturbations(2.5)
+    # Checked before the segment: also on a frame without a hand.
+    empty = np.zeros((240, 320), np.uint16)
+    no_hand = segment_from_mask(empty, MSRA_INTRINSICS, np.zeros((240, 320), bool))
+    with pytest.raises(ValueError, match='n_starts'):
+        model.predict(empty, MSRA_INTRINSICS, segment=no_hand, n_starts=0)
 
 
 def test_initial_palms_are_perturbed_as_in_training(trained):

@@ -169,3 +169,39 @@ def test_padded_reads_equal_bounds_checked_reads():
         expected.append(image[vi, ui] if inside else BACKGROUND_MM)
     assert_allclose(got, expected)
     assert_allclose(read_feature_image(image, u, v), expected)
+
+
+def test_batched_pose_indexed_features_equal_one_sample_at_a_time():
+    """The batched path (several starts, training) reads what the one-sample path reads, for
+    float32 and float64 offsets, with one angle per sample or one for all."""
+    rng = np.random.default_rng(4)
+    intr = Intrinsics(240.0, 240.0, 40.0, 30.0, 80, 60)
+    image = (400.0 + 50.0 * rng.random((60, 80))).astype(np.float32)
+    joints = np.stack([np.column_stack([rng.normal(0, 20, 21), rng.normal(0, 20, 21),
+                                        rng.uniform(350, 450, 21)]) for _ in range(4)])
+    angles = rng.uniform(-1.0, 1.0, 4)
+    bank = random_pose_features(300, 21, 60.0, rng)
+    for offsets in (bank['offsets'].astype(np.float32), bank['offsets'].astype(np.float64)):
+        batch = pose_indexed_features(image, intr, joints, angles, bank['joint'], offsets,
+                                      bank['use_ref_depth'])
+        for k in range(4):
+            one = pose_indexed_features(image, intr, joints[k:k + 1], angles[k:k + 1],
+                                        bank['joint'], offsets, bank['use_ref_depth'])
+            np.testing.assert_array_equal(batch[k], one[0])
+    # A float64 probe just short of a pixel edge (2.4999999999 px) is read, as everywhere, at
+    # its float32 rounding (2.5: the next pixel).
+    edge_image = np.arange(100, dtype=np.float32).reshape(10, 10)
+    camera = Intrinsics(500.0, 500.0, 0.0, 0.0, 8, 8)
+    at_500 = np.zeros((2, 1, 3))
+    at_500[..., 2] = 500.0
+    near_edge = np.array([[[2.4999999999, 0.0], [0.0, 0.0]]])
+    both = pose_indexed_features(edge_image, camera, at_500, np.zeros(2), np.array([0]),
+                                 near_edge, np.array([False]), padded=True)
+    one = pose_indexed_features(edge_image, camera, at_500[:1], np.zeros(1), np.array([0]),
+                                near_edge, np.array([False]), padded=True)
+    np.testing.assert_array_equal(both, np.repeat(one, 2, axis=0))
+    shared = pose_indexed_features(image, intr, joints, angles[:1], bank['joint'],
+                                   bank['offsets'], bank['use_ref_depth'])
+    np.testing.assert_array_equal(shared, pose_indexed_features(
+        image, intr, joints, np.repeat(angles[:1], 4), bank['joint'], bank['offsets'],
+        bank['use_ref_depth']))

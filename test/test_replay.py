@@ -281,3 +281,35 @@ def test_serialisers_are_generated_before_the_first_frame(tmp_path):
     with BagSource(write_bag(tmp_path / 'in', n=2)) as source:
         source.prepare('sensor_msgs/msg/Image')
         assert 'sensor_msgs/msg/Image' in source._reader.typestore.cache
+
+
+def test_bag_with_an_incomplete_message_definition_replays(tmp_path):
+    """A bag whose stored Image definition lacks the nested Header's: its frames are counted as
+    rejected (deserialize), the replay does not crash on preparing the type."""
+    ts = _store()
+    f = RosbagsFactory(ts)
+    image_def = ('std_msgs/Header header\nuint32 height\nuint32 width\nstring encoding\n'
+                 'uint8 is_bigendian\nuint32 step\nuint8[] data\n')
+    bag = tmp_path / 'incomplete'
+    with Writer(bag, version=8, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection(DEPTH, 'sensor_msgs/msg/Image', msgdef=image_def,
+                                rihs01='RIHS01_' + '0' * 64)
+        for k in range(3):
+            head = f.new('std_msgs/msg/Header', stamp=f.new('builtin_interfaces/msg/Time',
+                                                            sec=k, nanosec=0), frame_id=FRAME)
+            fields = encode_depth(disk(450.0, centre=(30, 30)), '16UC1')
+            fields['data'] = f.uint8_array(fields['data'])
+            img = f.new('sensor_msgs/msg/Image', header=head, **fields)
+            w.write(conn, T0 + k * PERIOD, ts.serialize_cdr(img, 'sensor_msgs/msg/Image'))
+    # Without a type hash the reader takes the bag's own (incomplete) definition.
+    from ruamel.yaml import YAML
+    yaml = YAML(typ='safe')
+    meta = yaml.load((bag / 'metadata.yaml').read_text())
+    for topic in meta['rosbag2_bagfile_information']['topics_with_message_count']:
+        topic['topic_metadata']['type_description_hash'] = ''
+    with open(bag / 'metadata.yaml', 'w') as stream:
+        yaml.dump(meta, stream)
+    summary = replay_bag(bag, tmp_path / 'out', progress=False, tracker=BlobTracker())
+    assert summary.frames == 3 and summary.hands == 0
+    assert summary.rejected == {'deserialize': 3}, summary.rejected
+    assert (tmp_path / 'out' / 'metadata.yaml').exists()

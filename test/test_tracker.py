@@ -140,7 +140,7 @@ def test_more_cascade_starts_lower_the_shipped_models_error():
     assert np.mean(errors[5]) < np.mean(errors[1])
 
 
-def test_cascade_starts_is_checked_up_front(tiny_models_dir):
+def test_cascade_starts_is_checked_up_front(tiny_models_dir, test_frames):
     from ihpe_ros.cascade import CascadedHandRegressor
     from ihpe_ros.tracker import TrackerConfig
 
@@ -159,7 +159,10 @@ def test_cascade_starts_is_checked_up_front(tiny_models_dir):
             return self.inner.predict(depth, intrinsics, segment=segment)
 
     inner = CascadedHandRegressor.load(tiny_models_dir)
-    assert HandTracker(tiny_models_dir, cascade=NoStarts(inner)).config.cascade_starts == 1
+    # With one start, such a cascade is called as before (without n_starts).
+    plain = HandTracker(tiny_models_dir, cascade=NoStarts(inner))
+    result = plain.track(test_frames[0].depth_mm, test_frames[0].intrinsics)
+    assert result.hand, result.reason
     with pytest.raises(ValueError, match='n_starts'):
         HandTracker(tiny_models_dir, config=TrackerConfig(cascade_starts=3),
                     cascade=NoStarts(inner))

@@ -41,13 +41,15 @@ def run(args: argparse.Namespace) -> int:
         raise IhpeError(f'--threads must be at least 1, got {args.threads}')
     if args.repeats < 1:
         raise IhpeError(f'--repeats must be at least 1, got {args.repeats}')
-    if not 1 <= args.cascade_starts <= 9:
-        raise IhpeError(f'--cascade-starts must be 1 to 9, got {args.cascade_starts}')
     import os
 
     # Before numpy is imported (when it is not yet): BLAS/OpenMP read these once, at load time.
     for name in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
         os.environ[name] = str(args.threads)
+    from ihpe_ros.cascade import MAX_STARTS  # (imports numpy: after the thread settings)
+
+    if not 1 <= args.cascade_starts <= MAX_STARTS:
+        raise IhpeError(f'--cascade-starts must be 1 to {MAX_STARTS}, got {args.cascade_starts}')
     from ihpe_ros.bench import format_report, run_bench, to_json
 
     report = run_bench(args.models, frames=args.frames, seed=args.seed, threads=args.threads,
