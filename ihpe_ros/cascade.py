@@ -30,7 +30,6 @@ from typing import Any
 import numpy as np
 
 from ihpe_ros.camera import Intrinsics
-from ihpe_ros.errors import ModelFileError
 from ihpe_ros.features import (
     BACKGROUND_MM,
     pose_indexed_features,
@@ -40,7 +39,7 @@ from ihpe_ros.features import (
 from ihpe_ros.forest import CompactForest, train_forest
 from ihpe_ros.frames import LabelledFrame
 from ihpe_ros.joints import JointLayout, layout_by_name
-from ihpe_ros.model_io import load_model, save_model
+from ihpe_ros.model_io import inconsistent_model, load_model, save_model
 from ihpe_ros.segmentation import segment_hand
 
 __all__ = ['MAX_STARTS', 'CascadedHandRegressor', 'SimpleSegment', 'segment_from_mask']
@@ -660,7 +659,7 @@ class CascadedHandRegressor:
         """Load a cascade written by :meth:`save`; raises ModelFileError on any problem."""
         arrays, manifest = load_model(directory, kind=MODEL_KIND, name=MODEL_NAME)
         path = Path(directory)
-        try:
+        with inconsistent_model('cascade model', path):
             model = cls(**manifest['params'])
             model._set_layout(layout_by_name(manifest['layout']))
             model.mean_palm_length_ = float(manifest['mean_palm_length_mm'])
@@ -680,8 +679,6 @@ class CascadedHandRegressor:
             for stage in model.palm_stages_ + model.finger_stages_:
                 if stage['joint'].size and stage['joint'].max() >= model.layout_.num_joints:
                     raise ValueError('a feature refers to a joint outside the layout')
-        except (KeyError, TypeError, ValueError) as err:
-            raise ModelFileError(f'cascade model in {str(path)!r} is inconsistent: {err}') from err
         return model
 
     @staticmethod

@@ -32,10 +32,9 @@ from typing import Any, Callable, Iterable
 import numpy as np
 
 from ihpe_ros.convex_hull_peer import match_tips_one_to_one
-from ihpe_ros.errors import ModelFileError
 from ihpe_ros.fingers import DetectedFinger, assign_fingers, best_assignment
 from ihpe_ros.joints import FINGER_JOINTS, FINGER_NAMES, FINGERTIPS, NUM_FINGERS, WRIST
-from ihpe_ros.model_io import load_model, save_model
+from ihpe_ros.model_io import inconsistent_model, load_model, save_model
 
 __all__ = ['FingerNamer', 'NAMING_FEATURES', 'match_detections', 'namer_samples',
            'naming_features', 'train_finger_namer']
@@ -293,7 +292,7 @@ class FingerNamer:
         arrays, manifest = load_model(directory, kind=MODEL_KIND, name=MODEL_NAME, expected={
             'mean': ((n,), 'f'), 'scale': ((n,), 'f'), 'coef': ((NUM_FINGERS, n), 'f'),
             'intercept': ((NUM_FINGERS,), 'f')})
-        try:
+        with inconsistent_model('finger namer', directory):
             if list(manifest['features']) != list(NAMING_FEATURES):
                 raise ValueError(f'features {manifest["features"]} are not this version\'s '
                                  f'{list(NAMING_FEATURES)}')
@@ -302,9 +301,6 @@ class FingerNamer:
             return cls(mean=arrays['mean'], scale=arrays['scale'], coef=arrays['coef'],
                        intercept=arrays['intercept'], match_mm=float(manifest['match_mm']),
                        manifest=manifest)
-        except (KeyError, TypeError, ValueError) as err:
-            raise ModelFileError(f'finger namer in {str(directory)!r} is inconsistent: '
-                                 f'{err}') from err
 
 
 def namer_samples(frames: Iterable[Any], pipeline: Callable[[Any], tuple | None],

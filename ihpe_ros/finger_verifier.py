@@ -26,7 +26,6 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
-from ihpe_ros.errors import ModelFileError
 from ihpe_ros.fingers import (
     CANDIDATE_FEATURES,
     DetectedFinger,
@@ -35,7 +34,7 @@ from ihpe_ros.fingers import (
 )
 from ihpe_ros.forest import CompactForest
 from ihpe_ros.joints import FINGER_JOINTS, FINGERTIPS
-from ihpe_ros.model_io import load_model, save_model
+from ihpe_ros.model_io import inconsistent_model, load_model, save_model
 
 __all__ = ['BASELINE_FEATURES', 'CANDIDATE_PARAMS', 'FEATURE_NAMES', 'FingerVerifier',
            'candidate_features', 'train_finger_verifier', 'verifier_samples']
@@ -212,7 +211,7 @@ class FingerVerifier:
     def load(cls, directory: str | Path) -> FingerVerifier:
         """Load from ``directory``; :class:`~ihpe_ros.errors.ModelFileError` if bad."""
         arrays, manifest = load_model(directory, kind=MODEL_KIND, name=MODEL_NAME)
-        try:
+        with inconsistent_model('finger verifier', directory):
             if list(manifest['features']) != list(FEATURE_NAMES):
                 raise ValueError(f'features {manifest["features"]} are not this version\'s '
                                  f'{list(FEATURE_NAMES)}')
@@ -233,9 +232,6 @@ class FingerVerifier:
                            candidate_params=FingerParams(**params),
                            match_mm=float(manifest['match_mm']), manifest=manifest)
             return verifier
-        except (KeyError, TypeError, ValueError) as err:
-            raise ModelFileError(f'finger verifier in {str(directory)!r} is inconsistent: '
-                                 f'{err}') from err
 
 
 def verifier_samples(frames: Iterable[Any], pipeline: Callable[[Any], tuple | None],

@@ -15,6 +15,8 @@ import json
 import platform
 import zipfile
 import zlib
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +24,7 @@ import numpy as np
 
 from ihpe_ros.errors import ModelFileError
 
-__all__ = ['FORMAT_VERSION', 'load_model', 'model_paths', 'save_model']
+__all__ = ['FORMAT_VERSION', 'inconsistent_model', 'load_model', 'model_paths', 'save_model']
 
 #: Version of the on-disk layout; files of another version are refused.
 FORMAT_VERSION = 1
@@ -221,3 +223,14 @@ def load_model(path: str | Path, kind: str | None = None, name: str = 'model',
             raise ModelFileError(f'array {key!r} of {str(npz_path)!r} has dtype {value.dtype}, '
                                  f'expected kind {dtype_kind!r}')
     return arrays, manifest
+
+
+@contextmanager
+def inconsistent_model(what: str, directory: str | Path) -> Iterator[None]:
+    """Turn a ``KeyError``, ``TypeError`` or ``ValueError`` raised while building a model from
+    what :func:`load_model` read into a :class:`~ihpe_ros.errors.ModelFileError` naming ``what``
+    (e.g. ``'voting model'``) and the folder."""
+    try:
+        yield
+    except (KeyError, TypeError, ValueError) as err:
+        raise ModelFileError(f'{what} in {str(directory)!r} is inconsistent: {err}') from err

@@ -32,7 +32,6 @@ from typing import Iterable
 import numpy as np
 
 from ihpe_ros.camera import Intrinsics
-from ihpe_ros.errors import ModelFileError
 from ihpe_ros.features import (
     BACKGROUND_MM,
     pixel_features,
@@ -43,7 +42,7 @@ from ihpe_ros.features import (
 from ihpe_ros.forest import CompactForest, train_forest
 from ihpe_ros.frames import LabelledFrame
 from ihpe_ros.joints import FINGER_JOINTS, NUM_JOINTS
-from ihpe_ros.model_io import load_model, save_model
+from ihpe_ros.model_io import inconsistent_model, load_model, save_model
 
 __all__ = ['VotingForest', 'VotingParams', 'VoteResult', 'shift_along_fingers',
            'vote_joints', 'voting_samples']
@@ -534,7 +533,7 @@ class VotingForest:
     def load(cls, directory: str | Path) -> VotingForest:
         """Load ``voting.npz`` and ``voting.json`` from ``directory``; ModelFileError if bad."""
         arrays, manifest = load_model(directory, kind=MODEL_KIND, name=MODEL_NAME)
-        try:
+        with inconsistent_model('voting model', directory):
             params = {k: v for k, v in manifest['params'].items() if k in cls._PARAMS}
             model = cls(**params)
             model.forest_ = CompactForest.from_arrays(arrays, 'forest_')
@@ -545,9 +544,6 @@ class VotingForest:
             if model.forest_.n_outputs != 3:
                 raise ValueError(f'the forest has {model.forest_.n_outputs} outputs, expected 3')
             model._node_table()     # build the traversal table now, not on the first frame
-        except (KeyError, TypeError, ValueError) as err:
-            raise ModelFileError(f'voting model in {str(directory)!r} is inconsistent: '
-                                 f'{err}') from err
         training = manifest.get('training', {})
         model.n_training_samples_ = training.get('samples', 0)
         model.n_training_frames_ = training.get('frames', 0)

@@ -111,3 +111,15 @@ def test_no_pickle_and_kind_required(tmp_path):
         save_model(tmp_path / 'x', {'o': np.array([{}], dtype=object)}, {'kind': 'k'})
     with pytest.raises(ValueError, match='kind'):
         save_model(tmp_path / 'x', {}, {})
+
+
+def test_inconsistent_model_names_the_model_and_folder():
+    from ihpe_ros.model_io import inconsistent_model
+
+    for err in (KeyError('params'), TypeError('bad type'), ValueError('bad shape')):
+        with pytest.raises(ModelFileError, match=r"voting model in '/m' is inconsistent"):
+            with inconsistent_model('voting model', '/m'):
+                raise err
+    with pytest.raises(RuntimeError):          # anything else is not a file problem
+        with inconsistent_model('voting model', '/m'):
+            raise RuntimeError('bug')
