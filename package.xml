@@ -24,9 +24,12 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-sklearn</exec_depend>
-  <!-- rosbags (offline replay) is not a rosdep key: `pip install rosbags` (see README). -->
+  <!-- rosbags (offline replay and the tests) has no Ubuntu package, only pip; a pip rosdep key
+       would make `rosdep install` run pip against Ubuntu 24.04's externally managed Python
+       (PEP 668), so it is left out: `pip install rosbags` (see README). -->
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -1,7 +1,8 @@
 # Defaults of every parameter of the ihpe_ros nodes (ros2 run ihpe_ros tracker --ros-args
 # --params-file config/tracker.yaml). Names, ranges and descriptions: ihpe_ros/ros/tracker_node.py
 # (PARAMETERS) and ihpe_ros/ros/gestures_node.py (GESTURE_PARAMETERS).
-hand_tracker:
+# '/**/': the nodes' parameters in any namespace (the launch file's namespace argument).
+/**/hand_tracker:
   ros__parameters:
     reliable_qos: false          # read-only; false = sensor-data QoS (best effort, keep last)
     queue_depth: 1               # read-only; 1..100
@@ -20,7 +21,7 @@ hand_tracker:
     cascade_starts: 1            # read-only; 1..9 initial palms (5: 4-9 % less error, ~1.3 ms more)
     vote_radius_mm: 10.0         # read-only; mm, 2..50
     model_dir: ''                # read-only; '' = models shipped with the package
-hand_gestures:
+/**/hand_gestures:
   ros__parameters:
     press_mm: 25.0               # 5..200
     release_mm: 45.0             # 5..300

@@ -110,8 +110,24 @@ def test_node_parameters_config_file_and_detector_defaults_agree():
     yaml_params = YAML(typ='safe').load(
         (Path(__file__).resolve().parents[1] / 'config' / 'tracker.yaml').read_text())
     node_defaults = {k: v[0] for k, v in gestures_node.GESTURE_PARAMETERS.items()}
-    assert yaml_params['hand_gestures']['ros__parameters'] == node_defaults
+    from_file = yaml_params['/**/hand_gestures']['ros__parameters']
+    assert from_file == node_defaults
+    assert {k: type(v) for k, v in from_file.items()} == {
+        k: type(v) for k, v in node_defaults.items()}
     assert asdict(GestureConfig()) == node_defaults
+
+
+def test_parameter_ranges_have_the_types_of_their_parameters(monkeypatch):
+    # rcl_interfaces' range fields take only a float (FloatingPointRange) or an int
+    # (IntegerRange): an int bound of a float parameter would stop the node under rclpy.
+    monkeypatch.setitem(gestures_node.GESTURE_PARAMETERS, 'press_mm',
+                        (25.0, 'press distance', (5, 200)))
+    for name, (default, _, _) in gestures_node.GESTURE_PARAMETERS.items():
+        d = gestures_node._descriptor(name)
+        ranges = d.floating_point_range if isinstance(default, float) else d.integer_range
+        assert len(ranges) == 1, name
+        kind = float if isinstance(default, float) else int
+        assert type(ranges[0].from_value) is kind and type(ranges[0].to_value) is kind, name
 
 
 def test_gestures_node_wiring():

@@ -26,7 +26,7 @@ EXEC_DEPENDS = {
     'python3-numpy', 'python3-opencv', 'python3-sklearn',
 }
 # Only pytest: ruff is the linter (ament_copyright would reject the one-line licence header).
-TEST_DEPENDS = {'python3-pytest'}
+TEST_DEPENDS = {'python3-pytest', 'python3-hypothesis'}
 SCRIPTS = {
     'tracker': 'ihpe_ros.ros.tracker_node:main',
     'gestures': 'ihpe_ros.ros.gestures_node:main',
@@ -65,7 +65,7 @@ def test_package_xml_is_valid_format_3():
 
 
 def test_package_xml_has_no_pip_only_dependency():
-    # rosbags is not a rosdep key: rosdep install would fail on it (the README says pip).
+    # rosbags is pip-only: a rosdep key for it would run pip against the system Python.
     text = (ROOT / 'package.xml').read_text(encoding='utf-8')
     assert not re.search(r'<(exec_|build_|test_)?depend>\s*(python3-)?rosbags', text)
 

@@ -60,8 +60,21 @@ def test_parameters_declared_with_descriptors_and_yaml_defaults():
             assert d.floating_point_range or d.integer_range, name
     assert node.descriptors['model_dir'].read_only
     yaml_params = YAML(typ='safe').load((ROOT / 'config' / 'tracker.yaml').read_text())
-    assert yaml_params['hand_tracker']['ros__parameters'] == {
-        k: v[0] for k, v in tracker_node.PARAMETERS.items()}
+    from_file = yaml_params['/**/hand_tracker']['ros__parameters']
+    assert from_file == {k: v[0] for k, v in tracker_node.PARAMETERS.items()}
+    # Of the same types too (5 == 5.0, but rclpy refuses an integer for a double parameter).
+    assert {k: type(v) for k, v in from_file.items()} == {
+        k: type(v[0]) for k, v in tracker_node.PARAMETERS.items()}
+    # As a params file gives them: every value as an override, and the node starts.
+    node = make(**from_file)
+    assert {k: p.value for k, p in node.parameters.items()} == from_file
+
+
+def test_an_override_of_the_wrong_type_is_refused_as_rclpy_does():
+    with pytest.raises(rclpy.node.InvalidParameterTypeException, match='log_throttle'):
+        make(log_throttle=5)
+    with pytest.raises(rclpy.node.InvalidParameterTypeException, match='queue_depth'):
+        make(queue_depth=2.0)
 
 
 def test_topics_and_qos():

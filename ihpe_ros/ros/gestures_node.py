@@ -64,9 +64,12 @@ def _descriptor(name: str) -> Any:
     default, description, (lo, hi) = GESTURE_PARAMETERS[name]
     d = ParameterDescriptor(name=name, description=description)
     if isinstance(default, float):
-        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+        # (The message fields take only a float, or an int: an int bound of a float parameter
+        # would make rclpy raise at start-up.)
+        d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi),
+                                                     step=0.0)]
     else:
-        d.integer_range = [IntegerRange(from_value=lo, to_value=hi, step=1)]
+        d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
     return d
 
 

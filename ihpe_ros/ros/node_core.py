@@ -281,12 +281,15 @@ class TrackerCore:
         return result
 
     def _smooth(self, result: TrackResult, stamp: Stamp) -> TrackResult:
-        if self._filter is None:
+        # One read of the filter: rclpy runs parameter changes (configure) in another callback
+        # group, so it may be replaced or removed while a frame is being processed.
+        smoother = self._filter
+        if smoother is None:
             return result
         if not result.hand:
-            self._filter.reset()
+            smoother.reset()
             return result
-        result.joints_mm = self._filter(result.joints_mm, stamp.ns * 1e-9).astype(np.float32)
+        result.joints_mm = smoother(result.joints_mm, stamp.ns * 1e-9).astype(np.float32)
         return result
 
     def _process(self, msg: Any, now_ns: int | None) -> FrameOutput | None:

@@ -15,6 +15,10 @@ class InvalidParameterValueException(Exception):
     pass
 
 
+class InvalidParameterTypeException(Exception):
+    """As rclpy: an override whose type differs from the declared default's."""
+
+
 class _Entity:
     def __init__(self, kind, msg_type, topic, callback, qos, callback_group):
         if not _TOPIC.match(topic):
@@ -133,7 +137,13 @@ class Node:
             raise TypeError('descriptor must be a ParameterDescriptor')
         self.descriptors[name] = descriptor or ParameterDescriptor()
         if name in self._overrides and not ignore_override:
-            value = self._overrides[name]
+            override = self._overrides[name]
+            # rclpy takes the parameter's type from the default: an override of another type
+            # (5 for a double, 1.0 for an integer) stops the node at start-up.
+            if value is not None and type(override) is not type(value):
+                raise InvalidParameterTypeException(
+                    f'{name}: override {override!r} is not of the type of the default {value!r}')
+            value = override
         self._check(name, value)
         self.parameters[name] = Parameter(name, value=value)
         return self.parameters[name]
