@@ -6,6 +6,8 @@
   (no footer or summary, as left by a killed recorder) is read by a salvaging scanner up to the
   last complete record. Read errors in the middle of a bag end the iteration and are recorded in
   :attr:`BagSource.problems` instead of raising, so callers process everything readable.
+  Messages compressed one by one (rosbag2's ``compression_mode: message``, zstd) are decompressed
+  also when no ``metadata.yaml`` says so (a bare or truncated ``.mcap``).
 * :func:`find_topic` picks a topic by message type (or checks a given one).
 * :class:`SafeWriter` writes a new bag into a hidden temporary folder beside the target and renames
   it into place when closed — also when the caller is interrupted (Ctrl-C) or fails — so the target
@@ -27,6 +29,23 @@ __all__ = ['BagMessage', 'BagSource', 'SafeWriter', 'find_topic', 'jazzy_typesto
            'prepare_types']
 
 _MCAP_MAGIC = b'\x89MCAP0\r\n'
+#: The first bytes of a zstd frame. A CDR message starts with its encapsulation header
+#: (``00 00`` or ``00 01``), so raw data starting with these is a compressed message.
+_ZSTD_MAGIC = b'\x28\xb5\x2f\xfd'
+
+
+def _zstd_decompress(data: bytes) -> bytes:
+    """Decompress one zstd frame with the zstd module rosbags itself uses."""
+    try:
+        from compression import zstd  # Python 3.14
+    except ImportError:
+        try:
+            from backports import zstd  # rosbags >= 0.11 on Python < 3.14
+        except ImportError:
+            import zstandard  # older rosbags
+
+            return zstandard.ZstdDecompressor().decompressobj().decompress(data)
+    return zstd.decompress(data)
 
 
 def jazzy_typestore() -> Any:
@@ -236,16 +255,40 @@ class BagSource:
             return 0
         return sum(c.msgcount for c in self._reader.connections if c.topic == topic)
 
+    def _problem(self, text: str) -> None:
+        """Record a problem once (a bag is often read more than once)."""
+        if text not in self.problems:
+            self.problems.append(text)
+
+    def _plain(self, msg: BagMessage) -> BagMessage:
+        """``msg`` with its data decompressed when it is a zstd frame (see the module doc)."""
+        if not msg.rawdata.startswith(_ZSTD_MAGIC):
+            return msg
+        try:
+            data = _zstd_decompress(msg.rawdata)
+        except Exception as err:  # noqa: BLE001 - left as it is; deserialising it then fails
+            self._problem(f'{self.path}: a message on {msg.topic} looks zstd-compressed but does '
+                          f'not decompress: {err!r}')
+            return msg
+        self._problem(f'{self.path}: messages are zstd-compressed one by one, and no '
+                      f'metadata.yaml said so; decompressed while reading')
+        return msg._replace(rawdata=data)
+
     def messages(self, topics: set[str] | None = None) -> Iterator[BagMessage]:
-        """Raw messages in time order, of ``topics`` (default: all); stops at a read error."""
+        """Raw messages in time order, of ``topics`` (default: all); stops at a read error.
+
+        The data of each is plain CDR: compressed messages are decompressed (see the module doc).
+        """
         count = 0
         try:
             if self._salvage is not None:
+                self._salvage.problems.clear()
                 for msg in self._salvage.messages():
                     if topics is None or msg.topic in topics:
                         count += 1
-                        yield msg
-                self.problems.extend(self._salvage.problems)
+                        yield self._plain(msg)
+                for text in self._salvage.problems:
+                    self._problem(text)
                 return
             reader = self._reader
             if reader is None:
@@ -255,12 +298,12 @@ class BagSource:
                 return
             for conn, timestamp, raw in reader.messages(connections=conns):
                 count += 1
-                yield BagMessage(conn.topic, conn.msgtype, timestamp, bytes(raw))
+                yield self._plain(BagMessage(conn.topic, conn.msgtype, timestamp, bytes(raw)))
         except BagError:
             raise
         except Exception as err:  # noqa: BLE001 - keep what was read, report the rest
-            self.problems.append(f'{self.path}: read error after {count} messages, the rest of '
-                                 f'the bag is skipped: {err!r}')
+            self._problem(f'{self.path}: read error after {count} messages, the rest of the bag '
+                          f'is skipped: {err!r}')
 
     def prepare(self, msgtype: str) -> None:
         """Generate the deserialiser of ``msgtype`` now (:func:`prepare_types`)."""

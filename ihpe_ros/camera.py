@@ -9,6 +9,7 @@ differ (MSRA's y-up, z-negative joint files; NYU's y-up evaluation) are converte
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,6 +41,16 @@ class Intrinsics:
     height: int
 
     def __post_init__(self) -> None:
+        for name in ('fx', 'fy', 'cx', 'cy', 'width', 'height'):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Real):
+                raise IntrinsicsError(f'intrinsics {name} must be a number, got {value!r}')
+        for name in ('width', 'height'):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value != int(value):
+                raise IntrinsicsError(f'image {name} must be a whole number of pixels, got '
+                                      f'{value!r}')
+            object.__setattr__(self, name, int(value))
         values = (self.fx, self.fy, self.cx, self.cy)
         if not all(math.isfinite(v) for v in values):
             raise IntrinsicsError(f'intrinsics must be finite, got fx, fy, cx, cy = {values!r}')

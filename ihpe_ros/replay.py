@@ -163,18 +163,24 @@ class _SimpleProgress:
 
 
 def _prime_camera_info(source: BagSource, info_topic: str, core: TrackerCore) -> None:
-    """Give the core the bag's first readable CameraInfo before any image.
+    """Give the core the bag's first usable CameraInfo before any image (counting nothing).
 
     A camera publishes each image and its CameraInfo with the same stamp, in either order, so a
     recording often starts with an image whose CameraInfo comes just after it. A camera's
-    intrinsics do not change within a stream: the first one is valid for the frames before it.
+    intrinsics do not change within a stream: the first usable one is valid for the frames
+    before it. Undecodable and unusable ones are skipped here and counted in the main pass.
     """
     for raw in source.messages({info_topic}):
         try:
-            core.on_camera_info(source.deserialize(raw))
-        except Exception:  # noqa: BLE001 - an undecodable one is counted in the main pass
+            msg = source.deserialize(raw)
+        except Exception:  # noqa: BLE001 - counted in the main pass
             continue
-        return
+        if core.prime_camera_info(msg):
+            return
+
+
+#: The latest log time a ``builtin_interfaces/Time`` (int32 seconds) can carry, ns.
+_LAST_ROS_TIME_NS = (2**31 - 1) * 1_000_000_000 + 999_999_999
 
 
 def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
@@ -230,6 +236,9 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
         source.prepare(source.topics[depth])
         info = find_topic(source.topics, INFO, info_topic, prefer=_namespaces(depth))
         summary = ReplaySummary(str(bag), str(output), depth, info)
+        if depth_topic is None and 'depth' not in depth.lower():
+            summary.problems.append(f'no Image topic with "depth" in its name; replaying '
+                                    f'{depth} (choose another with --depth-topic)')
         factory = RosbagsFactory()
         core = TrackerCore(factory, tracker=tracker, config=config)
         core.ensure_tracker()
@@ -264,11 +273,9 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
                         except Exception as err:  # noqa: BLE001 - corrupt CDR: count, go on
                             if raw.topic == depth:
                                 summary.frames += 1
-                                summary.rejected['deserialize'] += 1
                                 bar.update(1)
-                            else:
-                                summary.problems.append(f'{raw.topic} at {raw.timestamp}: '
-                                                        f'undecodable CameraInfo: {err!r}')
+                            core.reject_undecodable(
+                                'image' if raw.topic == depth else 'camera_info', err)
                             continue
                         if raw.topic == info:
                             core.on_camera_info(msg)
@@ -295,12 +302,14 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
                                                             out.intrinsics))
                         if raw.timestamp - last_diag >= diagnostics_period_s * 1e9:
                             writer.write('/diagnostics', raw.timestamp,
-                                         core.diagnostics(raw.timestamp, hardware))
+                                         core.diagnostics(_ros_time(raw.timestamp, summary),
+                                                          hardware))
                             last_diag = raw.timestamp
                 except KeyboardInterrupt:
                     summary.interrupted = True
                 if summary.frames:
-                    writer.write('/diagnostics', last_t, core.diagnostics(last_t, hardware))
+                    writer.write('/diagnostics', last_t,
+                                 core.diagnostics(_ros_time(last_t, summary), hardware))
         finally:
             if overlays is not None:
                 overlays.close()
@@ -312,11 +321,24 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
     for reason, count in core.stats.rejected.items():
         if reason != 'camera_info':
             summary.rejected[reason] += count
-        else:
-            summary.problems.append(f'{count} unusable CameraInfo messages ignored')
+        elif count:
+            summary.problems.append(f'{count} unusable or undecodable CameraInfo messages '
+                                    f'ignored')
     summary.written = dict(writer.counts)
     summary.wall_s = time.perf_counter() - start
     return summary
+
+
+def _ros_time(log_time_ns: int, summary: ReplaySummary) -> int:
+    """A bag log time as the stamp of a ``/diagnostics`` header: itself when a ROS time can
+    hold it, else (after January 2038, or negative) clamped to the range, noted once."""
+    if 0 <= log_time_ns <= _LAST_ROS_TIME_NS:
+        return log_time_ns
+    note = ('bag log times outside what a ROS time holds (int32 seconds); the /diagnostics '
+            'stamps are clamped to that range (the messages keep the bag log times)')
+    if note not in summary.problems:
+        summary.problems.append(note)
+    return min(max(log_time_ns, 0), _LAST_ROS_TIME_NS)
 
 
 def _namespaces(topic: str) -> tuple[str, ...]:

@@ -142,6 +142,19 @@ def test_camera_info_bad_k(k):
         intrinsics_from_camera_info(_info(k))
 
 
+@pytest.mark.parametrize('change', [{'fx': '380'}, {'fy': None}, {'cx': True},
+                                    {'width': '640'}, {'width': None}, {'height': float('nan')},
+                                    {'width': float('inf')}, {'width': 640.5}, {'height': True}])
+def test_intrinsics_of_the_wrong_type_are_an_intrinsics_error(change):
+    from ihpe_ros.camera import Intrinsics
+
+    good = dict(fx=380.0, fy=381.0, cx=320.0, cy=240.0, width=640, height=480)
+    with pytest.raises(IntrinsicsError):
+        Intrinsics(**{**good, **change})
+    intr = Intrinsics(**{**good, 'width': np.int64(640), 'height': 480.0})
+    assert (intr.width, intr.height) == (640, 480) and type(intr.height) is int
+
+
 def test_camera_info_size():
     with pytest.raises(IntrinsicsError, match='no image size'):
         intrinsics_from_camera_info(_info([1, 0, 1, 0, 1, 1, 0, 0, 1], width=0, height=0))

@@ -185,3 +185,44 @@ def test_node_settings_reach_the_real_tracker():
     assert settings.segmentation.max_depth_mm == pytest.approx(900.0)
     assert not (settings.refine or settings.verify_fingers or settings.learned_naming)
     assert settings.cascade_starts == 5 and settings.voting.radius_mm == 12.0
+
+
+def test_camera_info_rejections_are_not_counted_as_frames():
+    c = core()
+    c.on_camera_info(info(k=np.zeros(9)))         # unusable: K and P zero
+    c.on_camera_info(info())
+    assert c.process(image(disk())).result.hand
+    values = {kv.key: kv.value for kv in c.diagnostics(2_000_000_000).status[0].values}
+    assert values['rejected.camera_info'] == '1'
+    assert values['frames_rejected'] == '0' and values['window_frames_rejected'] == '0'
+    assert values['window_camera_infos_rejected'] == '1'
+    assert values['camera_infos'] == '1' and values['frames_processed'] == '1'
+
+
+def test_prime_camera_info_counts_nothing():
+    c = core()
+    assert not c.prime_camera_info(info(k=np.zeros(9)))
+    assert c.camera_info is None
+    assert c.prime_camera_info(info())
+    assert c.camera_info is not None
+    assert c.stats.camera_infos == 0 and not c.stats.rejected
+
+
+@pytest.mark.parametrize('width, height', [(4_294_967_295, 4_294_967_295), (2000, 1500),
+                                           (8, 7), (160, 121)])
+def test_camera_info_of_no_plausible_scale_is_a_mismatch(width, height):
+    # 80x60 images: 160x120 (half) and 40x30 (twice) are scaled versions; these are not.
+    c = core()
+    c.on_camera_info(info(width=width, height=height))
+    assert c.process(image(disk())) is None
+    assert c.stats.rejected['camera_info_mismatch'] == 1
+
+
+@pytest.mark.parametrize('width, height', [(160, 120), (40, 30)])
+def test_camera_info_of_a_binned_stream_is_scaled(width, height):
+    c = core()
+    s = width / 80.0
+    c.on_camera_info(info(k=[60 * s, 0, 40 * s, 0, 60 * s, 30 * s, 0, 0, 1], width=width,
+                          height=height))
+    out = c.process(image(disk()))
+    assert out is not None and out.intrinsics.width == 80 and out.intrinsics.height == 60

@@ -8,6 +8,7 @@ import sqlite3
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
@@ -260,3 +261,130 @@ def test_error_in_the_writer_leaves_no_half_written_output(tmp_path, monkeypatch
     if (tmp_path / 'out').exists():
         with Reader(tmp_path / 'out') as reader:
             list(reader.messages())
+
+
+def _write_raw_bag(path, messages, compression_mode=None):
+    """A bag of ``(topic, msgtype, log_time_ns, message or raw bytes)``; ``compression_mode``
+    'message' compresses each message with zstd, as ``ros2 bag record --compression-mode
+    message`` does."""
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    w = Writer(path, version=8, storage_plugin=StoragePlugin.MCAP)
+    if compression_mode == 'message':
+        from rosbags.rosbag2 import CompressionFormat, CompressionMode
+        w.set_compression(CompressionMode.MESSAGE, CompressionFormat.ZSTD)
+    conns = {}
+    with w:
+        for topic, msgtype, t, msg in messages:
+            if topic not in conns:
+                conns[topic] = w.add_connection(topic, msgtype, typestore=ts)
+            raw = msg if isinstance(msg, bytes) else ts.serialize_cdr(msg, msgtype)
+            w.write(conns[topic], t, raw)
+    return path
+
+
+def _frames(n, t0=T0, info_k=None, corrupt=()):
+    """CameraInfo + depth image pairs; ``info_k[i]`` replaces the i-th CameraInfo's K (and P is
+    left zero); images with index in ``corrupt`` are replaced by bytes that are not CDR."""
+    f = RosbagsFactory()
+    out = []
+    for k in range(n):
+        t = t0 + k * PERIOD
+        head = f.new('std_msgs/msg/Header', stamp=f.new(
+            'builtin_interfaces/msg/Time', sec=(t // 10**9) % 2**31, nanosec=t % 10**9),
+            frame_id='cam')
+        kk = K.copy() if info_k is None or k not in info_k else info_k[k]
+        out.append((INFO_TOPIC, 'sensor_msgs/msg/CameraInfo', t, f.new(
+            'sensor_msgs/msg/CameraInfo', header=head, width=80, height=60, k=kk)))
+        if k in corrupt:
+            out.append((DEPTH_TOPIC, 'sensor_msgs/msg/Image', t + 10, b'\x00\x01\x00\x00junk'))
+            continue
+        fields = encode_depth(disk(450.0 + k), '16UC1')
+        fields['data'] = f.uint8_array(fields['data'])
+        out.append((DEPTH_TOPIC, 'sensor_msgs/msg/Image', t + 10,
+                    f.new('sensor_msgs/msg/Image', header=head, **fields)))
+    return out
+
+
+def _final_diagnostics(path):
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    with Reader(path) as reader:
+        conns = [c for c in reader.connections if c.topic == '/diagnostics']
+        last = None
+        for conn, _, raw in reader.messages(connections=conns):
+            last = ts.deserialize_cdr(raw, conn.msgtype)
+    return last, {kv.key: kv.value for kv in last.status[0].values}
+
+
+@pytest.mark.parametrize('cut', [None, 0.6, -1])
+def test_messages_compressed_one_by_one_without_metadata(tmp_path, cut):
+    """A bare .mcap of a bag recorded with per-message zstd compression (only metadata.yaml
+    says so), whole or truncated: its messages are decompressed while reading."""
+    bag = _write_raw_bag(tmp_path / 'in', _frames(8), compression_mode='message')
+    full = replay_bag(bag, tmp_path / 'out_folder', tracker=BlobTracker(), progress=False)
+    assert (full.processed, sum(full.rejected.values())) == (8, 0)
+    assert not any('zstd' in p for p in full.problems)       # rosbags did it, as metadata says
+    mcap = next(bag.glob('*.mcap'))
+    if cut is not None:
+        data = mcap.read_bytes()
+        mcap = tmp_path / 'cut.mcap'
+        mcap.write_bytes(data[:int(len(data) * cut)] if cut > 0 else data[:cut])
+    summary = replay_bag(mcap, tmp_path / 'out', tracker=BlobTracker(), progress=False)
+    assert summary.processed >= (8 if cut in (None, -1) else 1)
+    assert summary.processed == summary.frames and not summary.rejected
+    assert any('zstd-compressed one by one' in p for p in summary.problems)
+    assert len(summary.problems) == len(set(summary.problems))    # each problem said once
+    assert_valid_output(tmp_path / 'out', summary.processed)
+
+
+def test_camera_info_counted_once_and_the_first_usable_one_primes(tmp_path):
+    # The first CameraInfo is unusable (K and P zero): the frame before the next one is still
+    # tracked with the first usable CameraInfo, and each CameraInfo is counted once.
+    bag = _write_raw_bag(tmp_path / 'in', _frames(6, info_k={0: np.zeros(9)}))
+    summary = replay_bag(bag, tmp_path / 'out', tracker=BlobTracker(), progress=False)
+    assert (summary.frames, summary.processed) == (6, 6)
+    assert not summary.rejected
+    assert '1 unusable or undecodable CameraInfo messages ignored' in summary.problems
+    _, values = _final_diagnostics(tmp_path / 'out')
+    assert values['camera_infos'] == '5' and values['rejected.camera_info'] == '1'
+    assert values['frames_received'] == '6' and values['frames_rejected'] == '0'
+
+
+def test_undecodable_images_reach_the_diagnostics(tmp_path):
+    bag = _write_raw_bag(tmp_path / 'in', _frames(6, corrupt={1, 4}))
+    summary = replay_bag(bag, tmp_path / 'out', tracker=BlobTracker(), progress=False)
+    assert (summary.frames, summary.processed) == (6, 4)
+    assert dict(summary.rejected) == {'deserialize': 2}
+    diag, values = _final_diagnostics(tmp_path / 'out')
+    assert values['frames_received'] == '6' and values['frames_processed'] == '4'
+    assert values['frames_rejected'] == '2' and values['rejected.deserialize'] == '2'
+    assert diag.status[0].level == 1                             # WARN (a byte: int here)
+
+
+def test_log_times_after_2038_are_clamped_in_the_diagnostics_stamps(tmp_path):
+    t0 = 2**31 * 10**9                                            # 19 January 2038, 03:14:08
+    bag = _write_raw_bag(tmp_path / 'in', _frames(4, t0=t0))
+    summary = replay_bag(bag, tmp_path / 'out', tracker=BlobTracker(), progress=False)
+    assert summary.processed == 4
+    assert any('clamped' in p for p in summary.problems)
+    diag, _ = _final_diagnostics(tmp_path / 'out')
+    assert (diag.header.stamp.sec, diag.header.stamp.nanosec) == (2**31 - 1, 999_999_999)
+    with Reader(tmp_path / 'out') as reader:
+        times = [t for c, t, _ in reader.messages() if c.topic == '/hand/joints']
+    assert times == [t0 + k * PERIOD + 10 for k in range(4)]      # the bag's own log times
+
+
+def test_a_bag_without_a_depth_image_topic_says_so(tmp_path):
+    f = RosbagsFactory()
+    colour = []
+    for k in range(3):
+        head = f.new('std_msgs/msg/Header', stamp=f.new('builtin_interfaces/msg/Time', sec=1,
+                                                        nanosec=k), frame_id='cam')
+        colour.append(('/camera/color/image_raw', 'sensor_msgs/msg/Image', T0 + k * PERIOD,
+                       f.new('sensor_msgs/msg/Image', header=head, height=2, width=2,
+                             encoding='rgb8', is_bigendian=0, step=6,
+                             data=f.uint8_array(bytes(12)))))
+    bag = _write_raw_bag(tmp_path / 'in', _frames(1)[:1] + colour)
+    summary = replay_bag(bag, tmp_path / 'out', tracker=BlobTracker(), progress=False)
+    assert summary.depth_topic == '/camera/color/image_raw'
+    assert dict(summary.rejected) == {'encoding': 3}
+    assert any('--depth-topic' in p for p in summary.problems)

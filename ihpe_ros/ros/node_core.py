@@ -48,6 +48,7 @@ REJECT_REASONS = DECODE_REASONS + (
     'camera_info_mismatch',  # CameraInfo size does not match the image and is no scaled version
     'tracker_error',         # the tracker raised (a bug; logged)
     'output_error',          # building the output messages failed (a bug; logged)
+    'deserialize',           # replay only: the image's CDR in the bag does not deserialise
 )
 
 DIAGNOSTIC_NAME = 'ihpe_ros: hand tracker'
@@ -86,7 +87,13 @@ class CoreStats:
 
     @property
     def rejected_total(self) -> int:
-        return sum(self.rejected.values())
+        """Rejected depth frames (unusable CameraInfo messages are not frames)."""
+        return _frames_rejected(self.rejected)
+
+
+def _frames_rejected(rejected: Counter) -> int:
+    """The depth frames among the rejections (all reasons but ``camera_info``)."""
+    return sum(rejected.values()) - rejected['camera_info']
 
 
 @dataclass
@@ -205,6 +212,33 @@ class TrackerCore:
             self.camera_info = intrinsics
             self.stats.camera_infos += 1
 
+    def prime_camera_info(self, msg: Any) -> bool:
+        """Take the intrinsics of a CameraInfo before the stream starts, counting nothing.
+
+        Replay gives the bag's first usable CameraInfo this way, for the frames recorded before
+        it; the main pass then counts every CameraInfo once. Returns whether it was usable.
+        """
+        try:
+            intrinsics = intrinsics_from_camera_info(msg)
+        except Exception:  # noqa: BLE001 - unusable: the main pass counts and reports it
+            return False
+        with self._lock:
+            self.camera_info = intrinsics
+        return True
+
+    def reject_undecodable(self, what: str, err: Exception) -> None:
+        """Count a message that could not be deserialised (replay: rosbags failed on its CDR).
+
+        ``what`` is ``'image'`` (a depth frame: received and rejected as ``deserialize``) or
+        ``'camera_info'``. The live node never sees these: rclpy drops them before the callback.
+        """
+        if what == 'image':
+            with self._lock:
+                self.stats.received += 1
+            self._reject('deserialize', f'undecodable depth image: {err!r}')
+        else:
+            self._reject('camera_info', f'undecodable CameraInfo: {err!r}')
+
     def offer(self, msg: Any, now_ns: int | None = None) -> bool:
         """Store ``msg`` as the newest frame (live path). Returns True if an older one was dropped.
 
@@ -259,8 +293,10 @@ class TrackerCore:
         h, w = depth.shape
         if (info.width, info.height) == (w, h):
             return info
+        # A binned or decimated stream: the same camera at 1/16 to 16 times the size, both sides
+        # scaled alike (to the pixel).
         factor = w / info.width
-        if abs(h / info.height - factor) < 1e-6:
+        if 0.0625 <= factor <= 16.0 and abs(info.height * factor - h) < 0.5:
             return info.scaled(factor)
         self._reject('camera_info_mismatch', f'CameraInfo is {info.width}x{info.height} but the '
                                              f'image is {w}x{h}; skipping frame')
@@ -376,7 +412,8 @@ class TrackerCore:
             'processing_ms_max': f'{proc.max():.2f}',
             'window_frames_processed': str(window.processed),
             'window_frames_dropped': str(window.dropped),
-            'window_frames_rejected': str(sum(window.rejected.values())),
+            'window_frames_rejected': str(_frames_rejected(window.rejected)),
+            'window_camera_infos_rejected': str(window.rejected['camera_info']),
         }
         values.update({k: str(v) for k, v in counts.items()})
         for reason in REJECT_REASONS:
@@ -389,7 +426,7 @@ class TrackerCore:
         else:
             level = OK
         message = (f'{rate:.1f} Hz, latency {lat.mean():.1f} ms, {window.dropped} dropped, '
-                   f'{sum(window.rejected.values())} rejected')
+                   f'{_frames_rejected(window.rejected)} rejected')
         if not have_info:
             message += ', waiting for camera_info'
         if not window.processed and not window.rejected:
