@@ -342,6 +342,9 @@ class HandTracker:
         depth_mm = np.asarray(depth_mm)
         if depth_mm.ndim != 2 or depth_mm.size == 0:
             return None, f'bad depth image shape {depth_mm.shape}'
+        if depth_mm.dtype.kind not in 'uif':
+            # (bool, complex, object, strings: no depth; complex would lose its imaginary part.)
+            return None, f'depth of dtype {depth_mm.dtype} is not a number of mm'
         if depth_mm.shape != (intrinsics.height, intrinsics.width):
             return None, (f'image is {depth_mm.shape[1]}x{depth_mm.shape[0]} but the camera '
                           f'info says {intrinsics.width}x{intrinsics.height}')
@@ -376,7 +379,7 @@ class HandTracker:
 
         Parameters
         ----------
-        depth_mm : ndarray of shape (H, W), float32
+        depth_mm : ndarray of shape (H, W), float32 (or any integer or float dtype)
             Depth, mm; 0 or non-finite marks invalid pixels.
         intrinsics : Intrinsics
             Must match the image size.
@@ -386,6 +389,8 @@ class HandTracker:
         Returns
         -------
         TrackResult
+            "No hand" with the reason for an image of another shape or size, or of another
+            dtype (bool, complex, object).
         """
         config = self.config
         refine = config.refine if refine is None else refine

@@ -10,6 +10,7 @@ and at 3 m, intrinsics that do not match the image.
 from __future__ import annotations
 
 import sys
+import warnings
 from collections import Counter
 from pathlib import Path
 from types import SimpleNamespace
@@ -327,3 +328,13 @@ def test_soak_smoke():
     assert result['first_decile_median_ms'] > 0 and 'RSS after warm-up' in result.text()
     with pytest.raises(ValueError, match='at least 10'):
         soak(frames=3, tracker=BlobTracker())
+
+
+@pytest.mark.parametrize('dtype', [np.complex64, np.bool_, object])
+def test_track_mm_refuses_arrays_that_are_not_depth(tracker, hands, dtype):
+    depth, intr = hands[0]
+    assert tracker.track_mm(depth, intr).hand
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')            # no ComplexWarning: refused, not truncated
+        result = tracker.track_mm(depth.astype(dtype), intr)
+    assert not result.hand and 'dtype' in result.reason
