@@ -233,6 +233,53 @@ def test_icvl_labels_without_names_need_a_list_file(tmp_path):
     np.testing.assert_allclose(back.joints_mm, frame.joints_mm, atol=1e-3)
 
 
+def _icvl_training_folder(tmp_path, rng, n=3):
+    """The real archive's layout: Training/labels.txt, images under Training/Depth/."""
+    frames = [_image_frame(rng, ICVL16, icvl.ICVL_IMAGE_INTRINSICS,
+                           f'201403121135/image_{i:04d}.png') for i in range(n)]
+    with icvl.IcvlWriter(tmp_path / 'Training' / 'Depth') as out:
+        for frame in frames:
+            out.write(frame)
+    (tmp_path / 'Training' / 'Depth' / 'labels.txt').rename(tmp_path / 'Training' / 'labels.txt')
+    return frames
+
+
+@pytest.mark.parametrize('data', ['Training', 'Training/Depth'])
+def test_icvl_archive_layout_from_either_folder(tmp_path, data):
+    frames = _icvl_training_folder(tmp_path, np.random.default_rng(8))
+    root = tmp_path / data
+    read = list(icvl.iter_icvl(root, icvl.default_label_file(root)))
+    assert [f.name for f in read] == [f.name for f in frames]
+    np.testing.assert_array_equal(read[2].depth_mm, frames[2].depth_mm)
+    assert list(icvl.iter_icvl(root))[0].name == frames[0].name   # labels.txt found by default
+
+
+def test_icvl_listed_images_that_are_missing_are_skipped_and_logged(tmp_path, caplog):
+    frames = _icvl_training_folder(tmp_path, np.random.default_rng(9), n=4)
+    (tmp_path / 'Training' / 'Depth' / frames[1].name).unlink()
+    with caplog.at_level('WARNING', logger='ihpe_ros.datasets.icvl'):
+        read = list(icvl.iter_icvl(tmp_path / 'Training'))
+    assert [f.name for f in read] == [frames[k].name for k in (0, 2, 3)]
+    assert any(frames[1].name in r.getMessage() for r in caplog.records)
+    assert any('1 images listed' in r.getMessage() for r in caplog.records)
+    # An image that is there but does not read still stops the run.
+    (tmp_path / 'Training' / 'Depth' / frames[2].name).write_bytes(b'not a png')
+    with pytest.raises(ImageDecodeError):
+        list(icvl.iter_icvl(tmp_path / 'Training'))
+
+
+def test_msra_labelled_frames_that_are_missing_are_skipped_and_logged(tmp_path, caplog):
+    rng = np.random.default_rng(10)
+    with msra.MsraWriter(tmp_path) as writer:
+        for _ in range(3):
+            writer.write(_msra_frame(rng, '0', '5', stretched=False))
+    (tmp_path / 'P0' / '5' / '000001_depth.bin').unlink()
+    with caplog.at_level('WARNING', logger='ihpe_ros.datasets.msra'):
+        names = [f.name for f in msra.iter_msra(tmp_path)]
+    assert names == ['P0/5/000000_depth.bin', 'P0/5/000002_depth.bin']
+    assert any('000001_depth.bin' in r.getMessage() for r in caplog.records)
+
+
 # ----------------------------------------------------------------------------- joint files
 
 def test_uvd_labels_with_and_without_names(tmp_path):

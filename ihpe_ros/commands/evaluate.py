@@ -60,7 +60,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--subjects', nargs='+', metavar='S',
                         help='with --data msra: subjects to evaluate, e.g. 8 or P8')
     parser.add_argument('--labels', metavar='FILE',
-                        help='with --data icvl: the label file (default DIR/labels.txt)')
+                        help='with --data icvl: the label file (default labels.txt in DIR or '
+                             'in the folder above it)')
     parser.add_argument('--models', metavar='DIR',
                         help='with --data: model folder (default: the shipped models)')
     synthetic = parser.add_argument_group('with --synthetic')
@@ -205,9 +206,9 @@ def run_on_dataset(args: argparse.Namespace) -> int:
             raise IhpeError(f'no MSRA15 frames found in {args.data!r} (subjects {subjects})')
         frames = iter_msra(root, subjects)
     elif args.format == 'icvl':
-        from ihpe_ros.datasets.icvl import iter_icvl
+        from ihpe_ros.datasets.icvl import default_label_file, iter_icvl
 
-        label_file = args.labels or root / 'labels.txt'
+        label_file = args.labels or default_label_file(root)
         frames = iter_icvl(root, label_file)
         total = 0     # unknown: streamed
     else:

@@ -21,8 +21,8 @@ examples:
       --frames-per-gesture 20 --out models/
   ihpe-ros train baseline --format msra --data /data/msra --subjects 0-7 --test-subject 8 \\
       --out msra_p8/                    # one fold of the leave-one-subject-out protocol
-  ihpe-ros train baseline --format icvl --data /data/icvl/Training/Depth \\
-      --label-file labels.txt --out icvl_model/
+  ihpe-ros train baseline --format icvl --data /data/icvl/Training \\
+      --out icvl_model/                 # Training/labels.txt, images in Training/Depth/
   ihpe-ros train voting --format synthetic --subjects 0-7 --frames-per-gesture 20 --out models/
   ihpe-ros train fingers --format synthetic --subjects 0-7 --frames-per-gesture 14 \\
       --models models/ --out models/      # needs the baseline in --models
@@ -85,7 +85,9 @@ def add_data_arguments(parser: argparse.ArgumentParser) -> None:
     add_synthetic_view_arguments(parser)
     parser.add_argument('--stride', type=int, default=1,
                         help='use every STRIDE-th real frame (msra, icvl)')
-    parser.add_argument('--label-file', default='labels.txt', help='ICVL label file')
+    parser.add_argument('--label-file', default=None,
+                        help='ICVL label file (default labels.txt in --data or in the folder '
+                             'above it)')
     parser.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
     parser.add_argument('--jobs', type=int, default=1,
                         help='worker processes for rendering and threads for forests')
@@ -195,8 +197,8 @@ def _frames(args, subjects: list[str], per_gesture: int, seed: int, held_out: bo
         from ihpe_ros.datasets.msra import iter_msra
         frames = iter_msra(args.data, subjects=subjects)
     else:
-        from ihpe_ros.datasets.icvl import iter_icvl
-        frames = iter_icvl(args.data, args.label_file)
+        from ihpe_ros.datasets.icvl import default_label_file, iter_icvl
+        frames = iter_icvl(args.data, args.label_file or default_label_file(args.data))
     return itertools.islice(frames, 0, None, max(1, args.stride)), 0
 
 

@@ -3,14 +3,21 @@
 
 Depth images are 320x240 16-bit PNG, mm. A label file has one line per frame,
 ``name u1 v1 d1 ... u16 v16 d16`` (pixels and mm, ICVL16 joint order: palm; thumb, index, middle,
-ring, pinky each root, mid, tip); the published test files come without the name column, with the
-names in a separate list file. Frames use f = 241.42, centre (160, 120); the published evaluation
-of the test set back-projects with :data:`ihpe_ros.camera.ICVL_INTRINSICS` instead (see
-:mod:`ihpe_ros.datasets.results`).
+ring, pinky each root, mid, tip). The dataset's own files (``Training/labels.txt``,
+``Testing/test_seq_1.txt`` and ``test_seq_2.txt``) have the name column, relative to the
+``Depth`` folder beside them (``Training/Depth/201403121135/image_0000.png``); some re-published
+ground-truth files do not, and take a list file of names. Frames use f = 241.42, centre
+(160, 120); the published evaluation of the test set back-projects with
+:data:`ihpe_ros.camera.ICVL_INTRINSICS` instead (see :mod:`ihpe_ros.datasets.results`).
+
+``Training/labels.txt`` lists frames that are not in the published archive; like the public
+loaders, the reader skips a listed image that does not exist (logged: the first few by name,
+then the count), and raises for one that exists but does not read.
 """
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -24,6 +31,7 @@ from ihpe_ros.joints import ICVL16, JointLayout
 __all__ = [
     'ICVL_IMAGE_INTRINSICS',
     'IcvlWriter',
+    'default_label_file',
     'iter_icvl',
     'read_icvl_depth',
     'write_icvl_depth',
@@ -31,6 +39,10 @@ __all__ = [
 
 #: The camera of ICVL's depth images: f = 241.42, centre (160, 120), 320x240.
 ICVL_IMAGE_INTRINSICS = MSRA_INTRINSICS
+
+_LOG = logging.getLogger(__name__)
+#: Missing listed images named one by one in the log; the rest are counted.
+_NAMED_MISSING = 5
 
 
 def read_icvl_depth(path: str | Path) -> np.ndarray:
@@ -62,10 +74,33 @@ def write_icvl_depth(path: str | Path, depth_mm: np.ndarray) -> None:
 
 
 def _resolve(root: Path, path: str | Path) -> Path:
+    """``path`` as given if it exists, else in ``root``, else in ``root``'s parent (where the
+    dataset keeps its label files beside the ``Depth`` folder); ``root / path`` if nowhere."""
     path = Path(path)
     if path.is_absolute() or path.exists():
         return path
+    for folder in (root, root.parent):
+        if (folder / path).exists():
+            return folder / path
     return root / path
+
+
+def default_label_file(root: str | Path) -> Path:
+    """``labels.txt`` in ``root`` or else in its parent (``Training/labels.txt`` beside
+    ``Training/Depth``); ``root / 'labels.txt'`` when neither exists (the error then names it)."""
+    root = Path(root)
+    for folder in (root, root.parent):
+        if (folder / 'labels.txt').is_file():
+            return folder / 'labels.txt'
+    return root / 'labels.txt'
+
+
+def _image_folder(root: Path, name: str) -> Path:
+    """Where the label file's image names are: ``root``, or its ``Depth`` folder (the
+    dataset's layout, when ``root`` is the folder of the label file)."""
+    if not (root / name).is_file() and (root / 'Depth' / name).is_file():
+        return root / 'Depth'
+    return root
 
 
 def iter_labelled_images(root: str | Path, label_file: str | Path, layout: JointLayout,
@@ -101,6 +136,8 @@ def iter_labelled_images(root: str | Path, label_file: str | Path, layout: Joint
             raise DatasetFormatError(f'cannot read list file {names_path}: '
                                      f'{err.strerror}') from err
         names = [line.strip() for line in lines if line.strip()]
+    images: Path | None = None
+    missing = 0
     for index, (name, uvd) in enumerate(iter_uvd_labels(label_path, layout.num_joints)):
         if name is None:
             if names is None:
@@ -110,27 +147,41 @@ def iter_labelled_images(root: str | Path, label_file: str | Path, layout: Joint
                 raise DatasetFormatError(f'{label_path} has more lines than the list file '
                                          f'({len(names)} names)')
             name = names[index]
-        depth = read_depth(root / name)
+        if images is None:
+            images = _image_folder(root, name)
+        path = images / name
+        if not path.is_file():
+            missing += 1
+            if missing <= _NAMED_MISSING:
+                _LOG.warning('%s: listed in %s but not found; skipped', path, label_path)
+            continue
+        depth = read_depth(path)
         if depth.shape != (intrinsics.height, intrinsics.width):
-            raise DatasetFormatError(f'{root / name}: image is {depth.shape[1]}x{depth.shape[0]}, '
+            raise DatasetFormatError(f'{path}: image is {depth.shape[1]}x{depth.shape[0]}, '
                                      f'expected {intrinsics.width}x{intrinsics.height}')
         joints = intrinsics.unproject(uvd).astype(np.float32)
         parts = Path(name).parts
         yield LabelledFrame(depth_mm=depth, intrinsics=intrinsics, joints_mm=joints,
                             layout=layout, subject=parts[0] if len(parts) > 1 else '',
                             name=name)
+    if missing:
+        _LOG.warning('%d images listed in %s were not found and were skipped', missing,
+                     label_path)
 
 
-def iter_icvl(root: str | Path, label_file: str | Path, list_file: str | Path | None = None,
+def iter_icvl(root: str | Path, label_file: str | Path = 'labels.txt',
+              list_file: str | Path | None = None,
               intrinsics: Intrinsics = ICVL_IMAGE_INTRINSICS) -> Iterator[LabelledFrame]:
     """Stream ICVL frames.
 
     Parameters
     ----------
     root : str or Path
-        Folder the image names in the label file are relative to (e.g. ``Testing/Depth``).
+        The dataset's ``Training`` or ``Testing`` folder (the image names are then found in its
+        ``Depth`` folder), or the folder the names are relative to (e.g. ``Training/Depth``).
     label_file : str or Path
-        e.g. ``test_seq_1.txt`` or ``labels.txt``; lines ``name u1 v1 d1 ... u16 v16 d16``.
+        e.g. ``labels.txt`` or ``test_seq_1.txt``; lines ``name u1 v1 d1 ... u16 v16 d16``.
+        Looked for as given, then in ``root``, then in ``root``'s parent.
     list_file : str or Path, optional
         Image names, one per line, for a label file without a name column.
     intrinsics : Intrinsics

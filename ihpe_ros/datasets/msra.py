@@ -14,6 +14,7 @@ frame count, then one line per frame of five 0/1 flags (index, middle, ring, lit
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
@@ -40,6 +41,8 @@ __all__ = [
     'write_msra_joints',
     'write_stretched',
 ]
+
+_LOG = logging.getLogger(__name__)
 
 #: MSRA15's 17 gesture folders, in the dataset's order.
 GESTURES = ('1', '2', '3', '4', '5', '6', '7', '8', '9',
@@ -308,10 +311,17 @@ def iter_msra(root: str | Path, subjects: Iterable[str | int] | None = None,
         ``gesture``; ``name`` like ``'P0/1/000000_depth.bin'``.
     """
     root = Path(root)
+    missing = 0
     for subject, gesture, folder in _folders(root, subjects, gestures):
         joints, stretched = _folder_labels(folder)
         for index in range(len(joints)):
             path = folder / f'{index:06d}_depth.bin'
+            if not path.is_file():
+                # Labelled but absent (a partial copy): skipped, as the public loaders do.
+                missing += 1
+                if missing <= 5:
+                    _LOG.warning('%s: labelled in joint.txt but not found; skipped', path)
+                continue
             depth, _ = read_msra_bin(path)
             if depth.shape != (intrinsics.height, intrinsics.width):
                 raise DatasetFormatError(
@@ -321,6 +331,8 @@ def iter_msra(root: str | Path, subjects: Iterable[str | int] | None = None,
                 depth_mm=depth, intrinsics=intrinsics, joints_mm=joints[index].copy(),
                 layout=MSRA21, stretched=None if stretched is None else stretched[index].copy(),
                 subject=subject, gesture=gesture, name=f'{subject}/{gesture}/{path.name}')
+    if missing:
+        _LOG.warning('%d labelled MSRA15 frames were not found and were skipped', missing)
 
 
 class MsraWriter:
