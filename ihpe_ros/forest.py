@@ -433,8 +433,8 @@ class CompactForest:
                 break
             at = node[active]
             x = np.asarray(feature_fn(sample[active], self._feature[at]), dtype=np.float32)
-            # Right unless x <= threshold (so NaN goes right, as it always did here).
-            node[active] = self._child[2 * at + ~(x <= self._threshold[at])]
+            # Right when x > threshold, as in predict and the voting traversal (NaN goes left).
+            node[active] = self._child[2 * at + (x > self._threshold[at])]
         return self._finish(node, n_samples)
 
 

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from ihpe_ros.experiment import detection_scores, run_experiment
 from ihpe_ros.tracker import HandTracker
@@ -28,7 +29,24 @@ def test_experiment_reports_baseline_and_refined(tiny_models_dir, test_frames):
         assert report[key]['frames'] == report['hand_found']
         assert len(report[key]['per_joint_mm']) == 21
         assert report[key]['mean_mm'] > 0
-    assert 0.0 <= report['detection']['recall'] <= 1.0 or np.isnan(report['detection']['recall'])
+    # The same figures from the tracker's own outputs, computed here independently.
+    tracker = HandTracker(tiny_models_dir)
+    errors = {'baseline': [], 'refined': []}
+    truth, detected = [], []
+    for frame in test_frames[:6]:
+        r = tracker.track_mm(frame.depth_mm.astype(np.float32), frame.intrinsics)
+        truth.append(np.asarray(frame.stretched, bool))
+        detected.append(np.asarray(r.stretched, bool) if r.hand else np.zeros(5, bool))
+        if r.hand:
+            for key, pose in (('baseline', r.baseline_joints_mm), ('refined', r.joints_mm)):
+                errors[key].append(np.linalg.norm(pose - frame.joints_mm, axis=1))
+    for key, per_frame in errors.items():
+        assert report[key]['mean_mm'] == pytest.approx(float(np.mean(per_frame)), rel=1e-5)
+        np.testing.assert_allclose(report[key]['per_joint_mm'], np.mean(per_frame, axis=0),
+                                   rtol=1e-5)
+    expected = detection_scores(np.array(truth), np.array(detected))
+    assert (report['detection']['tp'], report['detection']['fp'],
+            report['detection']['fn']) == (expected['tp'], expected['fp'], expected['fn'])
 
 
 def test_evaluate_synthetic_writes_baseline_refined_and_detection(tiny_models_dir, tmp_path):

@@ -306,8 +306,32 @@ def test_thresholds_applied_to_loose_candidates_match_the_strict_detector(test_f
         strict += len(direct)
         for finger in direct:
             agree += any(np.allclose(finger.contour_tip_uv, f.contour_tip_uv) for f in passed)
-        assert len(passed) >= len(direct) - 1
+        assert len(direct) - 1 <= len(passed) <= len(direct) + 1
     assert strict > 10 and agree >= 0.9 * strict
+
+
+@pytest.mark.parametrize('name, threshold, passing, failing', [
+    ('visible_length_mm', 'min_finger_length_mm', 41.0, 39.0),
+    ('width_mm', 'min_finger_width_mm', 1.5, 0.5),
+    ('width_mm', 'max_finger_width_mm', 25.0, 27.0),
+    ('tip_distance_mm', 'tip_min_dist_mm', 56.0, 54.0),
+    ('tip_distance_r', 'tip_min_dist_r', 1.8, 1.6),
+    ('tip_cos', 'max_tip_angle_deg', 0.36, 0.33),       # cos 70 deg = 0.342
+])
+def test_each_threshold_decides_on_its_own(name, threshold, passing, failing):
+    from ihpe_ros.fingers import CANDIDATE_FEATURES, thresholds_met
+
+    params = FingerParams()
+    assert getattr(params, threshold)                     # the rule under test is set
+    good = {'visible_length_mm': 60.0, 'width_mm': 15.0, 'tip_distance_mm': 90.0,
+            'tip_distance_r': 3.0, 'tip_cos': 0.9}
+    rows = []
+    for value in (passing, failing, np.nan):
+        row = np.zeros(len(CANDIDATE_FEATURES))
+        for key, v in {**good, name: value}.items():
+            row[CANDIDATE_FEATURES.index(key)] = v
+        rows.append(row)
+    assert thresholds_met(np.array(rows), params).tolist() == [True, False, False]
 
 
 # ------------------------------------------------------------------ the detector, finger by finger

@@ -46,6 +46,24 @@ def test_thresholds_exact_at_float32_boundaries():
     Xb = np.concatenate([Xb, np.nextafter(Xb, np.float32(np.inf))])
     assert_allclose(forest.predict(Xb[:, used]), model.predict(Xb), rtol=1e-5,
                     atol=1e-4)
+    # One sample at a time: the tracker's hot path (a separate traversal loop).
+    expected = model.predict(Xb)
+    for row in range(0, Xb.shape[0], 7):
+        assert_allclose(forest.predict(Xb[row:row + 1, used]), expected[row:row + 1],
+                        rtol=1e-5, atol=1e-4)
+
+
+def test_nan_features_go_left_in_every_traversal():
+    # Right when x > threshold: NaN goes left, like -inf, in predict and predict_lazy alike
+    # (the features the trackers read are never NaN; this keeps the two paths equal anyway).
+    X, y = _data(200, 8)
+    forest, used = CompactForest.from_sklearn(train_forest(X, y, n_trees=3, max_depth=4,
+                                                           max_features=4))
+    nan = np.full((1, forest.n_features), np.nan, np.float32)
+    minus_inf = np.full((1, forest.n_features), -np.inf, np.float32)
+    assert_allclose(forest.predict(nan), forest.predict(minus_inf))
+    assert_allclose(forest.predict_lazy(lambda s, f: nan[s, f], 1), forest.predict(nan))
+    assert not np.allclose(forest.predict(nan), forest.predict(-minus_inf))
 
 
 def test_feature_ids_keep_only_used_columns():

@@ -45,12 +45,13 @@ def run(frames, **config):
 
 
 def test_click_needs_hold_and_hysteresis():
-    dists = [80, 20, 20, 20, 20, 35, 20, 50, 20, 20, 20, 20]
+    dists = [80, 20, 20, 20, 20, 35, 20, 20, 20, 20, 50, 20, 20, 20, 20]
     events = run([tips(33 * k, d) for k, d in enumerate(dists)])
     clicks = [t for t, e in events if isinstance(e, ClickEvent)]
-    # pinch starts at 33 ms; 2 frames and >= 60 ms -> confirmed at 99 ms; 35 mm does not release;
-    # 50 mm releases; the next pinch starts at 264 ms and is confirmed at 330 ms.
-    assert clicks == [99, 330]
+    # pinch starts at 33 ms; 2 frames and >= 60 ms -> confirmed at 99 ms; 35 mm (between
+    # press_mm 25 and release_mm 45) does not release, so the four 20 mm frames after it give
+    # no second click; 50 mm releases; the next pinch starts at 363 ms, confirmed at 429 ms.
+    assert clicks == [99, 429]
 
 
 def test_no_click_on_a_short_pinch_or_when_hand_lost():

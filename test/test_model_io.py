@@ -90,6 +90,13 @@ def test_shape_and_dtype_mismatch(tmp_path):
         load_model(tmp_path / 'm', expected={'b': (None, 'i')})
     with pytest.raises(ModelFileError, match="lacks array 'c'"):
         load_model(tmp_path / 'm', expected={'c': (None, None)})
+    # The number of dimensions counts, also where every given size matches or is free.
+    with pytest.raises(ModelFileError, match=r"array 'a'.*expected \(2, 3, None\)"):
+        load_model(tmp_path / 'm', expected={'a': ((2, 3, None), None)})
+    with pytest.raises(ModelFileError, match=r"array 'a'.*expected \(None,\)"):
+        load_model(tmp_path / 'm', expected={'a': ((None,), None)})
+    arrays, _ = load_model(tmp_path / 'm', expected={'a': ((2, None), 'i'), 'b': ((5,), 'f')})
+    assert arrays['a'].shape == (2, 3)
     manifest = json.loads(js.read_text())
     manifest['arrays']['a']['shape'] = [3, 2]
     js.write_text(json.dumps(manifest))

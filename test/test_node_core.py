@@ -226,3 +226,24 @@ def test_camera_info_of_a_binned_stream_is_scaled(width, height):
                           height=height))
     out = c.process(image(disk()))
     assert out is not None and out.intrinsics.width == 80 and out.intrinsics.height == 60
+
+
+def test_diagnostics_window_figures():
+    """Each window figure from its own cause: drops, latency from the clock, hands, no frames."""
+    c = core()
+    c.on_camera_info(info())
+    c.start_window(0)
+    # Three frames offered, one processed: two dropped in this window.
+    for k in range(3):
+        c.offer(image(disk(), sec=0, nanosec=k), now_ns=k)
+    c.process_pending(now_ns=40_000_000)           # 40 ms after the frame's stamp
+    c.process(image(np.zeros((60, 80)), sec=0, nanosec=5), now_ns=5)   # no hand
+    values = {kv.key: kv.value for kv in c.diagnostics(1_000_000_000).status[0].values}
+    assert values['window_frames_dropped'] == '2' and values['frames_dropped'] == '2'
+    assert values['hands_found'] == '1' and values['frames_processed'] == '2'
+    assert 40.0 <= float(values['latency_ms_max']) < 40.0 + 50.0       # the stamp's age
+    # A window without any frame: a warning that no depth frames came.
+    quiet = c.diagnostics(2_000_000_000).status[0]
+    assert quiet.level == 1 and 'no depth frames' in quiet.message       # WARN
+    values = {kv.key: kv.value for kv in quiet.values}
+    assert values['window_frames_dropped'] == '0' and values['frames_dropped'] == '2'

@@ -160,8 +160,6 @@ def assert_clear_rclpy_message(done: subprocess.CompletedProcess) -> None:
 def test_ros_node_without_rclpy_prints_one_clear_line(module):
     if real_rclpy_installed():
         pytest.skip('rclpy is importable here: the missing-rclpy message cannot be shown')
-    if module == 'gestures_node' and not (ROOT / 'ihpe_ros' / 'ros' / f'{module}.py').exists():
-        pytest.skip('ihpe_ros/ros/gestures_node.py is not written yet (issue 6)')
     code = f'from ihpe_ros.ros.{module} import main; main()'
     done = subprocess.run(
         [sys.executable, '-c', code], cwd=ROOT, capture_output=True, text=True, timeout=60,

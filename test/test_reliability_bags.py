@@ -117,13 +117,16 @@ def test_truncated_mcap_at_many_points(tmp_path, keep, compress):
     mcap = next(bag.glob('*.mcap'))
     data = mcap.read_bytes()
     mcap.write_bytes(data[:int(len(data) * keep)])
-    try:
-        summary = replay_bag(bag, tmp_path / 'out', tracker=BlobTracker(), progress=False)
-    except BagError as err:  # nothing readable at all is a clean, named error
-        assert 'in' in str(err)
+    if compress and keep < 0.3:
+        # The one compressed chunk is cut: nothing readable, a clean error naming the bag.
+        with pytest.raises(BagError, match=str(bag)):
+            replay_bag(bag, tmp_path / 'out', tracker=BlobTracker(), progress=False)
         assert not (tmp_path / 'out').exists()
         return
-    assert summary.frames <= 12
+    summary = replay_bag(bag, tmp_path / 'out', tracker=BlobTracker(), progress=False)
+    # Uncompressed, the messages before the cut are read (two per 1/12 of the file: frame and
+    # CameraInfo); compressed, the chunk ends early in the file and every frame is read.
+    assert summary.frames == 12 if compress else int(12 * keep) - 1 <= summary.frames <= 12
     assert summary.problems, 'a truncated bag must be reported'
     assert summary.frames == summary.processed + sum(summary.rejected.values())
     assert_valid_output(tmp_path / 'out', summary.processed)
@@ -166,7 +169,9 @@ def test_sqlite_bag_with_a_broken_row(tmp_path, where):
         assert_valid_output(tmp_path / 'out', 5)
 
 
-def test_sqlite_bag_with_a_null_row_and_a_deleted_topic(tmp_path):
+def test_sqlite_bag_with_a_deleted_topic(tmp_path):
+    # Messages whose topic row is gone (their connection unknown) are skipped; the frames are
+    # all processed. (rosbag2's schema has data NOT NULL: a null row cannot occur.)
     bag = write_bag(tmp_path / 'in', n=5, storage='sqlite3')
     db = next(bag.glob('*.db3'))
     con = sqlite3.connect(db)
@@ -388,3 +393,20 @@ def test_a_bag_without_a_depth_image_topic_says_so(tmp_path):
     assert summary.depth_topic == '/camera/color/image_raw'
     assert dict(summary.rejected) == {'encoding': 3}
     assert any('--depth-topic' in p for p in summary.problems)
+
+
+def test_diagnostics_once_per_second_of_bag_time_and_at_the_end(tmp_path):
+    bag = _write_raw_bag(tmp_path / 'in', _frames(75))              # 2.5 s at 30 Hz
+    replay_bag(bag, tmp_path / 'out', tracker=BlobTracker(), progress=False)
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    with Reader(tmp_path / 'out') as reader:
+        conns = [c for c in reader.connections if c.topic == '/diagnostics']
+        diags = [(t, ts.deserialize_cdr(raw, c.msgtype))
+                 for c, t, raw in reader.messages(connections=conns)]
+    times = [t for t, _ in diags]
+    assert len(diags) == 3                                         # after 1 s, 2 s, and the end
+    assert times[0] - T0 >= 10**9 and times[1] - times[0] >= 10**9
+    assert times[-1] == T0 + 74 * PERIOD + 10                      # the last frame's log time
+    processed = [int({kv.key: kv.value for kv in d.status[0].values}['window_frames_processed'])
+                 for _, d in diags]
+    assert sum(processed) == 75 and all(p > 0 for p in processed)

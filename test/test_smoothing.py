@@ -11,8 +11,9 @@ def test_first_sample_passes_and_noise_is_reduced():
     rng = np.random.default_rng(0)
     f = OneEuroFilter(min_cutoff_hz=1.0, beta=0.0)
     truth = np.full((21, 3), 500.0)
-    out = [f(truth + rng.normal(0, 5, truth.shape), k / 30) for k in range(120)]
-    np.testing.assert_allclose(out[0], out[0])
+    noisy = [truth + rng.normal(0, 5, truth.shape) for _ in range(120)]
+    out = [f(x, k / 30) for k, x in enumerate(noisy)]
+    np.testing.assert_array_equal(out[0], noisy[0])      # the first sample passes unchanged
     raw_err = 5.0
     assert np.std(np.array(out[60:]) - truth) < raw_err / 2
 

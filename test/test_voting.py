@@ -196,15 +196,21 @@ def _reference_vote(forest, depth, mask, intrinsics, pose, update, params):
         offsets = forest.predict_offsets(image, pixels[chosen], z[chosen].astype(np.float32),
                                          intrinsics.fx)
         ballots = points[chosen] + offsets
-        joints[joint] = ballots.mean(axis=0)
+        if params.weighting == 'distance':
+            weight = np.exp(-0.5 * (distance[chosen] / params.sigma_mm) ** 2)
+            estimate = (ballots * weight[:, None]).sum(axis=0) / weight.sum()
+        else:
+            estimate = ballots.mean(axis=0)
+        joints[joint] = estimate
         refined[joint] = True
         votes[joint] = chosen.size
-        spread[joint] = np.sqrt(np.mean(np.sum((ballots - ballots.mean(axis=0)) ** 2, axis=1)))
+        spread[joint] = np.sqrt(np.mean(np.sum((ballots - estimate) ** 2, axis=1)))
     return joints, refined, votes, spread
 
 
 @pytest.mark.parametrize('params', [VotingParams(), VotingParams(radius_mm=6.0, max_voters=5),
-                                    VotingParams(min_votes=40)])
+                                    VotingParams(min_votes=40),
+                                    VotingParams(weighting='distance', sigma_mm=4.0)])
 def test_vote_joints_equals_the_joint_by_joint_algorithm(tiny_models_dir, test_frames, params):
     model = VotingForest.load(tiny_models_dir)
     rng = np.random.default_rng(11)
