@@ -17,23 +17,20 @@ from __future__ import annotations
 import argparse
 import json
 
-from ihpe_ros.commands.train import naming_with_and_without, parse_subjects
-from ihpe_ros.synth import generate_camera_mix
+import live_set
+
+from ihpe_ros.commands.train import naming_with_and_without
 from ihpe_ros.tracker import HandTracker
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--subjects', default='8')
-    parser.add_argument('--frames-per-gesture', type=int, default=12)
-    parser.add_argument('--seed', type=int, default=8008)
-    parser.add_argument('--models', default=None, help='model folder (default: the shipped one)')
+    live_set.add_arguments(parser)
     args = parser.parse_args()
     tracker = HandTracker(args.models)
     if tracker.namer is None:
         parser.error('the model folder holds no finger namer')
-    frames, _ = generate_camera_mix(parse_subjects(args.subjects), args.frames_per_gesture,
-                                    args.seed, cameras='both', scene=True)
+    frames = live_set.frames(args)
     out = naming_with_and_without(tracker, tracker.namer, list(frames))
     print(json.dumps(out, indent=1))
     return 0

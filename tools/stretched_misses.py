@@ -30,13 +30,12 @@ import argparse
 import json
 
 import cv2
+import live_set
 import numpy as np
 
-from ihpe_ros.commands.train import parse_subjects
 from ihpe_ros.finger_verifier import CANDIDATE_PARAMS
 from ihpe_ros.fingers import detect_stretched_fingers
 from ihpe_ros.joints import FINGERTIPS
-from ihpe_ros.synth import generate_camera_mix
 from ihpe_ros.tracker import HandTracker
 
 CASES = ('refined', 'misplaced', 'named as another finger', 'rejected by the verifier',
@@ -104,18 +103,14 @@ def frame_cases(tracker: HandTracker, frame, near_mm: float, found_mm: float,
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--subjects', default='8')
-    parser.add_argument('--frames-per-gesture', type=int, default=12)
-    parser.add_argument('--seed', type=int, default=8008)
-    parser.add_argument('--models', default=None, help='model folder (default: the shipped one)')
+    live_set.add_arguments(parser)
     parser.add_argument('--near-mm', type=float, default=20.0)
     parser.add_argument('--found-mm', type=float, default=15.0)
     parser.add_argument('--outline-mm', type=float, default=12.0)
     args = parser.parse_args()
     cv2.setNumThreads(1)
     tracker = HandTracker(args.models)
-    frames, _ = generate_camera_mix(parse_subjects(args.subjects), args.frames_per_gesture,
-                                    args.seed, cameras='both', scene=True)
+    frames = live_set.frames(args)
     rows: list[tuple[str, float]] = []
     n_frames = n_hands = 0
     for frame in frames:
