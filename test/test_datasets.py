@@ -256,14 +256,15 @@ def test_icvl_archive_layout_from_either_folder(tmp_path, data):
 
 def test_icvl_listed_images_that_are_missing_are_skipped_and_logged(tmp_path, caplog):
     frames = _icvl_training_folder(tmp_path, np.random.default_rng(9), n=4)
-    (tmp_path / 'Training' / 'Depth' / frames[1].name).unlink()
+    for k in (0, 2):                  # the first listed one too: the Depth folder is still found
+        (tmp_path / 'Training' / 'Depth' / frames[k].name).unlink()
     with caplog.at_level('WARNING', logger='ihpe_ros.datasets.icvl'):
         read = list(icvl.iter_icvl(tmp_path / 'Training'))
-    assert [f.name for f in read] == [frames[k].name for k in (0, 2, 3)]
-    assert any(frames[1].name in r.getMessage() for r in caplog.records)
-    assert any('1 images listed' in r.getMessage() for r in caplog.records)
+    assert [f.name for f in read] == [frames[k].name for k in (1, 3)]
+    assert any(frames[2].name in r.getMessage() for r in caplog.records)
+    assert any('2 images listed' in r.getMessage() for r in caplog.records)
     # An image that is there but does not read still stops the run.
-    (tmp_path / 'Training' / 'Depth' / frames[2].name).write_bytes(b'not a png')
+    (tmp_path / 'Training' / 'Depth' / frames[3].name).write_bytes(b'not a png')
     with pytest.raises(ImageDecodeError):
         list(icvl.iter_icvl(tmp_path / 'Training'))
 

@@ -147,14 +147,14 @@ def iter_labelled_images(root: str | Path, label_file: str | Path, layout: Joint
                 raise DatasetFormatError(f'{label_path} has more lines than the list file '
                                          f'({len(names)} names)')
             name = names[index]
-        if images is None:
-            images = _image_folder(root, name)
-        path = images / name
+        folder = images if images is not None else _image_folder(root, name)
+        path = folder / name
         if not path.is_file():
             missing += 1
             if missing <= _NAMED_MISSING:
                 _LOG.warning('%s: listed in %s but not found; skipped', path, label_path)
             continue
+        images = folder           # (settled by the first image found)
         depth = read_depth(path)
         if depth.shape != (intrinsics.height, intrinsics.width):
             raise DatasetFormatError(f'{path}: image is {depth.shape[1]}x{depth.shape[0]}, '
