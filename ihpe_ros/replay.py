@@ -63,6 +63,7 @@ class ReplaySummary:
     interrupted: bool = False
     overlay_files: int = 0
     video: str | None = None
+    gestures: bool = False
 
     @property
     def rate_hz(self) -> float:
@@ -90,7 +91,7 @@ class ReplaySummary:
             f'  {self.wall_s:.1f} s, {self.rate_hz:.1f} frames/s ({self.setup_s:.2f} s of setup; '
             f'{self.throughput_hz:.1f} frames/s after it)',
         ]
-        if self.clicks or self.zooms:
+        if self.gestures or self.clicks or self.zooms:
             lines.append(f'  gestures: {self.clicks} clicks, {self.zooms} zoom messages')
         if self.overlay_files:
             lines.append(f'  overlays: {self.overlay_files} PNGs' +
@@ -235,7 +236,7 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
                            f'{source.topics}')
         source.prepare(source.topics[depth])
         info = find_topic(source.topics, INFO, info_topic, prefer=_namespaces(depth))
-        summary = ReplaySummary(str(bag), str(output), depth, info)
+        summary = ReplaySummary(str(bag), str(output), depth, info, gestures=gestures)
         if depth_topic is None and 'depth' not in depth.lower():
             summary.problems.append(f'no Image topic with "depth" in its name; replaying '
                                     f'{depth} (choose another with --depth-topic)')

@@ -235,6 +235,10 @@ class HandTracker:
         if model_dir is None and (cascade is None or voting is None):
             from ihpe_ros.resources import models_dir
             model_dir = models_dir()
+        elif model_dir is not None and not Path(model_dir).is_dir():
+            from ihpe_ros.errors import ModelFileError
+            raise ModelFileError(f'model folder {str(model_dir)!r} does not exist or is not a '
+                                 f'folder (leave the option out to use the shipped models)')
         self.config = config or TrackerConfig()
         t0 = time.perf_counter()
         self.cascade = cascade if cascade is not None else CascadedHandRegressor.load(model_dir)

@@ -179,8 +179,9 @@ def test_array_removed_and_resealed(models, name):
 
 
 def test_model_dir_is_a_file_or_missing(tmp_path):
-    with pytest.raises(ModelFileError, match='does not exist'):
+    # The message names the folder the user gave (not a file inside it) and the way out.
+    with pytest.raises(ModelFileError, match=r"model folder '.*nope' does not exist.*shipped"):
         HandTracker(tmp_path / 'nope')
     (tmp_path / 'file').write_text('x')
-    with pytest.raises(ModelFileError):
+    with pytest.raises(ModelFileError, match='is not a folder'):
         HandTracker(tmp_path / 'file')

@@ -313,3 +313,16 @@ def test_bag_with_an_incomplete_message_definition_replays(tmp_path):
     assert summary.frames == 3 and summary.hands == 0
     assert summary.rejected == {'deserialize': 3}, summary.rejected
     assert (tmp_path / 'out' / 'metadata.yaml').exists()
+
+
+def test_summary_says_gestures_were_on_even_without_events(tmp_path):
+    from ihpe_ros.replay import ReplaySummary
+
+    quiet = ReplaySummary('in', 'out', '/depth', '/info', gestures=True)
+    assert 'gestures: 0 clicks, 0 zoom messages' in quiet.text()
+    bag = write_bag(tmp_path / 'in', n=3)
+    on = replay_bag(bag, tmp_path / 'out', tracker=BlobTracker(), gestures=True,
+                    progress=False)
+    assert f'gestures: {on.clicks} clicks, {on.zooms} zoom messages' in on.text()
+    off = replay_bag(bag, tmp_path / 'out2', tracker=BlobTracker(), progress=False)
+    assert 'gestures:' not in off.text()

@@ -195,3 +195,15 @@ def test_cascade_starts_parameter_reaches_the_tracker_settings():
     (bounds,) = node.descriptors['cascade_starts'].integer_range
     assert (bounds.from_value, bounds.to_value) == (1, MAX_STARTS)
     assert node.descriptors['cascade_starts'].read_only
+
+
+def test_readme_parameter_table_matches_the_node():
+    text = (ROOT / 'README.md').read_text(encoding='utf-8')
+    table = text[text.index('| parameter | default | range | set at run time | meaning |'):]
+    rows = [line.split(' | ') for line in table.split('\n\n')[0].splitlines()[2:]]
+    documented = {}
+    for cells in rows:
+        names = [n.strip('`| ') for n in cells[0].split(',')]
+        for name in names:
+            documented[name] = cells[3] == 'no (read-only)'
+    assert documented == {name: spec[3] for name, spec in tracker_node.PARAMETERS.items()}

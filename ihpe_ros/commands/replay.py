@@ -23,7 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='write overlay PNGs (and overlay.mp4 where OpenCV can) to DIR')
     parser.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap',
                         help='storage of the output bag (default: mcap)')
-    parser.add_argument('--model-dir', metavar='DIR', default='',
+    parser.add_argument('--models', '--model-dir', dest='model_dir', metavar='DIR', default='',
                         help='tracker model folder (default: the shipped models)')
     parser.add_argument('--debug-image', action='store_true',
                         help='also write /hand/debug_image (bgr8 overlay) to the output bag')

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 
 HELP = 'track the hand in one depth image file and print (or save) the joints'
 
@@ -44,9 +45,16 @@ def load_depth_image(path: str, image_format: str | None, depth_scale: float):
     from ihpe_ros.datasets.nyu import read_nyu_depth
     from ihpe_ros.errors import ImageDecodeError
 
+    if not os.path.isfile(path):
+        raise ImageDecodeError(f'{path!r} does not exist or is not a file')
     if image_format is None:
         image_format = 'msra-bin' if path.lower().endswith('.bin') else 'png16'
     if image_format == 'msra-bin':
+        with open(path, 'rb') as stream:
+            magic = stream.read(8)
+        if magic.startswith(b'\x89PNG'):
+            raise ImageDecodeError(f'{path!r} is a PNG, not an MSRA15 .bin file: give --format '
+                                   f'png16 (16-bit depth) or nyu')
         depth, _ = read_msra_bin(path)
         return depth.astype(np.float32), image_format
     if image_format == 'nyu':
@@ -99,6 +107,7 @@ def run(args: argparse.Namespace) -> int:
     import json
 
     import cv2
+    import numpy as np
 
     from ihpe_ros.joints import FINGER_NAMES
     from ihpe_ros.overlay import render_overlay
@@ -116,6 +125,13 @@ def run(args: argparse.Namespace) -> int:
             print(f'  {name:>6} tip  x {tip[0]:8.1f}  y {tip[1]:8.1f}  z {tip[2]:8.1f} mm')
     else:
         print(f'no hand: {result.reason}')
+        valid = depth_mm[np.isfinite(depth_mm) & (depth_mm > 0)]
+        if valid.size:
+            lo, hi = np.percentile(valid, [1, 99])
+            print(f'  the image holds depths of {lo:.0f} to {hi:.0f} mm (1st to 99th percentile) '
+                  f'after --depth-scale {args.depth_scale:g}; the tracker looks for a hand at '
+                  f'{tracker.config.segmentation.min_depth_mm:.0f} to '
+                  f'{tracker.config.segmentation.max_depth_mm:.0f} mm (is the scale right?)')
     if args.json:
         with open(args.json, 'w', encoding='utf-8') as stream:
             json.dump(result_to_json(result), stream, indent=1)
