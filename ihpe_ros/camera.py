@@ -43,10 +43,14 @@ class Intrinsics:
     def __post_init__(self) -> None:
         for name in ('fx', 'fy', 'cx', 'cy', 'width', 'height'):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            # (Plain floats and ints first: this runs a few times per frame.)
+            if type(value) is not float and type(value) is not int and (
+                    isinstance(value, bool) or not isinstance(value, numbers.Real)):
                 raise IntrinsicsError(f'intrinsics {name} must be a number, got {value!r}')
         for name in ('width', 'height'):
             value = getattr(self, name)
+            if type(value) is int:
+                continue
             if not math.isfinite(value) or value != int(value):
                 raise IntrinsicsError(f'image {name} must be a whole number of pixels, got '
                                       f'{value!r}')
