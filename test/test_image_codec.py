@@ -130,8 +130,13 @@ def test_camera_info_k():
     assert (intr.fx, intr.fy, intr.cx, intr.cy, intr.width) == (380, 381, 320, 240, 640)
 
 
-def test_camera_info_falls_back_to_p():
-    intr = intrinsics_from_camera_info(_info(p=[390, 0, 321, 0, 0, 391, 241, 0, 0, 0, 1, 0]))
+def test_camera_info_p_first_for_the_rectified_image():
+    # A rectified topic's camera matrix is P (CameraInfo.msg); K is the raw image's.
+    k = [380, 0, 320, 0, 381, 240, 0, 0, 1]
+    p = [390, 0, 321, 0, 0, 391, 241, 0, 0, 0, 1, 0]
+    intr = intrinsics_from_camera_info(_info(k, p))
+    assert (intr.fx, intr.fy, intr.cx, intr.cy) == (390, 391, 321, 241)
+    intr = intrinsics_from_camera_info(_info(p=p))
     assert (intr.fx, intr.fy, intr.cx, intr.cy) == (390, 391, 321, 241)
 
 

@@ -107,3 +107,13 @@ def test_gesture_events_match_the_script(replayed, request):
         assert scale_at_peak > 1.3
     else:
         assert not clicks and not zooms
+
+
+@pytest.mark.parametrize('kind', ['click', 'zoom', 'wave'])
+def test_shipped_samples_offer_a_realsense_recordings_qos(kind):
+    from rosbags.rosbag2 import Reader
+
+    with Reader(SAMPLES / kind) as reader:
+        for conn in reader.connections:
+            (qos,) = conn.ext.offered_qos_profiles
+            assert qos.reliability.name == 'RELIABLE' and qos.durability.name == 'VOLATILE'

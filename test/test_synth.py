@@ -288,8 +288,12 @@ def test_bag_round_trip(tmp_path, storage, compression):
     with Reader(bag) as reader:
         topics = {c.topic: c for c in reader.connections}
         assert set(topics) == {DEPTH_TOPIC, INFO_TOPIC}
-        qos = topics[DEPTH_TOPIC].ext.offered_qos_profiles[0]
-        assert qos.reliability.name == 'BEST_EFFORT' and qos.history.name == 'KEEP_LAST'
+        # As a RealSense recording: reliable (so that RViz's reliable displays get the played
+        # frames as well as the tracker's best-effort subscription), keep last.
+        for topic in (DEPTH_TOPIC, INFO_TOPIC):
+            qos = topics[topic].ext.offered_qos_profiles[0]
+            assert qos.reliability.name == 'RELIABLE' and qos.history.name == 'KEEP_LAST'
+            assert qos.durability.name == 'VOLATILE'
         for conn, stamp, raw in reader.messages():
             msg = ts.deserialize_cdr(raw, conn.msgtype)
             assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == stamp

@@ -36,9 +36,10 @@ reason        meaning
 
 CameraInfo
 ----------
-:func:`intrinsics_from_camera_info` uses ``K`` (the camera matrix of the topic's image). If ``K``
-is all zeros or not finite, it falls back to ``P``'s left 3x3 block (for a rectified image such as
-``image_rect_raw``, ``P`` is by definition its camera matrix, and drivers fill both), and raises
+:func:`intrinsics_from_camera_info` uses ``P``'s left 3x3 block: by ``CameraInfo``'s definition
+the camera matrix of the rectified image, which depth topics such as ``image_rect_raw`` carry
+(RealSense drivers fill ``P = [K|0]`` with zero distortion, so either gives the same). If ``P`` is
+all zeros or not finite, it falls back to ``K`` (the raw image's camera matrix), and raises
 :class:`~ihpe_ros.errors.IntrinsicsError` when neither is usable. ``binning_*`` and ``roi`` are
 not applied (RealSense and most depth drivers leave them 0).
 """
@@ -292,7 +293,7 @@ def _camera_matrix(values: object, size: int) -> tuple[float, float, float, floa
 
 def intrinsics_from_camera_info(info: object, image_size: tuple[int, int] | None = None
                                 ) -> Intrinsics:
-    """Intrinsics from a ``sensor_msgs/CameraInfo`` (``K``, falling back to ``P``).
+    """Intrinsics from a ``sensor_msgs/CameraInfo`` (``P``'s left 3x3, falling back to ``K``).
 
     Parameters
     ----------
@@ -303,12 +304,12 @@ def intrinsics_from_camera_info(info: object, image_size: tuple[int, int] | None
     Raises
     ------
     IntrinsicsError
-        When neither ``K`` nor ``P`` holds positive finite focal lengths and a finite principal
+        When neither ``P`` nor ``K`` holds positive finite focal lengths and a finite principal
         point, or the image size is unknown.
     """
-    params = _camera_matrix(getattr(info, 'k', None), 9)
+    params = _camera_matrix(getattr(info, 'p', None), 12)
     if params is None:
-        params = _camera_matrix(getattr(info, 'p', None), 12)
+        params = _camera_matrix(getattr(info, 'k', None), 9)
     if params is None:
         raise IntrinsicsError(f'CameraInfo has no usable camera matrix: K = '
                               f'{list(np.asarray(getattr(info, "k", []), float).ravel())!r}, '

@@ -27,7 +27,7 @@ from ihpe_ros.synth.sensor import SensorModel
 from ihpe_ros.synth.sequences import KINDS, script_sequence
 
 __all__ = ['BAG_INTRINSICS', 'DEPTH_TOPIC', 'FRAME_ID', 'INFO_TOPIC', 'START_STAMP_NS',
-           'groundtruth_header', 'sensor_data_qos', 'write_sequence_bag']
+           'groundtruth_header', 'camera_qos', 'write_sequence_bag']
 
 DEPTH_TOPIC = '/camera/camera/depth/image_rect_raw'
 INFO_TOPIC = '/camera/camera/depth/camera_info'
@@ -46,8 +46,12 @@ def groundtruth_header() -> list[str]:
     return cols
 
 
-def sensor_data_qos() -> list:
-    """The QoS a RealSense driver offers on its image topics (rclpy's sensor-data profile)."""
+def camera_qos() -> list:
+    """The QoS a RealSense driver offers on its depth image and camera_info topics, as
+    ``ros2 bag record`` stores it: reliable, volatile, keep last 10 (realsense-ros's
+    ``IMAGE_QOS = "SYSTEM_DEFAULT"`` and ``DEFAULT_QOS = "DEFAULT"``, reliable with the ROS 2
+    middlewares). ``ros2 bag play`` offers it again, so both reliable subscribers (RViz) and
+    best-effort ones (the tracker node's default) receive the played frames."""
     from rosbags.interfaces import (
         Qos,
         QosDurability,
@@ -57,7 +61,7 @@ def sensor_data_qos() -> list:
         QosTime,
     )
     infinite = QosTime(sec=9223372036, nsec=854775807)
-    return [Qos(history=QosHistory.KEEP_LAST, depth=5, reliability=QosReliability.BEST_EFFORT,
+    return [Qos(history=QosHistory.KEEP_LAST, depth=10, reliability=QosReliability.RELIABLE,
                 durability=QosDurability.VOLATILE, deadline=infinite, lifespan=infinite,
                 liveliness=QosLiveliness.AUTOMATIC, liveliness_lease_duration=infinite,
                 avoid_ros_namespace_conventions=False)]
@@ -145,7 +149,7 @@ def write_sequence_bag(out_dir: Path, name: str, kind: str, seed: int, storage: 
         writer.set_compression(CompressionMode.MESSAGE, CompressionFormat.ZSTD)
     try:
         with writer:
-            qos = sensor_data_qos()
+            qos = camera_qos()
             c_img = writer.add_connection(DEPTH_TOPIC, 'sensor_msgs/msg/Image',
                                           typestore=typestore, offered_qos_profiles=qos)
             c_info = writer.add_connection(INFO_TOPIC, 'sensor_msgs/msg/CameraInfo',

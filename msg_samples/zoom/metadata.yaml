@@ -27,7 +27,7 @@ rosbag2_bagfile_information:
         deadline:
           nsec: 854775807
           sec: 9223372036
-        depth: 5
+        depth: 10
         durability: volatile
         history: keep_last
         lifespan:
@@ -37,7 +37,7 @@ rosbag2_bagfile_information:
         liveliness_lease_duration:
           nsec: 854775807
           sec: 9223372036
-        reliability: best_effort
+        reliability: reliable
       serialization_format: cdr
       type: sensor_msgs/msg/Image
       type_description_hash: 
@@ -50,7 +50,7 @@ rosbag2_bagfile_information:
         deadline:
           nsec: 854775807
           sec: 9223372036
-        depth: 5
+        depth: 10
         durability: volatile
         history: keep_last
         lifespan:
@@ -60,7 +60,7 @@ rosbag2_bagfile_information:
         liveliness_lease_duration:
           nsec: 854775807
           sec: 9223372036
-        reliability: best_effort
+        reliability: reliable
       serialization_format: cdr
       type: sensor_msgs/msg/CameraInfo
       type_description_hash: 
