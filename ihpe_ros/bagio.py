@@ -95,7 +95,6 @@ class _McapSalvage:
             raise BagError(f'{path} is not an MCAP file (bad magic)')
         self._channels: dict[int, tuple[str, str]] = {}
         self._schemas: dict[int, str] = {}
-        self._scan_meta = True
         for _ in self.messages():
             pass
         self.problems.clear()

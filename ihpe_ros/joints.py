@@ -48,6 +48,10 @@ FINGERTIPS = FINGER_JOINTS[:, 3].copy()
 FINGER_ROOTS = FINGER_JOINTS[:, 0].copy()
 #: (6,) int: the palm joints regressed by the palm stages: wrist + the five roots.
 PALM_JOINTS = np.concatenate([[WRIST], FINGER_ROOTS]).astype(np.intp)
+# Shared tables: read-only, so that no caller can change them for every other.
+for _table in (FINGER_JOINTS, FINGERTIPS, FINGER_ROOTS, PALM_JOINTS):
+    _table.flags.writeable = False
+del _table
 
 
 @dataclass(frozen=True)

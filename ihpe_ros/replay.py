@@ -16,11 +16,12 @@ reported in :attr:`ReplaySummary.problems`.
 
 from __future__ import annotations
 
-import sys
 import time
 from collections import Counter
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
 from ihpe_ros.bagio import BagSource, SafeWriter, find_topic
@@ -33,12 +34,12 @@ __all__ = ['OUTPUT_TOPICS', 'ReplaySummary', 'replay_bag']
 
 IMAGE = 'sensor_msgs/msg/Image'
 INFO = 'sensor_msgs/msg/CameraInfo'
-OUTPUT_TOPICS = {
+OUTPUT_TOPICS: Mapping[str, str] = MappingProxyType({
     '/hand/joints': 'geometry_msgs/msg/PoseArray',
     '/hand/fingertips': 'visualization_msgs/msg/MarkerArray',
     '/hand/skeleton': 'visualization_msgs/msg/MarkerArray',
     '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
-}
+})
 DEBUG_TOPIC = '/hand/debug_image'
 
 
@@ -137,30 +138,9 @@ class _Overlays:
 
 
 def _progress(total: int, desc: str) -> Any:
-    try:
-        from ihpe_ros.progress import Progress
-        return Progress(total, desc)
-    except ImportError:
-        return _SimpleProgress(total, desc)
+    from ihpe_ros.progress import Progress
 
-
-class _SimpleProgress:
-    """Fallback when ihpe_ros.progress is missing: a line every 10 %."""
-
-    def __init__(self, total: int, desc: str) -> None:
-        self.total, self.desc, self.n, self._next = max(total, 1), desc, 0, 0.1
-
-    def __enter__(self) -> _SimpleProgress:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        print(f'{self.desc}: {self.n}/{self.total}', file=sys.stderr)
-
-    def update(self, n: int = 1) -> None:
-        self.n += n
-        if self.n / self.total >= self._next:
-            print(f'{self.desc}: {self.n}/{self.total}', file=sys.stderr)
-            self._next += 0.1
+    return Progress(total, desc)
 
 
 def _prime_camera_info(source: BagSource, info_topic: str, core: TrackerCore) -> None:
@@ -206,6 +186,8 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
     overlay_dir : path, optional
         Write one PNG overlay per processed frame there, and ``overlay.mp4`` (or ``.avi``).
     storage : {'mcap', 'sqlite3'}
+    progress : bool
+        Show a progress bar on stderr.
     config : TrackerConfig, optional
     diagnostics_period_s : float
         Bag-time interval between ``/diagnostics`` messages.
@@ -252,7 +234,7 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
         wanted = {depth} | ({info} if info else set())
         last_diag: int | None = None
         last_t = 0
-        hardware = ''
+        frame_id = ''
         writer = SafeWriter(output, storage=storage, typestore=factory.typestore)
         try:
             with writer, (_progress(total, 'replay') if progress else _NoProgress()) as bar:
@@ -285,7 +267,7 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
                         bar.update(1)
                         out = core.process(msg)
                         if out is not None:
-                            hardware = out.stamp.frame_id
+                            frame_id = out.stamp.frame_id
                             t = raw.timestamp
                             writer.write('/hand/joints', t, out.joints)
                             writer.write('/hand/fingertips', t, out.fingertips)
@@ -304,13 +286,13 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
                         if raw.timestamp - last_diag >= diagnostics_period_s * 1e9:
                             writer.write('/diagnostics', raw.timestamp,
                                          core.diagnostics(_ros_time(raw.timestamp, summary),
-                                                          hardware))
+                                                          frame_id))
                             last_diag = raw.timestamp
                 except KeyboardInterrupt:
                     summary.interrupted = True
                 if summary.frames:
                     writer.write('/diagnostics', last_t,
-                                 core.diagnostics(_ros_time(last_t, summary), hardware))
+                                 core.diagnostics(_ros_time(last_t, summary), frame_id))
         finally:
             if overlays is not None:
                 overlays.close()

@@ -51,6 +51,7 @@ MODEL_KIND = 'voting'
 MODEL_NAME = 'voting'
 #: (15,) int: the joints voting can update: PIP, DIP and TIP of every finger.
 VOTABLE_JOINTS = FINGER_JOINTS[:, 1:].reshape(-1)
+VOTABLE_JOINTS.flags.writeable = False
 #: Threshold of leaves in the traversal table: above any feature, finite (so products stay so).
 _LEAF_THRESHOLD = np.float32(1e30)
 

@@ -174,6 +174,19 @@ def test_smoothing_reduces_jitter():
     assert np.ptp(zs[20:]) < 8.0
 
 
+def test_other_parameter_changes_keep_the_smoothing_state():
+    from dataclasses import replace
+
+    c = core(smoothing=True)
+    smoother = c._filter
+    c.configure(replace(c.config, publish_debug_image=True))
+    assert c._filter is smoother                      # the filter and its state are kept
+    c.configure(replace(c.config, smoothing_beta=0.5))
+    assert c._filter is not smoother and c._filter is not None
+    c.configure(replace(c.config, smoothing=False))
+    assert c._filter is None
+
+
 def test_node_settings_reach_the_real_tracker():
     from ihpe_ros.ros.node_core import default_tracker_factory
 

@@ -42,13 +42,6 @@ CASES = ('refined', 'misplaced', 'named as another finger', 'rejected by the ver
          'not on the outline', 'no candidate')
 
 
-def _project(points_mm: np.ndarray, intrinsics) -> np.ndarray:
-    """(N, 3) mm camera frame -> (N, 2) pixels."""
-    z = np.maximum(points_mm[:, 2], 1e-6)
-    return np.stack([points_mm[:, 0] / z * intrinsics.fx + intrinsics.cx,
-                     points_mm[:, 1] / z * intrinsics.fy + intrinsics.cy], axis=1)
-
-
 def _nearest(points: np.ndarray, target: np.ndarray) -> float:
     """Distance from ``target`` (D,) to the nearest of ``points`` (N, D)."""
     return float(np.min(np.linalg.norm(points - target, axis=1)))
@@ -72,14 +65,16 @@ def frame_cases(tracker: HandTracker, frame, near_mm: float, found_mm: float,
     truth = np.asarray(frame.joints_mm, np.float64)[FINGERTIPS]
     ours = np.asarray(result.joints_mm, np.float64)[FINGERTIPS]
     reported = np.asarray(result.stretched, bool)
-    candidates = detect_stretched_fingers(segment.mask, work_depth, work_intr, CANDIDATE_PARAMS,
+    # The loose detector the tracker's verifier judges (the shipped verifier's own settings).
+    loose = tracker.verifier.candidate_params if tracker.verifier is not None else CANDIDATE_PARAMS
+    candidates = detect_stretched_fingers(segment.mask, work_depth, work_intr, loose,
                                           segment.palm_center_uv)
     candidate_uv = np.array([c.contour_tip_uv for c in candidates], np.float64).reshape(-1, 2)
     contours, _ = cv2.findContours(segment.mask.astype(np.uint8), cv2.RETR_EXTERNAL,
                                    cv2.CHAIN_APPROX_NONE)
     outline = (np.concatenate(contours).reshape(-1, 2).astype(np.float64) if contours
                else np.zeros((0, 2)))
-    truth_uv = _project(truth, work_intr)
+    truth_uv = work_intr.project(truth)[:, :2]
     out = []
     for finger in np.flatnonzero(np.asarray(frame.stretched, bool)):
         error = float(np.linalg.norm(ours[finger] - truth[finger]))

@@ -19,8 +19,8 @@ FORMATS = {
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('image', help='depth image file')
     parser.add_argument('--format', choices=sorted(FORMATS), default=None,
-                        help='image format (default: from the file name: .bin -> msra-bin, '
-                             'otherwise png16)')
+                        help='image format: ' + '; '.join(f'{k}: {v}' for k, v in FORMATS.items())
+                        + ' (default: from the file name: .bin -> msra-bin, otherwise png16)')
     parser.add_argument('--depth-scale', type=float, default=1.0, metavar='MM_PER_UNIT',
                         help='millimetres per stored unit for png16 (e.g. 0.125 for SR305)')
     for name in ('fx', 'fy', 'cx', 'cy'):
@@ -109,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
     import cv2
     import numpy as np
 
-    from ihpe_ros.joints import FINGER_NAMES
+    from ihpe_ros.joints import FINGER_NAMES, FINGERTIPS
     from ihpe_ros.overlay import render_overlay
     from ihpe_ros.tracker import HandTracker
 
@@ -121,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
         names = [name for name, s in zip(FINGER_NAMES, result.stretched) if s]
         print(f'hand found; stretched fingers: {", ".join(names) or "none"}; '
               f'{result.timings_ms.get("total", 0.0):.2f} ms')
-        for name, tip in zip(FINGER_NAMES, result.joints_mm[[4, 8, 12, 16, 20]]):
+        for name, tip in zip(FINGER_NAMES, result.joints_mm[FINGERTIPS]):
             print(f'  {name:>6} tip  x {tip[0]:8.1f}  y {tip[1]:8.1f}  z {tip[2]:8.1f} mm')
     else:
         print(f'no hand: {result.reason}')

@@ -74,8 +74,9 @@ def write_icvl_depth(path: str | Path, depth_mm: np.ndarray) -> None:
 
 
 def _resolve(root: Path, path: str | Path) -> Path:
-    """``path`` as given if it exists, else in ``root``, else in ``root``'s parent (where the
-    dataset keeps its label files beside the ``Depth`` folder); ``root / path`` if nowhere."""
+    """``path`` itself when absolute or found as given, else in ``root``, else in ``root``'s
+    parent (where the dataset keeps its label files beside the ``Depth`` folder); ``root / path``
+    when it is nowhere (the caller's error then names it)."""
     path = Path(path)
     if path.is_absolute() or path.exists():
         return path
@@ -111,7 +112,8 @@ def iter_labelled_images(root: str | Path, label_file: str | Path, layout: Joint
     Parameters
     ----------
     root : str or Path
-        Folder the image names are relative to.
+        Folder the image names are relative to, or whose ``Depth`` folder they are relative
+        to (settled by the first listed image found).
     label_file : str or Path
         uvd label file (relative to ``root`` if not found as given).
     layout : JointLayout
@@ -122,6 +124,13 @@ def iter_labelled_images(root: str | Path, label_file: str | Path, layout: Joint
         Reads one image file into an ``(H, W)`` depth array in mm.
     list_file : str or Path, optional
         One image name per line, for label files without a name column.
+
+    Yields
+    ------
+    LabelledFrame
+        ``depth_mm`` (H, W) as ``read_depth`` gives it, mm; ``joints_mm`` (J, 3) float32 mm,
+        optical frame, in ``layout``'s order; listed images that do not exist are skipped
+        (logged).
     """
     from ihpe_ros.datasets.results import iter_uvd_labels
 

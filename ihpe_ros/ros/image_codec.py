@@ -48,7 +48,9 @@ from __future__ import annotations
 
 import array
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 
 import numpy as np
 
@@ -110,7 +112,7 @@ def _table() -> dict[str, Encoding]:
 
 
 #: Every ``sensor_msgs/image_encodings`` name this module knows, for checks and messages.
-ENCODINGS: dict[str, Encoding] = _table()
+ENCODINGS: Mapping[str, Encoding] = MappingProxyType(_table())
 #: Encodings :func:`decode_depth` accepts.
 DEPTH_ENCODINGS = tuple(name for name, enc in ENCODINGS.items() if enc.mm_per_unit is not None)
 

@@ -172,12 +172,18 @@ class TrackerCore:
         self.stats = CoreStats()
         self._window = _Window(None)
         self._filter: OneEuroFilter | None = None
+        self._smoothing: tuple | None = None       # the settings the filter was made with
         self.configure(self.config)
 
     # -- setup -------------------------------------------------------------------------------
     def configure(self, config: TrackerConfig) -> None:
-        """Apply (new) settings; a changed smoothing setting restarts the filter."""
-        self.config = config
+        """Apply (new) settings; a changed smoothing setting restarts the filter (any other
+        change keeps it and its state)."""
+        old, self.config = self._smoothing, config
+        self._smoothing = (config.smoothing, config.smoothing_min_cutoff, config.smoothing_beta,
+                           config.smoothing_d_cutoff)
+        if self._smoothing == old:
+            return
         if config.smoothing:
             self._filter = OneEuroFilter(config.smoothing_min_cutoff, config.smoothing_beta,
                                          config.smoothing_d_cutoff)
@@ -274,7 +280,8 @@ class TrackerCore:
         msg : sensor_msgs/Image
         now_ns : int, optional
             The current time on the clock of the image stamps (node clock; bag time in replay),
-            for the latency figure. Default: the stamp itself (latency 0).
+            for the latency figure. Default: no clock; the latency is then the processing time
+            alone (replay, where the bag's log times are not this process's clock).
 
         Returns
         -------
@@ -302,7 +309,7 @@ class TrackerCore:
                                              f'image is {w}x{h}; skipping frame')
         return None
 
-    def _sanitise(self, result: Any, intrinsics: Intrinsics) -> TrackResult:
+    def _sanitise(self, result: Any) -> TrackResult:
         if not isinstance(result, TrackResult):
             raise TypeError(f'tracker returned {type(result).__name__}, expected TrackResult')
         if not result.hand:
@@ -348,7 +355,7 @@ class TrackerCore:
             return None
         try:
             tracker = self.ensure_tracker()
-            result = self._sanitise(tracker.track_mm(depth, intrinsics), intrinsics)
+            result = self._sanitise(tracker.track_mm(depth, intrinsics))
         except Exception as err:  # noqa: BLE001 - a tracker bug must not stop the node
             self._reject('tracker_error', f'tracker failed: {err!r}')
             return None
