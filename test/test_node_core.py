@@ -260,3 +260,14 @@ def test_diagnostics_window_figures():
     assert quiet.level == 1 and 'no depth frames' in quiet.message       # WARN
     values = {kv.key: kv.value for kv in quiet.values}
     assert values['window_frames_dropped'] == '0' and values['frames_dropped'] == '2'
+
+
+def test_markers_expire_so_a_stalled_tracker_leaves_no_stale_hand():
+    from ihpe_ros.ros.messages import MARKER_LIFETIME_S
+
+    c = core()
+    c.on_camera_info(info())
+    out = c.process(image(disk()))
+    for m in out.fingertips.markers + out.skeleton.markers:
+        assert m.lifetime.sec + m.lifetime.nanosec * 1e-9 == pytest.approx(MARKER_LIFETIME_S)
+    assert 0 < MARKER_LIFETIME_S <= 1.0

@@ -207,3 +207,12 @@ def test_readme_parameter_table_matches_the_node():
         for name in names:
             documented[name] = cells[3] == 'no (read-only)'
     assert documented == {name: spec[3] for name, spec in tracker_node.PARAMETERS.items()}
+
+
+@pytest.mark.parametrize('namespace, name', [(None, '/hand_tracker: hand tracker'),
+                                             ('/left', '/left/hand_tracker: hand tracker')])
+def test_diagnostics_are_named_after_the_node(namespace, name):
+    # diagnostic_updater's '<node>: <task>': two namespaced trackers stay apart.
+    kwargs = {} if namespace is None else {'namespace': namespace}
+    node = tracker_node.TrackerNode(tracker=BlobTracker(), factory=F, **kwargs)
+    assert node.core.diagnostics(0).status[0].name == name

@@ -75,6 +75,9 @@ SKELETON_NS = 'skeleton'
 SPHERE, LINE_LIST, SPHERE_LIST = 2, 5, 7
 ADD, DELETE = 0, 2
 STRETCHED_SCALE_M, FOLDED_SCALE_M = 0.025, 0.015
+#: Lifetime of every marker, s: if the tracker stops publishing (a stalled camera, frames
+#: rejected), RViz drops the last hand after this long instead of showing it for ever.
+MARKER_LIFETIME_S = 0.5
 STRETCHED_RGBA = (0.1, 0.9, 0.2, 1.0)
 FOLDED_RGBA = (0.6, 0.6, 0.6, 0.8)
 
@@ -293,6 +296,7 @@ def fingertip_markers(factory: MessageFactory, stamp: Stamp, result: TrackResult
         joints = _joints_m(result)
         stretched = np.asarray(result.stretched, dtype=bool).reshape(-1).tolist()
     markers = []
+    lifetime = _lifetime(factory)
     for finger, name in enumerate(FINGER_NAMES):
         if result.hand:
             on = bool(stretched[finger])
@@ -307,8 +311,15 @@ def fingertip_markers(factory: MessageFactory, stamp: Stamp, result: TrackResult
             'visualization_msgs/msg/Marker', header=header(factory, stamp), ns=FINGERTIP_NS,
             id=finger, type=SPHERE, action=action, pose=_poses(factory, (tip,))[0],
             scale=_vector(factory, size, size, size), color=_colors(factory, (rgba,))[0],
-            text=f'{name}:{state}'))
+            lifetime=lifetime, text=f'{name}:{state}'))
     return factory.new('visualization_msgs/msg/MarkerArray', markers=markers)
+
+
+def _lifetime(factory: MessageFactory) -> Any:
+    """A ``builtin_interfaces/Duration`` of :data:`MARKER_LIFETIME_S`."""
+    seconds = int(MARKER_LIFETIME_S)
+    return factory.new('builtin_interfaces/msg/Duration', sec=seconds,
+                       nanosec=int(round((MARKER_LIFETIME_S - seconds) * 1e9)))
 
 
 def skeleton_markers(factory: MessageFactory, stamp: Stamp, result: TrackResult) -> Any:
@@ -325,12 +336,12 @@ def skeleton_markers(factory: MessageFactory, stamp: Stamp, result: TrackResult)
         'visualization_msgs/msg/Marker', header=header(factory, stamp), ns=SKELETON_NS, id=0,
         type=LINE_LIST, action=action, pose=_poses(factory, _ORIGIN)[0],
         scale=_vector(factory, 0.005, 0.0, 0.0), color=_colors(factory, _WHITE)[0],
-        points=bone_points, colors=bone_colors, text='bones')
+        points=bone_points, colors=bone_colors, lifetime=_lifetime(factory), text='bones')
     spheres = factory.new(
         'visualization_msgs/msg/Marker', header=header(factory, stamp), ns=SKELETON_NS, id=1,
         type=SPHERE_LIST, action=action, pose=_poses(factory, _ORIGIN)[0],
         scale=_vector(factory, 0.01, 0.01, 0.01), color=_colors(factory, _WHITE)[0],
-        points=joint_points, text='joints')
+        points=joint_points, lifetime=_lifetime(factory), text='joints')
     return factory.new('visualization_msgs/msg/MarkerArray', markers=[bones, spheres])
 
 

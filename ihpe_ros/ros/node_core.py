@@ -155,17 +155,22 @@ class TrackerCore:
         Told about every rejection and error (the node logs it throttled).
     tracker_factory : callable(TrackerConfig) -> tracker, optional
         Used instead of :func:`default_tracker_factory` when ``tracker`` is None.
+    diagnostic_name : str
+        The ``DiagnosticStatus`` name; the node gives ``'<its full name>: hand tracker'`` (the
+        diagnostic_updater convention), so that namespaced trackers stay apart.
     """
 
     def __init__(self, factory: MessageFactory, tracker: Any = None,
                  config: TrackerConfig | None = None,
                  log: Callable[[str, str], None] | None = None,
-                 tracker_factory: Callable[[TrackerConfig], Any] | None = None) -> None:
+                 tracker_factory: Callable[[TrackerConfig], Any] | None = None,
+                 diagnostic_name: str = DIAGNOSTIC_NAME) -> None:
         self.factory = factory
         self.config = config or TrackerConfig()
         self._tracker = tracker
         self._tracker_factory = tracker_factory or default_tracker_factory
         self._log = log
+        self.diagnostic_name = diagnostic_name
         self._lock = threading.Lock()
         self._pending: tuple[Any, int] | None = None
         self.camera_info: Intrinsics | None = None
@@ -442,7 +447,7 @@ class TrackerCore:
             message += ' (' + ', '.join(f'{k}: {v}' for k, v in sorted(window.rejected.items())) \
                 + ')'
         status = f.new(
-            'diagnostic_msgs/msg/DiagnosticStatus', level=f.byte(level), name=DIAGNOSTIC_NAME,
+            'diagnostic_msgs/msg/DiagnosticStatus', level=f.byte(level), name=self.diagnostic_name,
             message=message, hardware_id=hardware_id,
             values=[f.new('diagnostic_msgs/msg/KeyValue', key=k, value=v)
                     for k, v in values.items()])

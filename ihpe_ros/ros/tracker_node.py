@@ -114,7 +114,8 @@ class TrackerNode(Node):
         self._last_log: dict[str, float] = {}
         self._suppressed: dict[str, int] = {}
         self.core = TrackerCore(factory, tracker=tracker, config=self._config(),
-                                log=self._log_rejection)
+                                log=self._log_rejection,
+                                diagnostic_name=f'{self._full_name()}: hand tracker')
         self.core.ensure_tracker()  # model problems fail here, with the file named
 
         depth = int(self.get_parameter('queue_depth').value)
@@ -155,6 +156,10 @@ class TrackerNode(Node):
         self._hardware_id = ''
         kind = 'reliable' if self.get_parameter('reliable_qos').value else 'best-effort'
         self.get_logger().info(f'hand tracker ready: {DEPTH_TOPIC} + {INFO_TOPIC}, {kind} QoS')
+
+    def _full_name(self) -> str:
+        """The node's name with its namespace, e.g. ``/left/hand_tracker``."""
+        return self.get_namespace().rstrip('/') + '/' + self.get_name()
 
     def _config(self, overrides: dict | None = None) -> TrackerConfig:
         values = {name: self.get_parameter(name).value for name in PARAMETERS}
