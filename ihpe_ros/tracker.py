@@ -318,6 +318,8 @@ class HandTracker:
         config = self.config
         verify = self.verifier is not None and config.verify_fingers
         params = self.verifier.candidate_params if verify else config.fingers
+        # (Without the forearm direction: dropping tips towards the forearm measured no better
+        # with the verifier, 18.19 against 18.14 mm on the live-like set; docs/experiments.md.)
         detected = detect_stretched_fingers(segment.mask, depth_mm, intrinsics, params,
                                             segment.palm_center_uv)
         if verify:
