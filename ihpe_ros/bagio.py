@@ -269,8 +269,9 @@ class BagSource:
             self._problem(f'{self.path}: a message on {msg.topic} looks zstd-compressed but does '
                           f'not decompress: {err!r}')
             return msg
-        self._problem(f'{self.path}: messages are zstd-compressed one by one, and no '
-                      f'metadata.yaml said so; decompressed while reading')
+        self._problem(f'{self.path}: messages are zstd-compressed one by one (compression '
+                      f'mode "message") and were read without the metadata that says so; '
+                      f'decompressed while reading')
         return msg._replace(rawdata=data)
 
     def messages(self, topics: set[str] | None = None) -> Iterator[BagMessage]:

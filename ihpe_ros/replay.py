@@ -149,15 +149,23 @@ def _prime_camera_info(source: BagSource, info_topic: str, core: TrackerCore) ->
     A camera publishes each image and its CameraInfo with the same stamp, in either order, so a
     recording often starts with an image whose CameraInfo comes just after it. A camera's
     intrinsics do not change within a stream: the first usable one is valid for the frames
-    before it. Undecodable and unusable ones are skipped here and counted in the main pass.
+    before it. Undecodable and unusable ones are skipped here and counted in the main pass;
+    the search stops after :data:`_PRIME_MAX_INFOS` of them (a bag without a usable one is not
+    read twice).
     """
-    for raw in source.messages({info_topic}):
+    for seen, raw in enumerate(source.messages({info_topic})):
+        if seen >= _PRIME_MAX_INFOS:
+            return
         try:
             msg = source.deserialize(raw)
         except Exception:  # noqa: BLE001 - counted in the main pass
             continue
         if core.prime_camera_info(msg):
             return
+
+
+#: CameraInfo messages :func:`_prime_camera_info` looks at, at most (a second of a camera).
+_PRIME_MAX_INFOS = 30
 
 
 #: The latest log time a ``builtin_interfaces/Time`` (int32 seconds) can carry, ns.
@@ -284,15 +292,14 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
                                 overlays.add(render_overlay(out.depth_mm, out.result,
                                                             out.intrinsics))
                         if raw.timestamp - last_diag >= diagnostics_period_s * 1e9:
-                            writer.write('/diagnostics', raw.timestamp,
-                                         core.diagnostics(_ros_time(raw.timestamp, summary),
-                                                          frame_id))
+                            writer.write('/diagnostics', raw.timestamp, core.diagnostics(
+                                raw.timestamp, frame_id, _ros_time(raw.timestamp, summary)))
                             last_diag = raw.timestamp
                 except KeyboardInterrupt:
                     summary.interrupted = True
                 if summary.frames:
                     writer.write('/diagnostics', last_t,
-                                 core.diagnostics(_ros_time(last_t, summary), frame_id))
+                                 core.diagnostics(last_t, frame_id, _ros_time(last_t, summary)))
         finally:
             if overlays is not None:
                 overlays.close()

@@ -349,3 +349,28 @@ def test_published_icvl_label_file_with_and_without_names_agree():
     assert plain.shape == (1596, 16, 3) and seq1.shape == (702, 16, 3)
     assert names[0] == 'test_seq_1/image_0000.png'
     np.testing.assert_allclose(plain[:702], seq1, atol=1e-3)
+
+
+def test_icvl_with_no_listed_image_found_is_a_clear_error(tmp_path):
+    _icvl_training_folder(tmp_path, np.random.default_rng(11))
+    (tmp_path / 'Training' / 'Depth').rename(tmp_path / 'Training' / 'Elsewhere')
+    with pytest.raises(DatasetFormatError, match='none of the 3 images listed'):
+        list(icvl.iter_icvl(tmp_path / 'Training'))
+
+
+def test_icvl_default_label_file_ignores_the_working_directory(tmp_path, monkeypatch):
+    frames = _icvl_training_folder(tmp_path, np.random.default_rng(12))
+    elsewhere = tmp_path / 'cwd'
+    elsewhere.mkdir()
+    (elsewhere / 'labels.txt').write_text('not a label file at all\n')
+    monkeypatch.chdir(elsewhere)
+    assert [f.name for f in icvl.iter_icvl(tmp_path / 'Training')] == [f.name for f in frames]
+
+
+def test_msra_with_no_labelled_frame_found_is_a_clear_error(tmp_path):
+    rng = np.random.default_rng(13)
+    with msra.MsraWriter(tmp_path) as writer:
+        writer.write(_msra_frame(rng, '0', '5', stretched=False))
+    (tmp_path / 'P0' / '5' / '000000_depth.bin').unlink()
+    with pytest.raises(DatasetFormatError, match='none of the 1 frames'):
+        list(msra.iter_msra(tmp_path))

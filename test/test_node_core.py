@@ -234,11 +234,21 @@ def test_camera_info_of_no_plausible_scale_is_a_mismatch(width, height):
 @pytest.mark.parametrize('width, height', [(160, 120), (40, 30)])
 def test_camera_info_of_a_binned_stream_is_scaled(width, height):
     c = core()
-    s = width / 80.0
-    c.on_camera_info(info(k=[60 * s, 0, 40 * s, 0, 60 * s, 30 * s, 0, 0, 1], width=width,
-                          height=height))
+    s = width / 80.0           # (pixel centres at integers: c' = (c + 0.5) s - 0.5)
+    c.on_camera_info(info(k=[60 * s, 0, 40.5 * s - 0.5, 0, 60 * s, 30.5 * s - 0.5, 0, 0, 1],
+                          width=width, height=height))
     out = c.process(image(disk()))
     assert out is not None and out.intrinsics.width == 80 and out.intrinsics.height == 60
+    assert (out.intrinsics.fx, out.intrinsics.cx, out.intrinsics.cy) == pytest.approx(
+        (60.0, 40.0, 30.0))
+
+
+def test_the_rectified_camera_matrix_p_is_used_over_k():
+    c = core()
+    p = np.array([66.0, 0, 41, 0, 0, 66.0, 31, 0, 0, 0, 1, 0])
+    c.on_camera_info(info(p=p))                     # K: 60, 40, 30 (the raw image's)
+    out = c.process(image(disk()))
+    assert (out.intrinsics.fx, out.intrinsics.cx, out.intrinsics.cy) == (66.0, 41.0, 31.0)
 
 
 def test_diagnostics_window_figures():

@@ -410,3 +410,28 @@ def test_diagnostics_once_per_second_of_bag_time_and_at_the_end(tmp_path):
     processed = [int({kv.key: kv.value for kv in d.status[0].values}['window_frames_processed'])
                  for _, d in diags]
     assert sum(processed) == 75 and all(p > 0 for p in processed)
+
+
+def test_rate_in_the_diagnostics_after_2038_is_still_measured(tmp_path):
+    bag = _write_raw_bag(tmp_path / 'in', _frames(45, t0=2**31 * 10**9))   # 1.5 s at 30 Hz
+    replay_bag(bag, tmp_path / 'out', tracker=BlobTracker(), progress=False)
+    _, values = _final_diagnostics(tmp_path / 'out')
+    assert float(values['rate_hz']) > 0
+
+
+def test_priming_stops_after_a_bounded_number_of_camera_infos(tmp_path, monkeypatch):
+    # A bag without any usable CameraInfo is not read through twice before the replay starts.
+    from ihpe_ros.ros.node_core import TrackerCore
+
+    seen = []
+    original = TrackerCore.prime_camera_info
+
+    def counting(self, msg):
+        seen.append(msg)
+        return original(self, msg)
+
+    monkeypatch.setattr(TrackerCore, 'prime_camera_info', counting)
+    bag = _write_raw_bag(tmp_path / 'in', _frames(40, info_k={k: np.zeros(9) for k in range(40)}))
+    summary = replay_bag(bag, tmp_path / 'out', tracker=BlobTracker(), progress=False)
+    assert len(seen) == replay_module._PRIME_MAX_INFOS
+    assert summary.processed == 0 and dict(summary.rejected) == {'no_camera_info': 40}

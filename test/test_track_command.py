@@ -62,6 +62,16 @@ def test_track_without_a_hand_says_which_depths_it_saw(hand_png, tmp_path, capsy
     assert json.loads((tmp_path / 'o.json').read_text())['hand'] is False
 
 
+def test_track_without_a_hand_in_range_asks_no_scale_question(tmp_path, capsys):
+    # A wall at 500 mm: in the searched range, no hand; the scale is not the problem.
+    png = tmp_path / 'wall.png'
+    cv2.imwrite(str(png), np.full((240, 320), 500, np.uint16))
+    assert main(['track', str(png)]) == 0
+    printed = capsys.readouterr().out
+    assert printed.startswith('no hand') and '500 to 500 mm' in printed
+    assert 'is the scale right?' not in printed
+
+
 def test_track_msra_bin_uses_the_msra_camera(tmp_path, test_frames, capsys):
     frame = test_frames[0]
     path = tmp_path / '000000_depth.bin'

@@ -126,12 +126,14 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(f'no hand: {result.reason}')
         valid = depth_mm[np.isfinite(depth_mm) & (depth_mm > 0)]
+        near, far = (tracker.config.segmentation.min_depth_mm,
+                     tracker.config.segmentation.max_depth_mm)
         if valid.size:
             lo, hi = np.percentile(valid, [1, 99])
+            outside = hi < near or lo > far
             print(f'  the image holds depths of {lo:.0f} to {hi:.0f} mm (1st to 99th percentile) '
                   f'after --depth-scale {args.depth_scale:g}; the tracker looks for a hand at '
-                  f'{tracker.config.segmentation.min_depth_mm:.0f} to '
-                  f'{tracker.config.segmentation.max_depth_mm:.0f} mm (is the scale right?)')
+                  f'{near:.0f} to {far:.0f} mm' + (' (is the scale right?)' if outside else ''))
     if args.json:
         with open(args.json, 'w', encoding='utf-8') as stream:
             json.dump(result_to_json(result), stream, indent=1)

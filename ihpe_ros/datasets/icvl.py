@@ -173,12 +173,16 @@ def iter_labelled_images(root: str | Path, label_file: str | Path, layout: Joint
         yield LabelledFrame(depth_mm=depth, intrinsics=intrinsics, joints_mm=joints,
                             layout=layout, subject=parts[0] if len(parts) > 1 else '',
                             name=name)
+    if missing and images is None:
+        raise DatasetFormatError(f'none of the {missing} images listed in {label_path} is in '
+                                 f'{root} or {root / "Depth"}: is --data the folder of the images '
+                                 f'(or of their Depth folder)?')
     if missing:
         _LOG.warning('%d images listed in %s were not found and were skipped', missing,
                      label_path)
 
 
-def iter_icvl(root: str | Path, label_file: str | Path = 'labels.txt',
+def iter_icvl(root: str | Path, label_file: str | Path | None = None,
               list_file: str | Path | None = None,
               intrinsics: Intrinsics = ICVL_IMAGE_INTRINSICS) -> Iterator[LabelledFrame]:
     """Stream ICVL frames.
@@ -190,7 +194,8 @@ def iter_icvl(root: str | Path, label_file: str | Path = 'labels.txt',
         ``Depth`` folder), or the folder the names are relative to (e.g. ``Training/Depth``).
     label_file : str or Path
         e.g. ``labels.txt`` or ``test_seq_1.txt``; lines ``name u1 v1 d1 ... u16 v16 d16``.
-        Looked for as given, then in ``root``, then in ``root``'s parent.
+        Looked for as given, then in ``root``, then in ``root``'s parent; default
+        :func:`default_label_file` (``labels.txt`` in ``root`` or its parent).
     list_file : str or Path, optional
         Image names, one per line, for a label file without a name column.
     intrinsics : Intrinsics
@@ -202,6 +207,8 @@ def iter_icvl(root: str | Path, label_file: str | Path = 'labels.txt',
         ``depth_mm`` (240, 320) uint16 mm; ``joints_mm`` (16, 3) float32 mm, optical frame, ICVL16
         order; ``subject`` the first folder of the name; ``name`` as in the label file.
     """
+    if label_file is None:
+        label_file = default_label_file(root)
     return iter_labelled_images(root, label_file, ICVL16, intrinsics, read_icvl_depth, list_file)
 
 

@@ -311,7 +311,7 @@ def iter_msra(root: str | Path, subjects: Iterable[str | int] | None = None,
         ``gesture``; ``name`` like ``'P0/1/000000_depth.bin'``.
     """
     root = Path(root)
-    missing = 0
+    missing = found = 0
     for subject, gesture, folder in _folders(root, subjects, gestures):
         joints, stretched = _folder_labels(folder)
         for index in range(len(joints)):
@@ -323,6 +323,7 @@ def iter_msra(root: str | Path, subjects: Iterable[str | int] | None = None,
                     _LOG.warning('%s: labelled in joint.txt but not found; skipped', path)
                 continue
             depth, _ = read_msra_bin(path)
+            found += 1
             if depth.shape != (intrinsics.height, intrinsics.width):
                 raise DatasetFormatError(
                     f'{path}: image is {depth.shape[1]}x{depth.shape[0]}, the intrinsics are for '
@@ -331,6 +332,9 @@ def iter_msra(root: str | Path, subjects: Iterable[str | int] | None = None,
                 depth_mm=depth, intrinsics=intrinsics, joints_mm=joints[index].copy(),
                 layout=MSRA21, stretched=None if stretched is None else stretched[index].copy(),
                 subject=subject, gesture=gesture, name=f'{subject}/{gesture}/{path.name}')
+    if missing and not found:
+        raise DatasetFormatError(f'none of the {missing} frames labelled under {root} has its '
+                                 f'.bin file')
     if missing:
         _LOG.warning('%d labelled MSRA15 frames were not found and were skipped', missing)
 

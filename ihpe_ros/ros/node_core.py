@@ -394,15 +394,19 @@ class TrackerCore:
         with self._lock:
             self._window.start_ns = int(now_ns)
 
-    def diagnostics(self, now_ns: int, hardware_id: str = '') -> Any:
+    def diagnostics(self, now_ns: int, hardware_id: str = '',
+                    stamp_ns: int | None = None) -> Any:
         """A ``diagnostic_msgs/DiagnosticArray`` about the period since the previous call.
 
         Parameters
         ----------
         now_ns : int
-            Its stamp (node clock; bag time in replay), nanoseconds; also the window's end.
+            The time (node clock; bag time in replay), nanoseconds: the window's end, and the
+            header's stamp unless ``stamp_ns`` is given.
         hardware_id : str
             E.g. the depth image's frame_id.
+        stamp_ns : int, optional
+            The header's stamp instead of ``now_ns`` (replay: a bag time a ROS time can hold).
         """
         f = self.factory
         with self._lock:
@@ -452,4 +456,6 @@ class TrackerCore:
             values=[f.new('diagnostic_msgs/msg/KeyValue', key=k, value=v)
                     for k, v in values.items()])
         return f.new('diagnostic_msgs/msg/DiagnosticArray',
-                     header=msgs.header(f, Stamp.from_ns(int(now_ns))), status=[status])
+                     header=msgs.header(f, Stamp.from_ns(int(now_ns if stamp_ns is None
+                                                             else stamp_ns))),
+                     status=[status])
