@@ -205,12 +205,7 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
     ReplaySummary
     """
     from ihpe_ros.overlay import render_overlay
-    from ihpe_ros.ros.gestures import (
-        GESTURE_TOPICS,
-        GestureDetector,
-        decode_fingertips,
-        event_message,
-    )
+    from ihpe_ros.ros.gestures import GestureDetector
     from ihpe_ros.ros.messages import RosbagsFactory
     from ihpe_ros.ros.node_core import TrackerCore
 
@@ -246,13 +241,7 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
         writer = SafeWriter(output, storage=storage, typestore=factory.typestore)
         try:
             with writer, (_progress(total, 'replay') if progress else _NoProgress()) as bar:
-                for topic, msgtype in OUTPUT_TOPICS.items():
-                    writer.add_topic(topic, msgtype)
-                if core.config.publish_debug_image:
-                    writer.add_topic(DEBUG_TOPIC, IMAGE)
-                if gestures:
-                    for topic, msgtype in GESTURE_TOPICS.items():
-                        writer.add_topic('/' + topic, msgtype)
+                _add_output_topics(writer, core.config.publish_debug_image, gestures)
                 try:
                     for raw in source.messages(wanted):
                         last_t = raw.timestamp
@@ -276,18 +265,8 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
                         out = core.process(msg)
                         if out is not None:
                             frame_id = out.stamp.frame_id
-                            t = raw.timestamp
-                            writer.write('/hand/joints', t, out.joints)
-                            writer.write('/hand/fingertips', t, out.fingertips)
-                            writer.write('/hand/skeleton', t, out.skeleton)
-                            if out.debug_image is not None:
-                                writer.write(DEBUG_TOPIC, t, out.debug_image)
-                            if detector is not None:
-                                for event in detector.update(decode_fingertips(out.fingertips)):
-                                    topic, event_msg = event_message(factory, event)
-                                    writer.write('/' + topic, t, event_msg)
-                                    summary.clicks += topic.endswith('click')
-                                    summary.zooms += topic.endswith('zoom')
+                            _write_outputs(writer, raw.timestamp, out, factory, detector,
+                                           summary)
                             if overlays is not None:
                                 overlays.add(render_overlay(out.depth_mm, out.result,
                                                             out.intrinsics))
@@ -306,6 +285,49 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
                 summary.overlay_files = overlays.count
                 summary.video = str(overlays.video_path) if overlays.video_path else None
         summary.problems += source.problems
+    _add_counts(summary, core)
+    summary.written = dict(writer.counts)
+    summary.wall_s = time.perf_counter() - start
+    return summary
+
+
+def _add_output_topics(writer: SafeWriter, debug_image: bool, gestures: bool) -> None:
+    """The output bag's topics: :data:`OUTPUT_TOPICS`, and the debug image and gesture ones
+    when they are on."""
+    from ihpe_ros.ros.gestures import GESTURE_TOPICS
+
+    for topic, msgtype in OUTPUT_TOPICS.items():
+        writer.add_topic(topic, msgtype)
+    if debug_image:
+        writer.add_topic(DEBUG_TOPIC, IMAGE)
+    if gestures:
+        for topic, msgtype in GESTURE_TOPICS.items():
+            writer.add_topic('/' + topic, msgtype)
+
+
+def _write_outputs(writer: SafeWriter, log_time_ns: int, out: Any, factory: Any,
+                   detector: Any, summary: ReplaySummary) -> None:
+    """One processed frame's messages (a ``FrameOutput``) at the input's log time, and the
+    gesture events the detector (None: gestures off) finds in them, counted in ``summary``."""
+    from ihpe_ros.ros.gestures import decode_fingertips, event_message
+
+    writer.write('/hand/joints', log_time_ns, out.joints)
+    writer.write('/hand/fingertips', log_time_ns, out.fingertips)
+    writer.write('/hand/skeleton', log_time_ns, out.skeleton)
+    if out.debug_image is not None:
+        writer.write(DEBUG_TOPIC, log_time_ns, out.debug_image)
+    if detector is None:
+        return
+    for event in detector.update(decode_fingertips(out.fingertips)):
+        topic, event_msg = event_message(factory, event)
+        writer.write('/' + topic, log_time_ns, event_msg)
+        summary.clicks += topic.endswith('click')
+        summary.zooms += topic.endswith('zoom')
+
+
+def _add_counts(summary: ReplaySummary, core: TrackerCore) -> None:
+    """The core's counts into the summary: frames processed, hands, rejected frames by reason
+    (unusable CameraInfos as a problem line: they are not frames)."""
     summary.processed = core.stats.processed
     summary.hands = core.stats.hands
     for reason, count in core.stats.rejected.items():
@@ -314,9 +336,6 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
         elif count:
             summary.problems.append(f'{count} unusable or undecodable CameraInfo messages '
                                     f'ignored')
-    summary.written = dict(writer.counts)
-    summary.wall_s = time.perf_counter() - start
-    return summary
 
 
 def _ros_time(log_time_ns: int, summary: ReplaySummary) -> int:
