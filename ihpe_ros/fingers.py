@@ -457,22 +457,27 @@ def detect_stretched_fingers(mask: np.ndarray, depth_mm: np.ndarray, intrinsics:
     at = tips[chosen]
     tip_z = np.array([f.joints_mm[3, 2] for f in fingers], np.float64)
     root_z = np.array([f.joints_mm[0, 2] for f in fingers], np.float64)
+    columns = {
+        'visible_length_mm': vis_len[chosen] / px_per_mm,
+        'width_mm': width_px[chosen] / px_per_mm,
+        'width_near_tip_mm': narrow / px_per_mm,
+        'width_near_base_mm': broad / px_per_mm,
+        'tip_distance_mm': dist[at] / px_per_mm,
+        'tip_distance_r': dist[at] / r_px,
+        'tip_cos': cosang[at],
+        'valley_ratio': valley[chosen] / np.maximum(dist[at], 1e-6),
+        'palm_radius_mm': r_px / px_per_mm,
+        'length_3d_mm': [_norm(f.joints_mm[3] - f.joints_mm[0]) for f in fingers],
+        'tip_minus_root_depth_mm': tip_z - root_z,
+        'tip_minus_palm_depth_mm': tip_z - palm_z,
+        'candidates': len(kept),
+        'rank': chosen,
+        'px_per_mm': px_per_mm,
+    }
+    # In CANDIDATE_FEATURES' order, whatever the order above (a missing name fails here).
     features = np.empty((chosen.size, len(CANDIDATE_FEATURES)), np.float64)
-    features[:, 0] = vis_len[chosen] / px_per_mm
-    features[:, 1] = width_px[chosen] / px_per_mm
-    features[:, 2] = narrow / px_per_mm
-    features[:, 3] = broad / px_per_mm
-    features[:, 4] = dist[at] / px_per_mm
-    features[:, 5] = dist[at] / r_px
-    features[:, 6] = cosang[at]
-    features[:, 7] = valley[chosen] / np.maximum(dist[at], 1e-6)
-    features[:, 8] = r_px / px_per_mm
-    features[:, 9] = [_norm(f.joints_mm[3] - f.joints_mm[0]) for f in fingers]
-    features[:, 10] = tip_z - root_z
-    features[:, 11] = tip_z - palm_z
-    features[:, 12] = len(kept)
-    features[:, 13] = chosen
-    features[:, 14] = px_per_mm
+    for k, name in enumerate(CANDIDATE_FEATURES):
+        features[:, k] = columns[name]
     for finger, row in zip(fingers, features.astype(np.float32)):
         finger.features = row
     return fingers
