@@ -1048,6 +1048,67 @@ def _regrow_into(grown: np.ndarray, z_ref: float, palm_uv: np.ndarray, wrist_uv,
     return True
 
 
+def _foreground(d: np.ndarray, params: SegmentationParams
+                ) -> tuple[np.ndarray, np.ndarray] | None:
+    """Steps 1 and 2 of the module doc on the working image ``d`` (h, w) float32 mm.
+
+    Returns ``(dbig, fg)``: the depth with one-pixel dropouts filled and ``_BIG_DEPTH`` where
+    invalid (h, w) float32 mm, and the foreground (h, w) bool (valid, not on the far side of a
+    depth step); None when no pixel is in the depth range.
+    """
+    # cv2.inRange is False for NaN; the bounds rounded to float32 as numpy would compare them.
+    lo32, hi32 = float(np.float32(params.min_depth_mm)), float(np.float32(params.max_depth_mm))
+    valid8 = cv2.inRange(d, lo32, hi32)
+    if cv2.countNonZero(valid8) == 0:
+        return None
+    dbig = np.full(d.shape, _BIG_DEPTH, np.float32)
+    cv2.copyTo(d, valid8, dbig)
+    for _ in range(params.fill_holes_px):
+        # Sensor dropouts inside the hand would break it into pieces: fill them with the nearest
+        # valid neighbour (the outline grows by as many pixels, trimmed at full resolution). The
+        # 3x3 minimum includes the pixel itself.
+        dbig = cv2.erode(dbig, _KERNEL3)
+    valid = dbig < _BIG_DEPTH
+    dmin = cv2.erode(dbig, _KERNEL3)
+    return dbig, valid & ((dbig - dmin) <= params.depth_edge_mm)
+
+
+def _best_hand_region(crops: list, on: np.ndarray, labels: np.ndarray, dbig: np.ndarray,
+                      big: np.ndarray | None, fx: float, fy: float, cx: float, cy: float,
+                      params: SegmentationParams):
+    """Step 4's choice among the candidate blobs: :func:`_hand_region`'s result, or None.
+
+    ``crops`` holds ``(near_mm, sel, label)`` per candidate blob (``sel`` picks its pixels from
+    ``on``, the flat indices of the foreground of ``labels``, (h, w) int32). Nearest first; the
+    first hand-like region wins unless one a little behind it has far more fingers (the nearest
+    is a bare arm hanging beside the body, a ball).
+    """
+    h, w = labels.shape
+    crops = sorted(crops, key=lambda c: c[0])
+    found = []
+    for near, sel, lab in crops:
+        if found and near > found[0][0] + params.prefer_fingers_mm:
+            break
+        # The blob's box from its pixels (row-major: the first and the last give its rows).
+        at = on[sel]
+        xs = at % w
+        sl = (slice(int(at[0]) // w, int(at[-1]) // w + 1),
+              slice(int(xs.min()), int(xs.max()) + 1))
+        comp = labels[sl] == lab
+        r = _hand_region(comp, dbig[sl], near, sl, (h, w), fx, fy, params, big, cx, cy)
+        if r is not None:
+            found.append(r)
+    best = found[0] if found else None
+    if len(found) > 1:
+        edge = np.ones((h, w), bool)
+        edge[2:-2, 2:-2] = False
+        fa = [_finger_area(r[4], dbig[r[1]], edge[r[1]], fx, fy, params) for r in found]
+        k = int(np.argmax(fa))
+        if fa[k] >= params.prefer_min_finger_mm2 and fa[k] >= params.prefer_fingers_ratio * fa[0]:
+            best = found[k]
+    return best
+
+
 def _upsample(img: np.ndarray, step: int) -> np.ndarray:
     """Each pixel repeated ``step`` times along both axes (nearest-neighbour upsampling)."""
     h, w = img.shape
@@ -1091,22 +1152,11 @@ def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
     h, w = d.shape
     fx, fy = float(intrinsics.fx) / step, float(intrinsics.fy) / step
     cx, cy = float(intrinsics.cx) / step, float(intrinsics.cy) / step
-    # cv2.inRange is False for NaN; the bounds rounded to float32 as numpy would compare them.
-    lo32, hi32 = float(np.float32(params.min_depth_mm)), float(np.float32(params.max_depth_mm))
-    valid8 = cv2.inRange(d, lo32, hi32)
-    if cv2.countNonZero(valid8) == 0:
+    hi32 = float(np.float32(params.max_depth_mm))
+    foreground = _foreground(d, params)
+    if foreground is None:
         return HandSegment.not_found('no valid depth in range')
-    # dbig: the depth, _BIG_DEPTH where invalid.
-    dbig = np.full((h, w), _BIG_DEPTH, np.float32)
-    cv2.copyTo(d, valid8, dbig)
-    for _ in range(params.fill_holes_px):
-        # Sensor dropouts inside the hand would break it into pieces: fill them with the nearest
-        # valid neighbour (the outline grows by as many pixels, trimmed at full resolution). The
-        # 3x3 minimum includes the pixel itself.
-        dbig = cv2.erode(dbig, _KERNEL3)
-    valid = dbig < _BIG_DEPTH
-    dmin = cv2.erode(dbig, _KERNEL3)
-    fg = valid & ((dbig - dmin) <= params.depth_edge_mm)
+    dbig, fg = foreground
     # (The depths of ``fg`` are at most ``hi32``.)
     fg, big = _drop_big_structures(fg, dbig, 0.5 * (fx + fy), params, hi32)
     n, labels = cv2.connectedComponents(fg.view(np.uint8), connectivity=8, ltype=cv2.CV_32S)
@@ -1134,30 +1184,7 @@ def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
         sel = lab_on == lab
         zc = z_on[sel]
         crops.append((_near_end(zc, params), sel, lab))
-    # Nearest first; the first hand-like region wins unless one a little behind it has far more
-    # fingers (the nearest is a bare arm hanging beside the body, a ball).
-    crops.sort(key=lambda c: c[0])
-    found = []
-    for near, sel, lab in crops:
-        if found and near > found[0][0] + params.prefer_fingers_mm:
-            break
-        # The blob's box from its pixels (row-major: the first and the last give its rows).
-        at = on[sel]
-        xs = at % w
-        sl = (slice(int(at[0]) // w, int(at[-1]) // w + 1),
-              slice(int(xs.min()), int(xs.max()) + 1))
-        comp = labels[sl] == lab
-        r = _hand_region(comp, dbig[sl], near, sl, (h, w), fx, fy, params, big, cx, cy)
-        if r is not None:
-            found.append(r)
-    best = found[0] if found else None
-    if len(found) > 1:
-        edge = np.ones((h, w), bool)
-        edge[2:-2, 2:-2] = False
-        fa = [_finger_area(r[4], dbig[r[1]], edge[r[1]], fx, fy, params) for r in found]
-        k = int(np.argmax(fa))
-        if fa[k] >= params.prefer_min_finger_mm2 and fa[k] >= params.prefer_fingers_ratio * fa[0]:
-            best = found[k]
+    best = _best_hand_region(crops, on, labels, dbig, big, fx, fy, cx, cy, params)
     if best is None:
         return HandSegment.not_found(f'no hand-sized blob ({params.min_hand_area_mm2:.0f} to '
                                      f'{params.max_hand_area_mm2:.0f} mm^2 within '
