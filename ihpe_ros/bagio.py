@@ -16,10 +16,11 @@
 
 from __future__ import annotations
 
+import functools
 import os
 import shutil
 import struct
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -34,8 +35,10 @@ _MCAP_MAGIC = b'\x89MCAP0\r\n'
 _ZSTD_MAGIC = b'\x28\xb5\x2f\xfd'
 
 
-def _zstd_decompress(data: bytes) -> bytes:
-    """Decompress one zstd frame with the zstd module rosbags itself uses."""
+@functools.cache
+def _zstd_decompressor() -> Callable[[bytes], bytes]:
+    """The zstd frame decompressor of the zstd module rosbags itself uses (looked up once: a
+    failed import is not cheap, and it runs for every compressed message)."""
     try:
         from compression import zstd  # Python 3.14
     except ImportError:
@@ -44,8 +47,13 @@ def _zstd_decompress(data: bytes) -> bytes:
         except ImportError:
             import zstandard  # older rosbags
 
-            return zstandard.ZstdDecompressor().decompressobj().decompress(data)
-    return zstd.decompress(data)
+            return lambda data: zstandard.ZstdDecompressor().decompressobj().decompress(data)
+    return zstd.decompress
+
+
+def _zstd_decompress(data: bytes) -> bytes:
+    """Decompress one zstd frame."""
+    return _zstd_decompressor()(data)
 
 
 def jazzy_typestore() -> Any:
