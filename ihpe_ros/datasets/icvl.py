@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from ihpe_ros.camera import MSRA_INTRINSICS, Intrinsics
+from ihpe_ros.datasets.missing import MissingFiles
 from ihpe_ros.errors import DatasetFormatError, ImageDecodeError
 from ihpe_ros.frames import LabelledFrame
 from ihpe_ros.joints import ICVL16, JointLayout
@@ -41,8 +42,6 @@ __all__ = [
 ICVL_IMAGE_INTRINSICS = MSRA_INTRINSICS
 
 _LOG = logging.getLogger(__name__)
-#: Missing listed images named one by one in the log; the rest are counted.
-_NAMED_MISSING = 5
 
 
 def read_icvl_depth(path: str | Path) -> np.ndarray:
@@ -146,7 +145,7 @@ def iter_labelled_images(root: str | Path, label_file: str | Path, layout: Joint
                                      f'{err.strerror}') from err
         names = [line.strip() for line in lines if line.strip()]
     images: Path | None = None
-    missing = 0
+    missing = MissingFiles(_LOG, f'listed in {label_path} but not found')
     for index, (name, uvd) in enumerate(iter_uvd_labels(label_path, layout.num_joints)):
         if name is None:
             if names is None:
@@ -159,9 +158,7 @@ def iter_labelled_images(root: str | Path, label_file: str | Path, layout: Joint
         folder = images if images is not None else _image_folder(root, name)
         path = folder / name
         if not path.is_file():
-            missing += 1
-            if missing <= _NAMED_MISSING:
-                _LOG.warning('%s: listed in %s but not found; skipped', path, label_path)
+            missing.add(path)
             continue
         images = folder           # (settled by the first image found)
         depth = read_depth(path)
@@ -173,13 +170,12 @@ def iter_labelled_images(root: str | Path, label_file: str | Path, layout: Joint
         yield LabelledFrame(depth_mm=depth, intrinsics=intrinsics, joints_mm=joints,
                             layout=layout, subject=parts[0] if len(parts) > 1 else '',
                             name=name)
-    if missing and images is None:
-        raise DatasetFormatError(f'none of the {missing} images listed in {label_path} is in '
-                                 f'{root} or {root / "Depth"}: is --data the folder of the images '
-                                 f'(or of their Depth folder)?')
-    if missing:
-        _LOG.warning('%d images listed in %s were not found and were skipped', missing,
-                     label_path)
+    missing.finish(images is not None,
+                   lambda n: f'none of the {n} images listed in {label_path} is in {root} or '
+                             f'{root / "Depth"}: is --data the folder of the images (or of '
+                             f'their Depth folder)?',
+                   lambda n: f'{n} images listed in {label_path} were not found and were '
+                             f'skipped')
 
 
 def iter_icvl(root: str | Path, label_file: str | Path | None = None,

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ihpe_ros.camera import MSRA_INTRINSICS, Intrinsics
+from ihpe_ros.datasets.missing import MissingFiles
 from ihpe_ros.errors import DatasetFormatError
 from ihpe_ros.frames import LabelledFrame
 from ihpe_ros.joints import MSRA21, NUM_FINGERS, NUM_JOINTS
@@ -311,16 +312,15 @@ def iter_msra(root: str | Path, subjects: Iterable[str | int] | None = None,
         ``gesture``; ``name`` like ``'P0/1/000000_depth.bin'``.
     """
     root = Path(root)
-    missing = found = 0
+    # (Labelled but absent, as in a partial copy: skipped, as the public loaders do.)
+    missing = MissingFiles(_LOG, 'labelled in joint.txt but not found')
+    found = 0
     for subject, gesture, folder in _folders(root, subjects, gestures):
         joints, stretched = _folder_labels(folder)
         for index in range(len(joints)):
             path = folder / f'{index:06d}_depth.bin'
             if not path.is_file():
-                # Labelled but absent (a partial copy): skipped, as the public loaders do.
-                missing += 1
-                if missing <= 5:
-                    _LOG.warning('%s: labelled in joint.txt but not found; skipped', path)
+                missing.add(path)
                 continue
             depth, _ = read_msra_bin(path)
             found += 1
@@ -332,11 +332,9 @@ def iter_msra(root: str | Path, subjects: Iterable[str | int] | None = None,
                 depth_mm=depth, intrinsics=intrinsics, joints_mm=joints[index].copy(),
                 layout=MSRA21, stretched=None if stretched is None else stretched[index].copy(),
                 subject=subject, gesture=gesture, name=f'{subject}/{gesture}/{path.name}')
-    if missing and not found:
-        raise DatasetFormatError(f'none of the {missing} frames labelled under {root} has its '
-                                 f'.bin file')
-    if missing:
-        _LOG.warning('%d labelled MSRA15 frames were not found and were skipped', missing)
+    missing.finish(found > 0,
+                   lambda n: f'none of the {n} frames labelled under {root} has its .bin file',
+                   lambda n: f'{n} labelled MSRA15 frames were not found and were skipped')
 
 
 class MsraWriter:
