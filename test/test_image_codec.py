@@ -168,6 +168,46 @@ def test_camera_info_size():
     assert (intr.width, intr.height) == (8, 6)
 
 
+def _window_info(roi=(0, 0, 0, 0), binning=(0, 0), width=640, height=480):
+    info = _info([380, 0, 320, 0, 381, 240, 0, 0, 1], width=width, height=height)
+    info.roi = SimpleNamespace(x_offset=roi[0], y_offset=roi[1], width=roi[2], height=roi[3],
+                               do_rectify=False)
+    info.binning_x, info.binning_y = binning
+    return info
+
+
+@pytest.mark.parametrize('roi, binning', [((0, 0, 0, 0), (2, 4)), ((100, 40, 320, 200), (0, 0)),
+                                          ((101, 41, 320, 200), (2, 2)),
+                                          ((0, 0, 640, 480), (1, 1))])
+def test_roi_and_binning_give_the_camera_of_the_window(roi, binning):
+    """A point lands on the window's pixel that shows it: the full-resolution pixel (u, v) is
+    ((u - x_offset + 0.5) / bx - 0.5, ...) of the binned window."""
+    intr = intrinsics_from_camera_info(_window_info(roi, binning))
+    full = intrinsics_from_camera_info(_info([380, 0, 320, 0, 381, 240, 0, 0, 1]))
+    bx, by = max(1, binning[0]), max(1, binning[1])
+    x0, y0, w, h = roi if roi[2] else (0, 0, 640, 480)
+    assert (intr.width, intr.height) == (w // bx, h // by)
+    points = np.array([[10.0, -25.0, 500.0], [-60.0, 30.0, 800.0]])
+    u_full, v_full, _ = full.project(points).T
+    u, v, _ = intr.project(points).T
+    np.testing.assert_allclose(u, (u_full - x0 + 0.5) / bx - 0.5)
+    np.testing.assert_allclose(v, (v_full - y0 + 0.5) / by - 0.5)
+
+
+@pytest.mark.parametrize('change, message', [
+    ({'roi': (400, 0, 320, 200)}, 'outside the calibrated 640x480'),
+    ({'roi': (0, 300, 320, 200)}, 'outside the calibrated 640x480'),
+    ({'roi': (-1, 0, 320, 200)}, 'non-negative integers'),
+    ({'roi': (0.5, 0, 320, 200)}, 'non-negative integers'),
+    ({'binning': (17, 1)}, 'outside 0..16'),
+    ({'binning': (True, 1)}, 'must be an integer'),
+    ({'binning': (1, 2.0)}, 'must be an integer'),
+    ({'roi': (0, 0, 3, 3), 'binning': (4, 4)}, 'smaller than its binning')])
+def test_an_impossible_roi_or_binning_is_an_intrinsics_error(change, message):
+    with pytest.raises(IntrinsicsError, match=message):
+        intrinsics_from_camera_info(_window_info(**change))
+
+
 # -- property-based (issue 8): any field combination decodes or raises ImageDecodeError ------
 from hypothesis import given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402

@@ -243,6 +243,21 @@ def test_camera_info_of_a_binned_stream_is_scaled(width, height):
         (60.0, 40.0, 30.0))
 
 
+def test_camera_info_roi_and_binning_give_the_camera_of_the_image():
+    # Calibrated at 320x240; the stream is the 160x120 window at (80, 60), binned 2x2: 80x60.
+    c = core()
+    roi = F.new('sensor_msgs/msg/RegionOfInterest', x_offset=80, y_offset=60, width=160,
+                height=120, do_rectify=False)
+    c.on_camera_info(info(k=[240.0, 0, 160, 0, 240, 120, 0, 0, 1], width=320, height=240,
+                          binning_x=2, binning_y=2, roi=roi))
+    out = c.process(image(disk()))
+    assert out is not None and not c.stats.rejected
+    assert (out.intrinsics.width, out.intrinsics.height) == (80, 60)
+    # Binned pixel centres at 2 (u + 0.5) - 0.5 of the window's: c' = (c - offset + 0.5) / 2 - 0.5.
+    assert (out.intrinsics.fx, out.intrinsics.fy, out.intrinsics.cx, out.intrinsics.cy) == (
+        pytest.approx((120.0, 120.0, 39.75, 29.75)))
+
+
 def test_the_rectified_camera_matrix_p_is_used_over_k():
     c = core()
     p = np.array([66.0, 0, 41, 0, 0, 66.0, 31, 0, 0, 0, 1, 0])

@@ -206,7 +206,30 @@ def camera_infos(draw):
                        st.just([60.0, 0, 40, 0, 0, 60, 30, 0, 0, 0, 1, 0]), st.none()))
     width = draw(st.sampled_from([0, 1, 80, -1]))
     height = draw(st.sampled_from([0, 1, 60]))
-    return SimpleNamespace(k=k, p=p, width=width, height=height)
+    binning = draw(st.sampled_from([0, 1, 2, 16, 17, 2 ** 32 - 1, True, 2.0]))
+    roi = draw(st.one_of(st.none(), st.builds(
+        lambda *v: SimpleNamespace(x_offset=v[0], y_offset=v[1], width=v[2], height=v[3]),
+        *[st.sampled_from([0, 1, 40, 80, -1, 0.5])] * 4)))
+    return SimpleNamespace(k=k, p=p, width=width, height=height, binning_x=binning,
+                           binning_y=1, roi=roi)
+
+
+def _window_usable(info) -> bool:
+    """Whether a camera info's binning and roi describe a window of at least one binned pixel
+    (CameraInfo.msg: roi in calibrated pixels, all zeros the whole image)."""
+    b = info.binning_x
+    if isinstance(b, bool) or not isinstance(b, int) or not 0 <= b <= 16:
+        return False
+    w, h = info.width, info.height
+    if info.roi is not None:
+        r = [info.roi.x_offset, info.roi.y_offset, info.roi.width, info.roi.height]
+        if any(not isinstance(v, int) or v < 0 for v in r):
+            return False
+        if r[2] and r[3]:
+            if r[0] + r[2] > w or r[1] + r[3] > h:
+                return False
+            w, h = r[2], r[3]
+    return w >= max(1, b)
 
 
 def _usable(values, size):
@@ -224,7 +247,8 @@ def _usable(values, size):
 @SETTINGS
 @given(info=camera_infos())
 def test_camera_info_with_zeros_or_nan_in_k(info):
-    usable = (_usable(info.k, 9) or _usable(info.p, 12)) and info.width > 0 and info.height > 0
+    usable = ((_usable(info.k, 9) or _usable(info.p, 12)) and info.width > 0 and info.height > 0
+              and _window_usable(info))
     INFO_SEEN['usable' if usable else 'rejected'] += 1
     event('camera_info usable' if usable else 'camera_info rejected')
     if usable:

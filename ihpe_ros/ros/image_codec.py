@@ -40,8 +40,15 @@ CameraInfo
 the camera matrix of the rectified image, which depth topics such as ``image_rect_raw`` carry
 (RealSense drivers fill ``P = [K|0]`` with zero distortion, so either gives the same). If ``P`` is
 all zeros or not finite, it falls back to ``K`` (the raw image's camera matrix), and raises
-:class:`~ihpe_ros.errors.IntrinsicsError` when neither is usable. ``binning_*`` and ``roi`` are
-not applied (RealSense and most depth drivers leave them 0).
+:class:`~ihpe_ros.errors.IntrinsicsError` when neither is usable.
+
+The operational fields are applied as ``CameraInfo.msg`` defines them: the image is the ``roi``
+window of the calibrated ``width`` x ``height`` (full-resolution pixels; all zeros is the whole
+image), then binned by ``binning_x`` x ``binning_y`` (0 and 1 are no binning). The principal point
+moves by the window's offset and both are scaled to the binned pixels, whose centres lie at
+``binning * (u + 0.5) - 0.5`` of the full-resolution ones (:meth:`Intrinsics.scaled`'s
+convention; image_geometry's ``cx / binning`` differs by a quarter pixel at 2x2). RealSense and
+most depth drivers leave these fields 0.
 """
 
 from __future__ import annotations
@@ -61,6 +68,7 @@ __all__ = [
     'DECODE_REASONS',
     'DEPTH_ENCODINGS',
     'ENCODINGS',
+    'MAX_BINNING',
     'MAX_PIXELS',
     'Encoding',
     'decode_depth',
@@ -322,4 +330,42 @@ def intrinsics_from_camera_info(info: object, image_size: tuple[int, int] | None
     if width <= 0 or height <= 0:
         raise IntrinsicsError(f'CameraInfo has no image size: {width}x{height}')
     fx, fy, cx, cy = params
-    return Intrinsics(fx, fy, cx, cy, width, height)
+    x0, y0, width, height = _roi_window(getattr(info, 'roi', None), width, height)
+    bx, by = _binning(info, 'binning_x'), _binning(info, 'binning_y')
+    if width < bx or height < by:
+        raise IntrinsicsError(f'CameraInfo window {width}x{height} is smaller than its binning '
+                              f'{bx}x{by}')
+    return Intrinsics(fx / bx, fy / by, (cx - x0 + 0.5) / bx - 0.5, (cy - y0 + 0.5) / by - 0.5,
+                      width // bx, height // by)
+
+
+#: Largest ``binning_x`` / ``binning_y`` taken (cameras bin by 2, 4 or 8).
+MAX_BINNING = 16
+
+
+def _binning(info: object, name: str) -> int:
+    """A CameraInfo's ``binning_x`` or ``binning_y`` as a factor (0 and 1 are no binning)."""
+    value = getattr(info, name, 0) or 0
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise IntrinsicsError(f'CameraInfo {name} must be an integer, got {value!r}')
+    if not 0 <= value <= MAX_BINNING:
+        raise IntrinsicsError(f'CameraInfo {name} = {value} is outside 0..{MAX_BINNING}')
+    return max(1, int(value))
+
+
+def _roi_window(roi: object, width: int, height: int) -> tuple[int, int, int, int]:
+    """``(x_offset, y_offset, width, height)`` of a CameraInfo's ``roi`` in the calibrated
+    ``width`` x ``height`` image (the whole image when ``roi`` is absent or its size is 0)."""
+    if roi is None:
+        return 0, 0, width, height
+    fields = [getattr(roi, name, 0) or 0 for name in ('x_offset', 'y_offset', 'width', 'height')]
+    if any(isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0 for v in fields):
+        raise IntrinsicsError(f'CameraInfo roi fields must be non-negative integers, got {fields}')
+    x0, y0, w, h = (int(v) for v in fields)
+    if w == 0 or h == 0:
+        # CameraInfo.msg: the default roi (all zeros) is the full resolution.
+        return 0, 0, width, height
+    if x0 + w > width or y0 + h > height:
+        raise IntrinsicsError(f'CameraInfo roi {w}x{h} at ({x0}, {y0}) lies outside the '
+                              f'calibrated {width}x{height} image')
+    return x0, y0, w, h

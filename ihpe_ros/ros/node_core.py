@@ -6,8 +6,9 @@
   the worker calls :meth:`TrackerCore.process_pending`, which processes the newest frame only.
   Latency is therefore bounded by about one frame's processing time, whatever the camera rate.
   Replay calls :meth:`TrackerCore.process` on every frame (nothing is dropped).
-* **camera_info cache**: :meth:`TrackerCore.on_camera_info` keeps the last valid intrinsics; a
-  CameraInfo whose size differs from the image by one common factor (binned stream) is scaled.
+* **camera_info cache**: :meth:`TrackerCore.on_camera_info` keeps the last valid intrinsics (of the
+  window its ``roi`` and binning describe); one whose size differs from the image by one common
+  factor (a binned stream) is scaled.
 * **Rejections** are counted per reason (:data:`REJECT_REASONS`) and reported by the optional
   ``log(reason, text)`` callback; no exception escapes :meth:`process` / :meth:`on_camera_info`.
 * **Diagnostics**: :meth:`TrackerCore.diagnostics` builds a ``diagnostic_msgs/DiagnosticArray``

@@ -70,11 +70,12 @@ def image(depth, sec=1, nanosec=0, frame='cam_depth', enc='16UC1', **change):
                  header=F.new('std_msgs/msg/Header', stamp=stamp, frame_id=frame), **fields)
 
 
-def info(k=K, width=80, height=60, p=None):
-    """A CameraInfo as drivers fill it: ``K`` and ``P = [K|0]`` (or the given ``p``)."""
+def info(k=K, width=80, height=60, p=None, **fields):
+    """A CameraInfo as drivers fill it: ``K`` and ``P = [K|0]`` (or the given ``p``); other
+    fields (``binning_x``, ``roi`` ...) as given."""
     k = np.asarray(k, float)
     if p is None:
         p = np.zeros(12)
         p[[0, 1, 2, 4, 5, 6, 8, 9, 10]] = k
     return F.new('sensor_msgs/msg/CameraInfo', width=width, height=height, k=k,
-                 p=np.asarray(p, float))
+                 p=np.asarray(p, float), **fields)
