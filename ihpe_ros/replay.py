@@ -196,7 +196,7 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
     storage : {'mcap', 'sqlite3'}
     progress : bool
         Show a progress bar on stderr.
-    config : TrackerConfig, optional
+    config : NodeConfig, optional
     diagnostics_period_s : float
         Bag-time interval between ``/diagnostics`` messages.
 

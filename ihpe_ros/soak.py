@@ -134,7 +134,7 @@ def soak(frames: int = 20000, models: str | Path | None = None, pool: int = 120,
     SoakResult
     """
     from ihpe_ros.ros.messages import RosbagsFactory
-    from ihpe_ros.ros.node_core import TrackerConfig, TrackerCore
+    from ihpe_ros.ros.node_core import NodeConfig, TrackerCore
 
     if frames < 10:
         raise ValueError(f'a soak needs at least 10 frames, got {frames}')
@@ -142,7 +142,7 @@ def soak(frames: int = 20000, models: str | Path | None = None, pool: int = 120,
     if tracker is None:
         from ihpe_ros.tracker import HandTracker
         tracker = HandTracker(models)
-    core = TrackerCore(factory, tracker=tracker, config=TrackerConfig())
+    core = TrackerCore(factory, tracker=tracker, config=NodeConfig())
     pool_msgs, info = _frame_pool(pool, seed)
     warmup = max(len(pool_msgs), min(500, frames // 10)) if warmup is None else int(warmup)
     period = 33_333_333

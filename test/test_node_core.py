@@ -15,13 +15,13 @@ from ihpe_test_doubles import BlobTracker, K, disk, image, info  # noqa: E402
 
 from ihpe_ros.ros.gestures import decode_fingertips  # noqa: E402
 from ihpe_ros.ros.messages import RosbagsFactory  # noqa: E402
-from ihpe_ros.ros.node_core import TrackerConfig, TrackerCore  # noqa: E402
+from ihpe_ros.ros.node_core import NodeConfig, TrackerCore  # noqa: E402
 
 F = RosbagsFactory()
 
 
 def core(**config):
-    return TrackerCore(F, tracker=BlobTracker(), config=TrackerConfig(**config))
+    return TrackerCore(F, tracker=BlobTracker(), config=NodeConfig(**config))
 
 
 def test_no_camera_info_then_hand():
@@ -58,7 +58,7 @@ def test_no_hand_messages():
 
 def test_folded_encoding_and_debug_image():
     c = TrackerCore(F, tracker=BlobTracker(stretched=(True, False, False, False, True)),
-                    config=TrackerConfig(publish_debug_image=True))
+                    config=NodeConfig(publish_debug_image=True))
     c.on_camera_info(info())
     out = c.process(image(disk()))
     texts = [m.text for m in out.fingertips.markers]
@@ -190,7 +190,7 @@ def test_other_parameter_changes_keep_the_smoothing_state():
 def test_node_settings_reach_the_real_tracker():
     from ihpe_ros.ros.node_core import default_tracker_factory
 
-    tracker = default_tracker_factory(TrackerConfig(
+    tracker = default_tracker_factory(NodeConfig(
         min_depth_m=0.2, max_depth_m=0.9, refine=False, verify_fingers=False,
         learned_naming=False, cascade_starts=5, vote_radius_mm=12.0))
     settings = tracker.config

@@ -34,9 +34,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ihpe_ros.replay import replay_bag
-    from ihpe_ros.ros.node_core import TrackerConfig
+    from ihpe_ros.ros.node_core import NodeConfig
 
-    config = TrackerConfig(publish_debug_image=args.debug_image, smoothing=args.smoothing,
+    config = NodeConfig(publish_debug_image=args.debug_image, smoothing=args.smoothing,
                            model_dir=args.model_dir)
     summary = replay_bag(args.bag, args.output, gestures=args.gestures,
                          depth_topic=args.depth_topic, info_topic=args.info_topic,

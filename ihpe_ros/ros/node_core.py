@@ -39,7 +39,7 @@ from ihpe_ros.ros.image_codec import DECODE_REASONS, decode_depth, intrinsics_fr
 from ihpe_ros.ros.messages import MessageFactory, Stamp
 from ihpe_ros.ros.smoothing import OneEuroFilter
 
-__all__ = ['REJECT_REASONS', 'CoreStats', 'FrameOutput', 'TrackerConfig', 'TrackerCore']
+__all__ = ['REJECT_REASONS', 'CoreStats', 'FrameOutput', 'NodeConfig', 'TrackerCore']
 
 #: Why a frame (or a CameraInfo) can be rejected; the keys of ``CoreStats.rejected``.
 REJECT_REASONS = DECODE_REASONS + (
@@ -57,8 +57,12 @@ OK, WARN, ERROR = 0, 1, 2
 
 
 @dataclass
-class TrackerConfig:
-    """Settings of :class:`TrackerCore` (the node's parameters of the same names)."""
+class NodeConfig:
+    """Settings of :class:`TrackerCore`: the node's parameters of the same names, in ROS units.
+
+    :func:`default_tracker_factory` turns the tracking ones into the tracker's own
+    :class:`ihpe_ros.tracker.TrackerConfig` (mm, per-stage parameter objects).
+    """
 
     publish_debug_image: bool = False
     smoothing: bool = False
@@ -112,7 +116,7 @@ class FrameOutput:
     processing_ms: float = 0.0
 
 
-def default_tracker_factory(config: TrackerConfig) -> Any:
+def default_tracker_factory(config: NodeConfig) -> Any:
     """Create the real tracker with the node's settings (``ihpe_ros.tracker`` imported lazily)."""
     try:
         from ihpe_ros import tracker as tracking
@@ -151,10 +155,10 @@ class TrackerCore:
     tracker : object with ``track_mm(depth_mm, intrinsics) -> TrackResult``, optional
         Default: :func:`default_tracker_factory` of ``config``, created on first use or by
         :meth:`ensure_tracker`. It receives depth as (H, W) float32 mm, 0 = invalid.
-    config : TrackerConfig, optional
+    config : NodeConfig, optional
     log : callable(reason: str, text: str), optional
         Told about every rejection and error (the node logs it throttled).
-    tracker_factory : callable(TrackerConfig) -> tracker, optional
+    tracker_factory : callable(NodeConfig) -> tracker, optional
         Used instead of :func:`default_tracker_factory` when ``tracker`` is None.
     diagnostic_name : str
         The ``DiagnosticStatus`` name; the node gives ``'<its full name>: hand tracker'`` (the
@@ -162,12 +166,12 @@ class TrackerCore:
     """
 
     def __init__(self, factory: MessageFactory, tracker: Any = None,
-                 config: TrackerConfig | None = None,
+                 config: NodeConfig | None = None,
                  log: Callable[[str, str], None] | None = None,
-                 tracker_factory: Callable[[TrackerConfig], Any] | None = None,
+                 tracker_factory: Callable[[NodeConfig], Any] | None = None,
                  diagnostic_name: str = DIAGNOSTIC_NAME) -> None:
         self.factory = factory
-        self.config = config or TrackerConfig()
+        self.config = config or NodeConfig()
         self._tracker = tracker
         self._tracker_factory = tracker_factory or default_tracker_factory
         self._log = log
@@ -182,7 +186,7 @@ class TrackerCore:
         self.configure(self.config)
 
     # -- setup -------------------------------------------------------------------------------
-    def configure(self, config: TrackerConfig) -> None:
+    def configure(self, config: NodeConfig) -> None:
         """Apply (new) settings; a changed smoothing setting restarts the filter (any other
         change keeps it and its state)."""
         old, self.config = self._smoothing, config

@@ -43,7 +43,7 @@ except ImportError as _err:  # no ROS 2 environment: main() explains, nothing el
 else:
     _IMPORT_ERROR = None
 
-from ihpe_ros.ros.node_core import TrackerConfig, TrackerCore
+from ihpe_ros.ros.node_core import NodeConfig, TrackerCore
 
 __all__ = ['DEPTH_TOPIC', 'INFO_TOPIC', 'PARAMETERS', 'TrackerNode', 'main']
 
@@ -161,10 +161,10 @@ class TrackerNode(Node):
         """The node's name with its namespace, e.g. ``/left/hand_tracker``."""
         return self.get_namespace().rstrip('/') + '/' + self.get_name()
 
-    def _config(self, overrides: dict | None = None) -> TrackerConfig:
+    def _config(self, overrides: dict | None = None) -> NodeConfig:
         values = {name: self.get_parameter(name).value for name in PARAMETERS}
         values.update(overrides or {})
-        return TrackerConfig(
+        return NodeConfig(
             publish_debug_image=bool(values['publish_debug_image']),
             smoothing=bool(values['smoothing']),
             smoothing_min_cutoff=float(values['smoothing_min_cutoff']),
