@@ -14,9 +14,7 @@ arrays by node id -- with the trees concatenated and their node ids made global:
   stacked into one to be evaluated in a single traversal; 0 for a single forest).
 
 A forest's prediction is the mean of its trees' leaf values, as in scikit-learn. Inference loops
-over depth levels (at most ``max_depth`` vectorised steps), never over samples or trees; only a
-walk of a few trees (one sample through a cascade stage's 8) runs node by node in Python, where
-twenty levels of numpy calls would cost more than the walk itself.
+over depth levels (at most ``max_depth`` vectorised steps), never over samples or trees.
 """
 
 from __future__ import annotations
@@ -31,10 +29,6 @@ __all__ = ['CompactForest', 'FOREST_ARRAYS', 'train_forest']
 #: Array names of a forest in a model file, with their dtypes' kinds.
 FOREST_ARRAYS = ('children_left', 'children_right', 'feature', 'threshold', 'leaf_index',
                  'values', 'roots', 'tree_group')
-
-#: Walks of at most this many (sample, tree) pairs go node by node in Python: about 2.5 us a
-#: tree against about 40 us for the vectorised levels, whatever their number (break-even near 16).
-SCALAR_WALK_MAX_PAIRS = 12
 
 
 def _float32_floor(threshold: np.ndarray) -> np.ndarray:
@@ -113,7 +107,6 @@ class CompactForest:
         self._child[0::2] = np.where(leaf, ids, self.children_left)
         self._child[1::2] = np.where(leaf, ids, self.children_right)
         self._roots = self.roots.astype(np.intp)
-        self._root_list = [int(r) for r in self._roots]
         counts = np.bincount(self.tree_group, minlength=self.n_groups)
         self._tree_weight = (1.0 / counts[self.tree_group]).astype(np.float32)
         # Trees sorted by group, equal counts: average by a reshape.
@@ -403,8 +396,6 @@ class CompactForest:
         feature, threshold, child = self._feature, self._threshold, self._child
         # ndarray.take rather than fancy indexing: the same gather with less per-call overhead
         # (a third less time per level on these small index arrays).
-        if n * self.n_trees <= SCALAR_WALK_MAX_PAIRS:
-            return self._finish(self._walk_nodes(flat, n), n)
         if n == 1:
             node = self._roots
             for _ in range(self.max_depth):
@@ -417,31 +408,6 @@ class CompactForest:
             go_right = flat.take(base + feature.take(node)) > threshold.take(node)
             node = child.take(2 * node + go_right)
         return self._finish(node, n)
-
-    def _walk_nodes(self, flat: np.ndarray, n: int) -> np.ndarray:
-        """The leaves :meth:`predict`'s vectorised levels reach, found node by node.
-
-        ``flat`` is ``X`` (n, n_features) float32 flattened; returns (n * n_trees,) intp,
-        sample-major. Each step is ``child[2 * node + (x > threshold)]``, as in the levels; a
-        walk stops at its leaf (whose children are itself) or after ``max_depth`` steps.
-        """
-        # Memoryview items are Python ints and floats: a float32 read as a double compares as
-        # the float32 does (NaN goes left).
-        x = memoryview(flat)
-        child = memoryview(self._child)
-        feature = memoryview(self._feature)
-        threshold = memoryview(self._threshold)
-        leaves = []
-        for sample in range(n):
-            base = sample * self.n_features
-            for node in self._root_list:
-                for _ in range(self.max_depth):
-                    nxt = child[2 * node + (x[base + feature[node]] > threshold[node])]
-                    if nxt == node:
-                        break
-                    node = nxt
-                leaves.append(node)
-        return np.array(leaves, dtype=np.intp)
 
     def predict_lazy(self, feature_fn: Callable[[np.ndarray, np.ndarray], np.ndarray],
                      n_samples: int = 1) -> np.ndarray:

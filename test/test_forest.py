@@ -66,34 +66,6 @@ def test_nan_features_go_left_in_every_traversal():
     assert not np.allclose(forest.predict(nan), forest.predict(-minus_inf))
 
 
-@pytest.mark.parametrize('n_trees', [1, 4, 12])
-def test_the_node_by_node_walk_reaches_the_leaves_of_the_vectorised_levels(monkeypatch, n_trees):
-    """Few (sample, tree) pairs are walked node by node in Python; on every sample (on
-    thresholds, NaN, +-inf) the leaves are those of the vectorised levels, bit for bit."""
-    import ihpe_ros.forest as forest_module
-
-    X, y = _data(400, 12)
-    forest, used = CompactForest.from_sklearn(train_forest(X, y, n_trees=n_trees, max_depth=20,
-                                                           max_features=6, random_state=3))
-    Xt = _data(60, 12, seed=9)[0][:, used]
-    Xt[1, :] = np.nan
-    Xt[2, ::2] = np.inf
-    Xt[3, 1::2] = -np.inf
-    Xt[4, forest.feature[forest.roots]] = forest.threshold[forest.roots]
-    assert n_trees <= forest_module.SCALAR_WALK_MAX_PAIRS
-    walked = [forest.predict(Xt[i:i + 1]) for i in range(len(Xt))]
-    monkeypatch.setattr(forest_module, 'SCALAR_WALK_MAX_PAIRS', 0)
-    for i, row in enumerate(walked):
-        np.testing.assert_array_equal(row, forest.predict(Xt[i:i + 1]))
-    # Several samples per walk (sample-major, like the levels) and the depth check.
-    monkeypatch.setattr(forest_module, 'SCALAR_WALK_MAX_PAIRS', 10 ** 6)
-    np.testing.assert_array_equal(np.concatenate(walked), forest.predict(Xt))
-    arrays = forest.to_arrays()
-    arrays['meta'] = np.array([forest.n_features, forest.max_depth - 3], np.int64)
-    with pytest.raises(ValueError, match='deeper than its recorded max_depth'):
-        CompactForest.from_arrays(arrays).predict(Xt)
-
-
 def test_feature_ids_keep_only_used_columns():
     X, y = _data(300, 30)
     model = train_forest(X, y, n_trees=2, max_depth=2, max_features=30)
