@@ -576,6 +576,172 @@ def _level_order_table(forest: CompactForest, offsets: np.ndarray) -> tuple:
     return steps, probes, values, new_roots, old_ids, reach
 
 
+def _search_box(intrinsics: Intrinsics, joints_mm: np.ndarray, reach_mm: float,
+                shape: tuple[int, int]) -> tuple[slice, slice]:
+    """The box of pixels around the joints' projections: ``reach_mm`` each way at their depth.
+
+    Parameters
+    ----------
+    intrinsics : Intrinsics
+    joints_mm : ndarray of shape (J, 3), float64, mm, camera optical frame
+        Finite; a depth below 1 mm counts as 1 mm.
+    reach_mm : float
+        The box holds every pixel within ``reach_mm * fx / z`` pixels (``z`` the joint's
+        depth, mm), in u and in v, of some joint's projection.
+    shape : (H, W)
+        The image's size, pixels.
+
+    Returns
+    -------
+    rows, columns : slice
+        The box ``[rows, columns]``, clipped to the image; empty (stop == start) when the
+        joints project off it.
+    """
+    uvz = intrinsics.project(joints_mm)
+    z = np.maximum(uvz[:, 2], 1.0)
+    reach_px = reach_mm * intrinsics.fx / z
+    h, w = shape
+    u0 = int(max(0, np.floor((uvz[:, 0] - reach_px).min())))
+    u1 = int(min(w, np.ceil((uvz[:, 0] + reach_px).max()) + 1))
+    v0 = int(max(0, np.floor((uvz[:, 1] - reach_px).min())))
+    v1 = int(min(h, np.ceil((uvz[:, 1] + reach_px).max()) + 1))
+    return slice(v0, max(v1, v0)), slice(u0, max(u1, u0))
+
+
+def _hand_pixels(depth_mm: np.ndarray, mask: np.ndarray,
+                 box: tuple[slice, slice]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The hand pixels with valid depth inside a box, in raster order.
+
+    Parameters
+    ----------
+    depth_mm : ndarray of shape (H, W), float32, mm (0 invalid)
+    mask : ndarray of shape (H, W), bool
+        Hand mask.
+    box : (rows, columns) slices
+        From :func:`_search_box`; may be empty.
+
+    Returns
+    -------
+    u, v : ndarray of shape (N,), intp
+        Column and row of each pixel in the whole image.
+    depth : ndarray of shape (N,), float32, mm
+        Its depth (``depth_mm``'s dtype), positive.
+    """
+    box_depth = depth_mm[box]
+    valid = mask[box] & (box_depth > 0)
+    v, u = np.nonzero(valid)
+    depth = box_depth[valid]
+    u += box[1].start
+    v += box[0].start
+    return u, v, depth
+
+
+def _back_project(u: np.ndarray, v: np.ndarray, depth_mm: np.ndarray,
+                  intrinsics: Intrinsics) -> np.ndarray:
+    """Surface points of pixels, as :meth:`Intrinsics.unproject` computes them (float64).
+
+    Written into one array, without the copies ``unproject(column_stack(...))`` makes.
+
+    Parameters
+    ----------
+    u, v : ndarray of shape (N,), int
+        Pixel column and row.
+    depth_mm : ndarray of shape (N,), float32, mm
+    intrinsics : Intrinsics
+
+    Returns
+    -------
+    ndarray of shape (N, 3), float64, mm, camera optical frame
+    """
+    points = np.empty((u.size, 3), dtype=np.float64)
+    points[:, 2] = depth_mm
+    z = points[:, 2]
+    np.multiply(u - intrinsics.cx, z, out=points[:, 0])
+    points[:, 0] /= intrinsics.fx
+    np.multiply(v - intrinsics.cy, z, out=points[:, 1])
+    points[:, 1] /= intrinsics.fy
+    return points
+
+
+def _choose_voters(candidates: np.ndarray, joint: np.ndarray, distance_mm: np.ndarray,
+                   radius_mm: float, min_votes: int,
+                   max_voters: int) -> tuple[np.ndarray, np.ndarray]:
+    """The voters of each joint, by the rules of :class:`VotingParams`.
+
+    A joint's voters are its candidates closer than ``radius_mm``; with fewer than
+    ``min_votes`` of them, all its candidates; with still fewer, none. At most ``max_voters``
+    are kept, the nearest (ties in the order of ``candidates``).
+
+    Parameters
+    ----------
+    candidates : ndarray of shape (C,), intp
+        Pixel indices; each pixel's nearest joint is one to update and lies within twice
+        ``radius_mm``.
+    joint : ndarray of shape (C,), intp
+        Nearest joint of each candidate, 0 to 20.
+    distance_mm : ndarray of shape (C,), float64, mm
+        Distance of each candidate's surface point to that joint.
+    radius_mm : float
+    min_votes, max_voters : int
+
+    Returns
+    -------
+    voters : ndarray of shape (V,), intp
+        The chosen entries of ``candidates``, sorted by joint, then by distance.
+    votes : ndarray of shape (21,), int64
+        Voters of each joint (``votes.sum() == V``).
+    """
+    near = distance_mm < radius_mm
+    own = np.bincount(joint, minlength=NUM_JOINTS)
+    inside = np.bincount(joint[near], minlength=NUM_JOINTS)
+    enough = inside >= min_votes
+    votes = np.where(enough, inside, np.where(own >= min_votes, own, 0))
+    votes = np.minimum(votes, max(int(max_voters), 0))
+    # Only the pixels that can vote are sorted: those inside the radius of a joint with enough
+    # of them, all of a joint without (the others' order does not matter). Sorted by joint then
+    # distance, a joint's voters are the first of its run.
+    can = (near | ~enough[joint]) & (votes[joint] > 0)
+    candidates, joint, distance_mm = candidates[can], joint[can], distance_mm[can]
+    order = np.lexsort((distance_mm, joint))
+    candidates, joint = candidates[order], joint[order]
+    run = np.bincount(joint, minlength=NUM_JOINTS)
+    rank = np.arange(candidates.size) - (np.cumsum(run) - run)[joint]
+    return candidates[rank < votes[joint]], votes
+
+
+def _average_ballots(ballots_mm: np.ndarray, count: np.ndarray,
+                     weight: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Mean of each joint's ballots and their spread about it.
+
+    Parameters
+    ----------
+    ballots_mm : ndarray of shape (V, 3), float64, mm
+        The votes, grouped by joint: the first ``count[0]``, then the next ``count[1]``, ...
+    count : ndarray of shape (K,), int
+        Ballots of each voted joint, all positive, summing to V.
+    weight : ndarray of shape (V,), float64, optional
+        Weight of each ballot (normalised per joint here); None for the plain mean.
+
+    Returns
+    -------
+    estimate : ndarray of shape (K, 3), float64, mm
+        The (weighted) mean of each joint's ballots.
+    spread : ndarray of shape (K,), float64, mm
+        Root-mean-square distance of the ballots to their estimate (unweighted).
+    """
+    starts = np.cumsum(count) - count
+    if weight is None:
+        estimate = np.add.reduceat(ballots_mm, starts, axis=0) / count[:, None]
+    else:
+        total = np.maximum(np.add.reduceat(weight, starts), 1e-12)
+        weight = weight / np.repeat(total, count)
+        estimate = np.add.reduceat(ballots_mm * weight[:, None], starts, axis=0)
+    residual = ballots_mm - np.repeat(estimate, count, axis=0)
+    residual *= residual
+    squared = residual[:, 0] + residual[:, 1] + residual[:, 2]       # np.sum(r ** 2, axis=1)
+    return estimate, np.sqrt(np.add.reduceat(squared, starts) / count)
+
+
 def vote_joints(forest: VotingForest, depth_mm: np.ndarray, mask: np.ndarray,
                 intrinsics: Intrinsics, pose_mm: np.ndarray, update: np.ndarray,
                 params: VotingParams = VotingParams(),
@@ -602,98 +768,46 @@ def vote_joints(forest: VotingForest, depth_mm: np.ndarray, mask: np.ndarray,
     VoteResult
     """
     pose = np.asarray(pose_mm, dtype=np.float64)
-    joints = pose.astype(np.float32)
-    refined = np.zeros(NUM_JOINTS, bool)
-    votes = np.zeros(NUM_JOINTS, np.int64)
-    spread = np.zeros(NUM_JOINTS, np.float32)
-    # The joints to update, sorted and without repeats (np.unique's result, without its cost).
+    # The pose as given, no joint refined; the voted joints are filled in at the end.
+    result = VoteResult(pose.astype(np.float32), np.zeros(NUM_JOINTS, bool),
+                        np.zeros(NUM_JOINTS, np.int64), np.zeros(NUM_JOINTS, np.float32))
+    # The joints to update as flags (np.unique's sorted result, without its cost).
     votable = np.zeros(NUM_JOINTS, bool)
     votable[np.asarray(update, dtype=np.intp)] = True
-    update = np.flatnonzero(votable)
-    if update.size == 0 or not np.all(np.isfinite(pose)):
-        return VoteResult(joints, refined, votes, spread)
+    if not votable.any() or not np.all(np.isfinite(pose)):
+        return result
 
-    # Candidate pixels: the hand pixels in the image box around the joints to update.
     search_mm = 2.0 * params.radius_mm
-    uvz = intrinsics.project(pose[update])
-    z = np.maximum(uvz[:, 2], 1.0)
-    reach_px = search_mm * intrinsics.fx / z
-    h, w = depth_mm.shape
-    u0 = int(max(0, np.floor((uvz[:, 0] - reach_px).min())))
-    u1 = int(min(w, np.ceil((uvz[:, 0] + reach_px).max()) + 1))
-    v0 = int(max(0, np.floor((uvz[:, 1] - reach_px).min())))
-    v1 = int(min(h, np.ceil((uvz[:, 1] + reach_px).max()) + 1))
-    if u1 <= u0 or v1 <= v0:
-        return VoteResult(joints, refined, votes, spread)
-    box_depth = depth_mm[v0:v1, u0:u1]
-    valid = mask[v0:v1, u0:u1] & (box_depth > 0)
-    vv, uu = np.nonzero(valid)
-    if uu.size == 0:
-        return VoteResult(joints, refined, votes, spread)
-    pixel_depth = box_depth[valid]
-    uu += u0
-    vv += v0
-    # Surface points, as Intrinsics.unproject computes them (float64).
-    points = np.empty((uu.size, 3), dtype=np.float64)
-    points[:, 2] = pixel_depth
-    z = points[:, 2]
-    np.multiply(uu - intrinsics.cx, z, out=points[:, 0])
-    points[:, 0] /= intrinsics.fx
-    np.multiply(vv - intrinsics.cy, z, out=points[:, 1])
-    points[:, 1] /= intrinsics.fy
-    nearest, nearest_distance = _nearest_joints(points, pose)
-    candidates = np.flatnonzero(votable[nearest] & (nearest_distance < search_mm))
+    box = _search_box(intrinsics, pose[votable], search_mm, depth_mm.shape)
+    u, v, pixel_depth = _hand_pixels(depth_mm, mask, box)
+    if u.size == 0:
+        return result
+    points = _back_project(u, v, pixel_depth, intrinsics)
+    nearest, distance = _nearest_joints(points, pose)
+    candidates = np.flatnonzero(votable[nearest] & (distance < search_mm))
     if candidates.size == 0:
-        return VoteResult(joints, refined, votes, spread)
-
-    # Choose the voters of each joint: within the radius, or twice it when too few; at most
-    # max_voters, the nearest. Sorted by joint then distance, a joint's pixels inside the radius
-    # are the first of its run.
-    cand_joint = nearest[candidates]
-    cand_distance = nearest_distance[candidates]
-    near = cand_distance < params.radius_mm
-    own = np.bincount(cand_joint, minlength=NUM_JOINTS)
-    inside = np.bincount(cand_joint[near], minlength=NUM_JOINTS)
-    enough = inside >= params.min_votes
-    take = np.where(enough, inside, np.where(own >= params.min_votes, own, 0))
-    take = np.minimum(take, max(int(params.max_voters), 0))
-    # Only the pixels that can vote are sorted: those inside the radius of a joint with enough
-    # of them, all of a joint without (the others' order does not matter).
-    can = (near | ~enough[cand_joint]) & (take[cand_joint] > 0)
-    candidates, cand_joint, cand_distance = candidates[can], cand_joint[can], cand_distance[can]
-    order = np.lexsort((cand_distance, cand_joint))
-    candidates, cand_joint = candidates[order], cand_joint[order]
-    run = np.bincount(cand_joint, minlength=NUM_JOINTS)
-    rank = np.arange(candidates.size) - (np.cumsum(run) - run)[cand_joint]
-    keep = rank < take[cand_joint]
-    voters = candidates[keep]
+        return result
+    voters, votes = _choose_voters(candidates, nearest[candidates], distance[candidates],
+                                   params.radius_mm, params.min_votes, params.max_voters)
     if voters.size == 0:
-        return VoteResult(joints, refined, votes, spread)
-    voted = np.flatnonzero(take)                                       # ascending joints
-    count = take[voted]
-    starts = np.cumsum(count) - count
+        return result
 
-    voter_pixels = np.column_stack([uu[voters], vv[voters]])
-    voter_depth = pixel_depth[voters].astype(np.float32)
     # Without a feature image, it is made only where the probes land.
-    offsets = forest.predict_offsets(feature_image, voter_pixels, voter_depth, intrinsics.fx,
+    offsets = forest.predict_offsets(feature_image, np.column_stack([u[voters], v[voters]]),
+                                     pixel_depth[voters].astype(np.float32), intrinsics.fx,
                                      source=(depth_mm, mask))
     ballots = points[voters] + offsets.astype(np.float64)
+    weight = None
     if params.weighting == 'distance':
-        weight = np.exp(-0.5 * (nearest_distance[voters] / params.sigma_mm) ** 2)
-        total = np.maximum(np.add.reduceat(weight, starts), 1e-12)
-        weight = weight / np.repeat(total, count)
-        estimate = np.add.reduceat(ballots * weight[:, None], starts, axis=0)
-    else:
-        estimate = np.add.reduceat(ballots, starts, axis=0) / count[:, None]
-    residual = ballots - np.repeat(estimate, count, axis=0)
-    residual *= residual
-    squared = residual[:, 0] + residual[:, 1] + residual[:, 2]       # np.sum(r ** 2, axis=1)
-    joints[voted] = estimate
-    refined[voted] = True
-    votes[voted] = count
-    spread[voted] = np.sqrt(np.add.reduceat(squared, starts) / count)
-    return VoteResult(joints, refined, votes, spread)
+        weight = np.exp(-0.5 * (distance[voters] / params.sigma_mm) ** 2)
+    voted = np.flatnonzero(votes)                                      # ascending joints
+    count = votes[voted]
+    estimate, spread = _average_ballots(ballots, count, weight)
+    result.joints_mm[voted] = estimate
+    result.refined[voted] = True
+    result.votes[voted] = count
+    result.spread_mm[voted] = spread
+    return result
 
 
 def _feature_image_around(depth_mm: np.ndarray, mask: np.ndarray, pixels_uv: np.ndarray,

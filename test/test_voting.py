@@ -289,3 +289,33 @@ def test_level_order_numbers_every_node_once_with_the_children_side_by_side(tiny
     np.testing.assert_array_equal(left[~split], np.flatnonzero(~split))
     # Level by level: a node's children come after it.
     assert np.all(left[split] > np.flatnonzero(split))
+
+
+@pytest.mark.parametrize('radius_mm, min_votes, max_voters',
+                         [(10.0, 3, 32), (6.0, 3, 5), (10.0, 28, 64), (10.0, 40, 32),
+                          (10.0, 55, 64), (10.0, 1, 0)])
+def test_choose_voters_follows_the_radius_min_votes_and_max_voters_rules(radius_mm, min_votes,
+                                                                          max_voters):
+    from ihpe_ros.voting import _choose_voters
+
+    rng = np.random.default_rng(5)
+    joint = rng.choice(VOTABLE_JOINTS[:6], 300)
+    # Whole millimetres, so many distances tie (the earlier candidate goes first).
+    distance = np.floor(rng.uniform(0.0, 2.0 * radius_mm, joint.size))
+    candidates = np.sort(rng.choice(5000, joint.size, replace=False))
+    voters, votes = _choose_voters(candidates, joint, distance, radius_mm, min_votes,
+                                   max_voters)
+    want, want_votes = [], np.zeros(21, np.int64)
+    for j in range(21):
+        own = np.flatnonzero(joint == j)
+        chosen = own[distance[own] < radius_mm]
+        if chosen.size < min_votes:
+            chosen = own
+        if chosen.size < min_votes:
+            continue
+        chosen = chosen[np.argsort(distance[chosen], kind='stable')[:max_voters]]
+        want.extend(candidates[chosen])
+        want_votes[j] = chosen.size
+    np.testing.assert_array_equal(votes, want_votes)
+    np.testing.assert_array_equal(voters, np.array(want, dtype=np.intp))
+    assert votes.sum() == voters.size
