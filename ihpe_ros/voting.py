@@ -578,16 +578,20 @@ def _level_order_table(forest: CompactForest, offsets: np.ndarray) -> tuple:
 
 def _search_box(intrinsics: Intrinsics, joints_mm: np.ndarray, reach_mm: float,
                 shape: tuple[int, int]) -> tuple[slice, slice]:
-    """The box of pixels around the joints' projections: ``reach_mm`` each way at their depth.
+    """The box of pixels that can show a point within ``reach_mm`` of a joint.
+
+    A point ``d`` (``|d| <= r``) from a joint at ``(X, Y, Z)`` projects at most
+    ``f r sqrt(1 + (X / Z)^2) / (Z - r)`` pixels from the joint's projection along u (with
+    ``fx``; along v with ``fy`` and ``Y``): the nearer and more off-axis the point, the farther.
+    A joint nearer than ``reach_mm`` (or behind the camera) can see such points anywhere: the
+    box is then the whole image.
 
     Parameters
     ----------
     intrinsics : Intrinsics
     joints_mm : ndarray of shape (J, 3), float64, mm, camera optical frame
-        Finite; a depth below 1 mm counts as 1 mm.
+        Finite.
     reach_mm : float
-        The box holds every pixel within ``reach_mm * fx / z`` pixels (``z`` the joint's
-        depth, mm), in u and in v, of some joint's projection.
     shape : (H, W)
         The image's size, pixels.
 
@@ -597,14 +601,19 @@ def _search_box(intrinsics: Intrinsics, joints_mm: np.ndarray, reach_mm: float,
         The box ``[rows, columns]``, clipped to the image; empty (stop == start) when the
         joints project off it.
     """
-    uvz = intrinsics.project(joints_mm)
-    z = np.maximum(uvz[:, 2], 1.0)
-    reach_px = reach_mm * intrinsics.fx / z
     h, w = shape
-    u0 = int(max(0, np.floor((uvz[:, 0] - reach_px).min())))
-    u1 = int(min(w, np.ceil((uvz[:, 0] + reach_px).max()) + 1))
-    v0 = int(max(0, np.floor((uvz[:, 1] - reach_px).min())))
-    v1 = int(min(h, np.ceil((uvz[:, 1] + reach_px).max()) + 1))
+    x, y, z = joints_mm[:, 0], joints_mm[:, 1], joints_mm[:, 2]
+    if not np.all(z > reach_mm):
+        return slice(0, h), slice(0, w)
+    u = intrinsics.fx * x / z + intrinsics.cx
+    v = intrinsics.fy * y / z + intrinsics.cy
+    shrink = reach_mm / (z - reach_mm)
+    reach_u = intrinsics.fx * shrink * np.sqrt(1.0 + (x / z) ** 2)
+    reach_v = intrinsics.fy * shrink * np.sqrt(1.0 + (y / z) ** 2)
+    u0 = int(max(0, np.floor((u - reach_u).min())))
+    u1 = int(min(w, np.ceil((u + reach_u).max()) + 1))
+    v0 = int(max(0, np.floor((v - reach_v).min())))
+    v1 = int(min(h, np.ceil((v + reach_v).max()) + 1))
     return slice(v0, max(v1, v0)), slice(u0, max(u1, u0))
 
 

@@ -319,3 +319,44 @@ def test_choose_voters_follows_the_radius_min_votes_and_max_voters_rules(radius_
     np.testing.assert_array_equal(votes, want_votes)
     np.testing.assert_array_equal(voters, np.array(want, dtype=np.intp))
     assert votes.sum() == voters.size
+
+
+def test_the_search_box_holds_every_pixel_a_point_within_reach_projects_to():
+    """Points within the reach of near, off-axis joints land inside the box (the nearer and the
+    more off-axis, the farther from the joint's own projection); a joint nearer than the reach
+    gets the whole image."""
+    from ihpe_ros.camera import Intrinsics
+    from ihpe_ros.voting import _search_box
+
+    intr = Intrinsics(240.0, 300.0, 160.0, 120.0, 320, 240)
+    rng = np.random.default_rng(3)
+    for joint in ([55.0, -35.0, 100.0], [-25.0, 15.0, 45.0], [0.0, 0.0, 400.0]):
+        joints = np.array([joint])
+        rows, cols = _search_box(intr, joints, 20.0, (240, 320))
+        d = rng.normal(size=(20_000, 3))
+        d *= 20.0 * rng.uniform(0, 1, (len(d), 1)) ** (1 / 3) / np.linalg.norm(d, axis=1)[:, None]
+        u, v = np.floor(intr.project(joints + d)[:, :2] + 0.5).T
+        seen = (u >= 0) & (u < 320) & (v >= 0) & (v < 240)
+        assert seen.sum() > 1000
+        assert np.all((u[seen] >= cols.start) & (u[seen] < cols.stop))
+        assert np.all((v[seen] >= rows.start) & (v[seen] < rows.stop))
+    assert _search_box(intr, np.array([[5.0, 0.0, 15.0]]), 20.0, (240, 320)) == (
+        slice(0, 240), slice(0, 320))
+
+
+@pytest.mark.parametrize('z_mm', [0.0, -30.0, 5.0])
+def test_a_joint_at_or_behind_the_camera_does_not_break_voting(tiny_models_dir, test_frames,
+                                                                  z_mm):
+    model = VotingForest.load(tiny_models_dir)
+    frame = test_frames[0]
+    pose = frame.joints_mm.astype(np.float64).copy()
+    tips = FINGER_JOINTS[1, 1:]
+    pose[tips[-1]] = [40.0, 25.0, z_mm]
+    depth = frame.depth_mm.astype(np.float32)
+    result = vote_joints(model, depth, frame.mask, frame.intrinsics, pose, tips)
+    assert np.all(np.isfinite(result.joints_mm))
+    # The other joints of the finger are still voted for, from the whole image's pixels.
+    assert result.refined[tips[:-1]].any()
+    # That joint alone: no pixel is near it, nothing is refined.
+    alone = vote_joints(model, depth, frame.mask, frame.intrinsics, pose, tips[-1:])
+    assert not alone.refined.any()
