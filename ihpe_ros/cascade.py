@@ -152,6 +152,36 @@ def _crop(depth_mm: np.ndarray, mask: np.ndarray, intrinsics: Intrinsics,
     return image, intr
 
 
+def _mean_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """Mean Euclidean distance between corresponding points of ``a`` and ``b`` (..., 3), mm."""
+    return np.linalg.norm(a - b, axis=-1).mean()
+
+
+@dataclass
+class _TrainingSamples:
+    """What :meth:`CascadedHandRegressor.fit` trains a stage's forests on.
+
+    A sample is one initial pose of a training frame (``n_init`` per frame).
+
+    Attributes
+    ----------
+    images : list of N ndarray of shape (h + 2, w + 2), float32, mm
+        Padded feature image of each frame's hand box (:func:`_crop`).
+    intrinsics : list of N Intrinsics
+        The camera of each image (principal point moved into the box).
+    owner : ndarray of shape (S,), int
+        Frame of each sample.
+    fold : ndarray of shape (S,), int
+        Fold of each sample's frame, 0 to ``max(update_folds, 1) - 1``, for the out-of-fold
+        updates (``CascadedHandRegressor._train_stage``).
+    """
+
+    images: list[np.ndarray]
+    intrinsics: list[Intrinsics]
+    owner: np.ndarray
+    fold: np.ndarray
+
+
 class CascadedHandRegressor:
     """Cascaded hierarchical hand-pose regressor (paper Section 2, Algorithm 1).
 
@@ -294,10 +324,56 @@ class CascadedHandRegressor:
         if self.segmentation not in ('auto', 'segmenter', 'mask'):
             raise ValueError(f"segmentation must be 'auto', 'segmenter' or 'mask', got "
                              f'{self.segmentation!r}')
+        t_start = time.perf_counter()
+        layout, images, intrs, truth, segs = self._segment_training_frames(frames)
+        self._set_layout(layout)
+        say(f'segmented {len(images)} frames in {time.perf_counter() - t_start:.1f} s')
+        self.mean_palm_, self.mean_palm_length_, self.mean_fingers_ = (
+            self._mean_shapes(truth, segs))
+        owner, palm = self._training_initial_palms(segs, rng)              # (S,), (S, P, 3)
+        # Folds by frame (all initialisations of a frame in one fold) for out-of-fold updates.
+        fold = (rng.permutation(len(images)) % max(self.update_folds, 1))[owner]
+        samples = _TrainingSamples(images, intrs, owner, fold)
+        target = truth[owner]                                               # (S, J, 3)
+        say(f'initial palm error {_mean_distance(palm, target[:, self._palm_idx]):.1f} mm')
+        self.palm_stages_, palm = self._fit_palm_stages(samples, palm, target, rng, say)
+        self.finger_stages_ = self._fit_finger_stages(samples, palm, target, rng, say)
+        self.n_training_frames_ = len(images)
+        self.training_time_s_ = time.perf_counter() - t_start
+        return self
+
+    def _segment_training_frames(self, frames: Iterable[LabelledFrame]
+                                 ) -> tuple[JointLayout, list[np.ndarray], list[Intrinsics],
+                                            np.ndarray, list[SimpleSegment]]:
+        """Segment the labelled frames and crop each to its hand (:meth:`fit`'s first step).
+
+        Frames without joints, and frames where no hand is found, are skipped.
+
+        Parameters
+        ----------
+        frames : iterable of LabelledFrame
+
+        Returns
+        -------
+        layout : JointLayout
+            The frames' common joint layout.
+        images : list of N ndarray of shape (h + 2, w + 2), float32, mm
+            Padded feature image of each kept frame's hand box (:func:`_crop`).
+        intrinsics : list of N Intrinsics
+            The camera of each image (principal point moved into the box).
+        truth : ndarray of shape (N, J, 3), float64, mm
+            Ground-truth joints of each kept frame, ``layout`` order, camera optical frame.
+        segments : list of N SimpleSegment
+            ``center_mm`` ((3,) float64, mm) and ``forearm_dir_uv`` of each kept frame's hand.
+
+        Raises
+        ------
+        ValueError
+            If the frames mix joint layouts or fewer than 2 frames are kept.
+        """
         segmenter = None if self.segmentation == 'mask' else segment_hand
         images, intrs, truths, segs = [], [], [], []
         layout: JointLayout | None = None
-        t_start = time.perf_counter()
         for frame in frames:
             if frame.joints_mm is None:
                 continue
@@ -318,96 +394,238 @@ class CascadedHandRegressor:
                                       getattr(seg, 'forearm_dir_uv', None)))
         if layout is None or len(images) < 2:
             raise ValueError(f'need at least 2 labelled frames with a hand, got {len(images)}')
-        self._set_layout(layout)
-        n_frames = len(images)
-        truth = np.stack(truths)                                            # (N, J, 3)
-        say(f'segmented {n_frames} frames in {time.perf_counter() - t_start:.1f} s')
+        return layout, images, intrs, np.stack(truths), segs
 
-        palm_idx = np.asarray(layout.palm_joints)
-        gt_palm = truth[:, palm_idx]                                        # (N, P, 3)
+    def _mean_shapes(self, truth: np.ndarray, segs: list[SimpleSegment]
+                     ) -> tuple[np.ndarray, float, np.ndarray]:
+        """The mean palm and fingers in the normalised hand frame (the initial pose's shapes).
+
+        Parameters
+        ----------
+        truth : ndarray of shape (N, J, 3), float64, mm
+            Ground-truth joints, the layout's order.
+        segs : list of N SimpleSegment
+            The frames' segments (``center_mm``, (3,) float64, mm).
+
+        Returns
+        -------
+        mean_palm : ndarray of shape (P, 3), float64, mm
+            Palm joints relative to the segment's centre, rotated by ``-theta`` (the frame's
+            true hand angle), averaged over the frames.
+        mean_palm_length : float, mm
+            Mean distance from the first palm joint to the middle finger's root.
+        mean_fingers : ndarray of shape (5, K, 3), float64, mm
+            Each finger's joints after its root, relative to the root, rotated by ``-theta``,
+            averaged over the frames.
+        """
+        gt_palm = truth[:, self._palm_idx]                                  # (N, P, 3)
         gt_theta = self._palm_angle(gt_palm)
         centers = np.stack([s.center_mm for s in segs])
-        self.mean_palm_ = _rotate(gt_palm - centers[:, None], -gt_theta[:, None]).mean(axis=0)
-        self.mean_palm_length_ = float(np.linalg.norm(
+        mean_palm = _rotate(gt_palm - centers[:, None], -gt_theta[:, None]).mean(axis=0)
+        mean_palm_length = float(np.linalg.norm(
             gt_palm[:, self.middle_in_palm_] - gt_palm[:, 0], axis=-1).mean())
-        fingers = np.asarray(layout.finger_joints)                          # (5, K+1)
+        fingers = np.asarray(self.layout_.finger_joints)                    # (5, K+1)
         rel = truth[:, fingers[:, 1:]] - truth[:, fingers[:, :1]]           # (N, 5, K, 3)
-        self.mean_fingers_ = _rotate(rel, -gt_theta[:, None, None]).mean(axis=0)
+        mean_fingers = _rotate(rel, -gt_theta[:, None, None]).mean(axis=0)
+        return mean_palm, mean_palm_length, mean_fingers
 
-        # Initialisations: n_init per frame, the first unperturbed.
+    def _training_initial_palms(self, segs: list[SimpleSegment], rng: np.random.Generator
+                                ) -> tuple[np.ndarray, np.ndarray]:
+        """``n_init`` initial palms per frame: the first unperturbed, the others perturbed.
+
+        Each perturbation draws a rotation (``init_rotation_deg``, normal), a scale
+        (``init_scale``, uniform) and a shift (``init_translation_mm``, normal on x, y, z) from
+        ``rng`` (:func:`_perturbed_palm`).
+
+        Parameters
+        ----------
+        segs : list of N SimpleSegment
+            The frames' segments (``center_mm``, ``forearm_dir_uv``).
+        rng : numpy.random.Generator
+
+        Returns
+        -------
+        owner : ndarray of shape (S,), int
+            Frame of each sample, S = N * ``n_init`` (a frame's samples are consecutive).
+        palm : ndarray of shape (S, P, 3), float64, mm
+            Initial palm joints of each sample, camera optical frame.
+        """
         m = self.n_init
-        owner = np.repeat(np.arange(n_frames), m)                           # (S,)
-        palm = np.empty((n_frames * m, len(palm_idx), 3))
+        owner = np.repeat(np.arange(len(segs)), m)                          # (S,)
+        palm = np.empty((len(segs) * m, len(self._palm_idx), 3))
         for i, seg in enumerate(segs):
-            base, theta0 = self._initial_palm(seg)
+            base, _ = self._initial_palm(seg)
             for k in range(m):
                 p = base
                 if k > 0:
                     dtheta = math.radians(self.init_rotation_deg) * rng.standard_normal()
                     scale = 1.0 + self.init_scale * rng.uniform(-1.0, 1.0)
                     shift = self.init_translation_mm * rng.standard_normal(3)
-                    p = _perturbed_palm(base, segs[i].center_mm, dtheta, scale, shift)
+                    p = _perturbed_palm(base, seg.center_mm, dtheta, scale, shift)
                 palm[i * m + k] = p
-        target_palm = gt_palm[owner]
-        # Folds by frame (all initialisations of a frame in one fold) for out-of-fold updates.
-        fold = (rng.permutation(n_frames) % max(self.update_folds, 1))[owner]
-        say(f'initial palm error {np.linalg.norm(palm - target_palm, axis=-1).mean():.1f} mm')
+        return owner, palm
 
-        self.palm_stages_ = []
+    def _fit_palm_stages(self, samples: _TrainingSamples, palm: np.ndarray, target: np.ndarray,
+                         rng: np.random.Generator, say: Callable[[str], None]
+                         ) -> tuple[list[dict], np.ndarray]:
+        """Train the ``n_palm_stages`` palm stages, each on the residual its input leaves.
+
+        Parameters
+        ----------
+        samples : _TrainingSamples
+        palm : ndarray of shape (S, P, 3), float64, mm
+            Initial palm joints of each sample.
+        target : ndarray of shape (S, J, 3), float64, mm
+            Ground-truth joints of each sample's frame.
+        rng : numpy.random.Generator
+        say : callable
+            Called with one line per stage.
+
+        Returns
+        -------
+        stages : list of dict
+            One per stage: ``forest``, ``joint``, ``offsets``, ``use_ref_depth``
+            (:meth:`_fit_residual_forest`).
+        palm : ndarray of shape (S, P, 3), float64, mm
+            The palm joints after the last stage.
+        """
+        target_palm = target[:, self._palm_idx]                             # (S, P, 3)
+        stages = []
         for t in range(self.n_palm_stages):
             t0 = time.perf_counter()
             theta = self._palm_angle(palm)
-            bank = random_pose_features(self.n_candidates, len(palm_idx), self.palm_offset_mm, rng)
-            X = self._bank_features(images, intrs, owner, palm, theta, bank)
-            y = _rotate(target_palm - palm, -theta[:, None]).reshape(len(palm), -1)
-            compact, used, delta = self._train_stage(X, y, rng, fold)
-            stage = {'forest': compact,
-                     'joint': palm_idx[bank['joint'][used]].astype(np.intp),
-                     'offsets': bank['offsets'][used],
-                     'use_ref_depth': bank['use_ref_depth'][used]}
-            delta = delta.reshape(palm.shape)
-            palm = palm + _rotate(delta, theta[:, None])
-            self.palm_stages_.append(stage)
-            err = np.linalg.norm(palm - target_palm, axis=-1).mean()
+            bank = random_pose_features(self.n_candidates, len(self._palm_idx),
+                                        self.palm_offset_mm, rng)
+            stage, step = self._fit_residual_forest(samples, bank, self._palm_idx, palm, palm,
+                                                    target_palm, theta, rng)
+            palm = palm + step
+            stages.append(stage)
+            err = _mean_distance(palm, target_palm)
             say(f'palm stage {t + 1}/{self.n_palm_stages}: {len(palm)} samples, '
-                f'{compact.n_nodes} nodes, train palm error {err:.1f} mm, '
+                f"{stage['forest'].n_nodes} nodes, train palm error {err:.1f} mm, "
                 f'{time.perf_counter() - t0:.1f} s')
+        return stages, palm
 
-        # Finger stages.
-        k_joints = fingers.shape[1] - 1
-        theta = self._palm_angle(palm)
+    def _fit_finger_stages(self, samples: _TrainingSamples, palm: np.ndarray,
+                           target: np.ndarray, rng: np.random.Generator,
+                           say: Callable[[str], None]) -> list[dict]:
+        """Train the ``n_finger_stages`` finger stages from the mean fingers on the final palm.
+
+        The hand angle ``theta`` is the final palm's, for all finger stages.
+
+        Parameters
+        ----------
+        samples : _TrainingSamples
+        palm : ndarray of shape (S, P, 3), float64, mm
+            Palm joints of each sample after the palm stages (fixed from here on).
+        target : ndarray of shape (S, J, 3), float64, mm
+            Ground-truth joints of each sample's frame.
+        rng : numpy.random.Generator
+        say : callable
+            Called with one line per stage.
+
+        Returns
+        -------
+        list of dict
+            One per stage, its five finger forests stacked (:meth:`_fit_finger_stage`).
+        """
+        fingers = np.asarray(self.layout_.finger_joints)                    # (5, K+1)
+        theta = self._palm_angle(palm)                                      # (S,)
         cur = self._initial_fingers(palm)                                   # (S, 5, K, 3)
-        target = truth[owner][:, fingers[:, 1:]]                            # (S, 5, K, 3)
-        self.finger_stages_ = []
+        target_fingers = target[:, fingers[:, 1:]]                          # (S, 5, K, 3)
+        stages = []
         for t in range(self.n_finger_stages):
             t0 = time.perf_counter()
-            compacts, joints, offsets, use_ref, deltas = [], [], [], [], []
-            for f in range(fingers.shape[0]):
-                stage_joints = np.concatenate([palm[:, self.root_in_palm_[f]][:, None], cur[:, f]],
-                                              axis=1)                       # (S, K+1, 3)
-                bank = random_pose_features(self.finger_candidates or self.n_candidates,
-                                            k_joints + 1,
-                                            self.finger_offset_mm, rng)
-                X = self._bank_features(images, intrs, owner, stage_joints, theta, bank)
-                y = _rotate(target[:, f] - cur[:, f], -theta[:, None]).reshape(len(cur), -1)
-                compact, used, delta = self._train_stage(X, y, rng, fold)
-                compacts.append(compact)
-                joints.append(fingers[f][bank['joint'][used]])
-                offsets.append(bank['offsets'][used])
-                use_ref.append(bank['use_ref_depth'][used])
-                deltas.append(delta.reshape(len(cur), k_joints, 3))
-            for f in range(fingers.shape[0]):
-                cur[:, f] = cur[:, f] + _rotate(deltas[f], theta[:, None])
-            stacked = CompactForest.stack(compacts)
-            self.finger_stages_.append({
-                'forest': stacked, 'joint': np.concatenate(joints).astype(np.intp),
-                'offsets': np.concatenate(offsets), 'use_ref_depth': np.concatenate(use_ref)})
-            err = np.linalg.norm(cur - target, axis=-1).mean()
-            say(f'finger stage {t + 1}/{self.n_finger_stages}: {stacked.n_nodes} nodes, '
+            stage, cur = self._fit_finger_stage(samples, palm, cur, target_fingers, theta, rng)
+            stages.append(stage)
+            err = _mean_distance(cur, target_fingers)
+            say(f"finger stage {t + 1}/{self.n_finger_stages}: {stage['forest'].n_nodes} nodes, "
                 f'train finger error {err:.1f} mm, {time.perf_counter() - t0:.1f} s')
-        self.n_training_frames_ = n_frames
-        self.training_time_s_ = time.perf_counter() - t_start
-        return self
+        return stages
+
+    def _fit_finger_stage(self, samples: _TrainingSamples, palm: np.ndarray, cur: np.ndarray,
+                          target: np.ndarray, theta: np.ndarray, rng: np.random.Generator
+                          ) -> tuple[dict, np.ndarray]:
+        """Train one finger stage: a forest per finger, stacked into one stage.
+
+        Each finger's features are indexed by its root (on the palm) and its current joints.
+
+        Parameters
+        ----------
+        samples : _TrainingSamples
+        palm : ndarray of shape (S, P, 3), float64, mm
+            Palm joints of each sample.
+        cur, target : ndarray of shape (S, 5, K, 3), float64, mm
+            Current estimate and ground truth of each finger's joints after its root.
+        theta : ndarray of shape (S,), float64, radians
+            In-plane hand angle of each sample.
+        rng : numpy.random.Generator
+
+        Returns
+        -------
+        stage : dict
+            ``forest`` (the five forests stacked, one traversal), ``joint``, ``offsets``,
+            ``use_ref_depth`` (the five forests' features concatenated).
+        cur : ndarray of shape (S, 5, K, 3), float64, mm
+            The finger joints after this stage (all fingers updated at once).
+        """
+        fingers = np.asarray(self.layout_.finger_joints)                    # (5, K+1)
+        parts, steps = [], []
+        for f, chain in enumerate(fingers):
+            ref_joints = np.concatenate([palm[:, self.root_in_palm_[f]][:, None], cur[:, f]],
+                                        axis=1)                             # (S, K+1, 3)
+            bank = random_pose_features(self.finger_candidates or self.n_candidates, len(chain),
+                                        self.finger_offset_mm, rng)
+            part, step = self._fit_residual_forest(samples, bank, chain, ref_joints, cur[:, f],
+                                                   target[:, f], theta, rng)
+            parts.append(part)
+            steps.append(step)
+        stage = {'forest': CompactForest.stack([p['forest'] for p in parts]),
+                 'joint': np.concatenate([p['joint'] for p in parts]).astype(np.intp),
+                 'offsets': np.concatenate([p['offsets'] for p in parts]),
+                 'use_ref_depth': np.concatenate([p['use_ref_depth'] for p in parts])}
+        return stage, cur + np.stack(steps, axis=1)
+
+    def _fit_residual_forest(self, samples: _TrainingSamples, bank: dict[str, np.ndarray],
+                             ref_ids: np.ndarray, ref_joints: np.ndarray, estimate: np.ndarray,
+                             target: np.ndarray, theta: np.ndarray, rng: np.random.Generator
+                             ) -> tuple[dict, np.ndarray]:
+        """Fit one forest to the residual ``R(-theta) (target - estimate)`` from a feature bank.
+
+        Parameters
+        ----------
+        samples : _TrainingSamples
+        bank : dict
+            Candidate features (:func:`~ihpe_ros.features.random_pose_features`); their
+            ``joint`` indexes ``ref_joints``.
+        ref_ids : ndarray of shape (R,), int
+            Layout index of each reference joint.
+        ref_joints : ndarray of shape (S, R, 3), float64, mm
+            Current estimate of the reference joints of each sample.
+        estimate, target : ndarray of shape (S, Q, 3), float64, mm
+            Current estimate and ground truth of the joints the forest regresses.
+        theta : ndarray of shape (S,), float64, radians
+            In-plane hand angle of each sample.
+        rng : numpy.random.Generator
+
+        Returns
+        -------
+        stage : dict
+            ``forest`` (CompactForest, Q * 3 outputs) and the features it uses: ``joint``
+            ((F,) intp, layout index), ``offsets`` ((F, 2, 2) float32, mm), ``use_ref_depth``
+            ((F,) bool).
+        step : ndarray of shape (S, Q, 3), float64, mm
+            The forest's update of ``estimate`` (:meth:`_train_stage`), camera optical frame.
+        """
+        X = self._bank_features(samples.images, samples.intrinsics, samples.owner, ref_joints,
+                                theta, bank)
+        y = _rotate(target - estimate, -theta[:, None]).reshape(len(estimate), -1)
+        compact, used, delta = self._train_stage(X, y, rng, samples.fold)
+        stage = {'forest': compact,
+                 'joint': ref_ids[bank['joint'][used]].astype(np.intp),
+                 'offsets': bank['offsets'][used],
+                 'use_ref_depth': bank['use_ref_depth'][used]}
+        return stage, _rotate(delta.reshape(estimate.shape), theta[:, None])
 
     def _set_layout(self, layout: JointLayout) -> None:
         lengths = {len(f) for f in layout.finger_joints}
