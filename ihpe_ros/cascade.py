@@ -320,10 +320,8 @@ class CascadedHandRegressor:
         self
         """
         say = progress or (print if self.verbose else (lambda _msg: None))
+        self._validate_params()
         rng = np.random.default_rng(self.random_state)
-        if self.segmentation not in ('auto', 'segmenter', 'mask'):
-            raise ValueError(f"segmentation must be 'auto', 'segmenter' or 'mask', got "
-                             f'{self.segmentation!r}')
         t_start = time.perf_counter()
         layout, images, intrs, truth, segs = self._segment_training_frames(frames)
         self._set_layout(layout)
@@ -341,6 +339,26 @@ class CascadedHandRegressor:
         self.n_training_frames_ = len(images)
         self.training_time_s_ = time.perf_counter() - t_start
         return self
+
+    def _validate_params(self) -> None:
+        """Raise ValueError, naming the parameter, for settings :meth:`fit` cannot train with."""
+        if self.segmentation not in ('auto', 'segmenter', 'mask'):
+            raise ValueError(f"segmentation must be 'auto', 'segmenter' or 'mask', got "
+                             f'{self.segmentation!r}')
+        # (The forest settings scikit-learn validates itself, max_features among them, are left
+        # to it.)
+        least = {'n_init': 1, 'n_candidates': 1, 'n_palm_stages': 0, 'n_finger_stages': 0,
+                 'update_folds': 0}
+        for name, low in least.items():
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+                raise ValueError(f'{name} must be an integer >= {low}, got {value!r}')
+        if self.finger_candidates is not None and (
+                isinstance(self.finger_candidates, bool)
+                or not isinstance(self.finger_candidates, (int, np.integer))
+                or self.finger_candidates < 1):
+            raise ValueError(f'finger_candidates must be None or an integer >= 1, got '
+                             f'{self.finger_candidates!r}')
 
     def _segment_training_frames(self, frames: Iterable[LabelledFrame]
                                  ) -> tuple[JointLayout, list[np.ndarray], list[Intrinsics],
@@ -574,8 +592,9 @@ class CascadedHandRegressor:
         for f, chain in enumerate(fingers):
             ref_joints = np.concatenate([palm[:, self.root_in_palm_[f]][:, None], cur[:, f]],
                                         axis=1)                             # (S, K+1, 3)
-            bank = random_pose_features(self.finger_candidates or self.n_candidates, len(chain),
-                                        self.finger_offset_mm, rng)
+            n_bank = (self.n_candidates if self.finger_candidates is None
+                      else self.finger_candidates)
+            bank = random_pose_features(n_bank, len(chain), self.finger_offset_mm, rng)
             part, step = self._fit_residual_forest(samples, bank, chain, ref_joints, cur[:, f],
                                                    target[:, f], theta, rng)
             parts.append(part)

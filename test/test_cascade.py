@@ -115,6 +115,18 @@ def test_no_hand_gives_nan_and_unfitted_raises(trained):
         CascadedHandRegressor().predict(empty, MSRA_INTRINSICS, segment=seg)
 
 
+@pytest.mark.parametrize('change, message', [
+    ({'n_init': 0}, 'n_init must be an integer >= 1'),
+    ({'update_folds': -1}, 'update_folds must be an integer >= 0'),
+    ({'n_palm_stages': 1.5}, 'n_palm_stages must be an integer'),
+    ({'finger_candidates': 0}, 'finger_candidates must be None or an integer >= 1'),
+    ({'segmentation': 'gt'}, "segmentation must be 'auto'")])
+def test_fit_names_a_setting_it_cannot_train_with(change, message):
+    # Before the frames are touched (n_init=0 used to end in an IndexError after segmenting).
+    with pytest.raises(ValueError, match=message):
+        CascadedHandRegressor(**dict(SMALL, **change)).fit(iter(()))
+
+
 def test_fit_rejects_too_few_frames():
     with pytest.raises(ValueError, match='at least 2'):
         CascadedHandRegressor(**SMALL).fit(_frames(subjects=('0',), n=1)[:1])
