@@ -1048,6 +1048,34 @@ def _regrow_into(grown: np.ndarray, z_ref: float, palm_uv: np.ndarray, wrist_uv,
     return True
 
 
+def _working_image(d_full: np.ndarray, intrinsics: Intrinsics, work_width: int
+                   ) -> tuple[np.ndarray, int, float, float, float, float]:
+    """The image of the blob search: the depth subsampled by an integer step.
+
+    Parameters
+    ----------
+    d_full : ndarray of shape (H, W), float32, mm
+        Depth at full resolution.
+    intrinsics : Intrinsics
+        Camera of ``d_full`` (full-resolution pixels).
+    work_width : int
+        Wanted width of the working image; the step is ``W / work_width`` rounded (at least 1).
+
+    Returns
+    -------
+    d : ndarray of shape (h, w), float32, mm
+        Every ``step``-th pixel of every ``step``-th row of ``d_full``, C-contiguous (a copy):
+        working-image pixel ``(u, v)`` is full-resolution pixel ``(step u, step v)``.
+    step : int
+    fx, fy, cx, cy : float
+        The intrinsics divided by ``step``: working-image pixels.
+    """
+    step = max(1, int(round(d_full.shape[1] / float(work_width))))
+    d = np.ascontiguousarray(d_full[::step, ::step])
+    return (d, step, float(intrinsics.fx) / step, float(intrinsics.fy) / step,
+            float(intrinsics.cx) / step, float(intrinsics.cy) / step)
+
+
 def _foreground(d: np.ndarray, params: SegmentationParams
                 ) -> tuple[np.ndarray, np.ndarray] | None:
     """Steps 1 and 2 of the module doc on the working image ``d`` (h, w) float32 mm.
@@ -1071,6 +1099,56 @@ def _foreground(d: np.ndarray, params: SegmentationParams
     valid = dbig < _BIG_DEPTH
     dmin = cv2.erode(dbig, _KERNEL3)
     return dbig, valid & ((dbig - dmin) <= params.depth_edge_mm)
+
+
+def _candidate_blobs(fg: np.ndarray, dbig: np.ndarray, fx: float, fy: float, z_max: float,
+                     params: SegmentationParams):
+    """Step 4's blobs: the connected pieces of the foreground, their metric areas, the candidates.
+
+    Parameters
+    ----------
+    fg : ndarray of shape (h, w), bool
+        Foreground of the working image, the large structures removed.
+    dbig : ndarray of shape (h, w), float32, mm
+        Depth of the working image (any value outside ``fg``).
+    fx, fy : float
+        Focal lengths, working-image pixels.
+    z_max : float
+        An upper bound on the depths of ``fg``, mm.
+    params : SegmentationParams
+
+    Returns
+    -------
+    (labels, on, area_mm2, crops), or None when ``fg`` is empty
+        ``labels`` (h, w) int32: the 8-connected blobs, 0 the background. ``on`` (N,) intp: the
+        flat (row-major) indices of the pixels of ``fg``, in that order. ``area_mm2`` (n,)
+        float64: each label's area, mm^2 (0 for the background). ``crops``: the candidates, the
+        input of :func:`_best_hand_region`, a ``(near_mm, sel, label)`` per blob of at least
+        ``min_hand_area_mm2`` and ``min_hand_pixels``, largest first, at most
+        ``max_candidates`` (``sel`` (N,) bool picks the blob's pixels from ``on``); empty when
+        there is none.
+    """
+    n, labels = cv2.connectedComponents(fg.view(np.uint8), connectivity=8, ltype=cv2.CV_32S)
+    if n <= 1:
+        return None
+    # Metric area of each blob: sum of z^2 / (fx fy) (label 0, the background, is ignored).
+    # (Summed over the blob pixels only, in the same order: the same sums.)
+    on = np.flatnonzero(fg)
+    z_on = dbig.ravel()[on]
+    lab_on = labels.ravel()[on]
+    area_mm2 = np.bincount(lab_on, weights=z_on * z_on, minlength=n) / (fx * fy)
+    area_mm2[0] = 0.0
+    cands = np.flatnonzero(area_mm2 >= params.min_hand_area_mm2)
+    if params.min_hand_area_mm2 * fx * fy < params.min_hand_pixels * z_max * z_max:
+        # Only then can a blob of the least area have too few pixels (a pixel covers at most
+        # z_max^2 / (fx fy) mm^2): tiny images or focal lengths.
+        cands = cands[np.bincount(lab_on, minlength=n)[cands] >= params.min_hand_pixels]
+    cands = cands[np.argsort(-area_mm2[cands])][:params.max_candidates]
+    crops = []
+    for lab in cands:
+        sel = lab_on == lab
+        crops.append((_near_end(z_on[sel], params), sel, lab))
+    return labels, on, area_mm2, crops
 
 
 def _best_hand_region(crops: list, on: np.ndarray, labels: np.ndarray, dbig: np.ndarray,
@@ -1109,6 +1187,120 @@ def _best_hand_region(crops: list, on: np.ndarray, labels: np.ndarray, dbig: np.
     return best
 
 
+def _reanchored_hand(comp: np.ndarray, dc: np.ndarray, band: np.ndarray, hand: np.ndarray,
+                     near: float, far_mm: float, sl: tuple[slice, slice], fx: float, fy: float,
+                     cx: float, cy: float, params: SegmentationParams):
+    """The hand region after :func:`_reanchor_on_fingers`, unless its fingers are a flat surface.
+
+    Parameters
+    ----------
+    comp, band, hand : ndarray of shape (bh, bw), bool
+        The blob, its depth band and the hand region chosen in the band (``band`` may be
+        ``comp`` itself), on the blob's box ``sl`` (crop coordinates).
+    dc : ndarray of shape (bh, bw), float32, mm
+        Depth of the working image on that box.
+    near, far_mm : float
+        The band's near and far limits, mm.
+    sl : tuple of slice
+        The blob's box (rows, columns), working-image pixels.
+    fx, fy, cx, cy : float
+        Intrinsics of the working image, pixels.
+    params : SegmentationParams
+
+    Returns
+    -------
+    (band, hand, near, far_mm, zz, z_ref)
+        The moved band and hand region (crop coordinates) and the band's limits (mm), or the
+        given ones (the same objects) when the band stays; ``zz`` (n,) float32: the depths of
+        the hand region's pixels in row-major order, mm; ``z_ref``: their median, mm.
+    """
+    zz = dc[hand]
+    z_ref = float(_median(zz))
+    moved = _reanchor_on_fingers(comp, dc, band, hand, near, fx, fy, params, z_ref)
+    if moved is None or _is_flat(moved[1], dc[moved[1]], sl, fx, fy, cx, cy, params):
+        # (When flat: the "fingers" beyond the band were the speckle of a flat surface, such
+        # as a table's edge.)
+        return band, hand, near, far_mm, zz, z_ref
+    band, hand, near, far_mm = moved
+    zz = dc[hand]
+    return band, hand, near, far_mm, zz, float(_median(zz))
+
+
+def _fingers_uv(hand: np.ndarray, z_ref: float, fx: float, fy: float,
+                params: SegmentationParams) -> np.ndarray | None:
+    """Centroid of the hand region's fingers, when it has at least ``min_finger_area_mm2``.
+
+    Parameters
+    ----------
+    hand : ndarray of shape (bh, bw), bool
+        The hand region, on the blob's box (crop coordinates).
+    z_ref : float
+        Median depth of the hand region, mm.
+    fx, fy : float
+        Focal lengths, working-image pixels.
+    params : SegmentationParams
+
+    Returns
+    -------
+    ndarray of shape (2,), float64, or None
+        ``(u, v)`` of the finger pixels (:func:`_finger_pieces`), crop coordinates; None when
+        their area is too small.
+    """
+    fing = _finger_pieces(hand, z_ref, fx, fy, params)
+    fv, fu = _nonzero(fing)
+    if fu.size * (z_ref * z_ref) / (fx * fy) >= params.min_finger_area_mm2:
+        return np.array([_mean(fu), _mean(fv)])
+    return None
+
+
+def _forearm_exit(hand: np.ndarray, comp: np.ndarray, band: np.ndarray, touch: np.ndarray | None,
+                  sl: tuple[slice, slice], shape: tuple[int, int],
+                  pixels: tuple[np.ndarray, np.ndarray], zz: np.ndarray, z_ref: float,
+                  px_per_mm: float, fx: float, fy: float,
+                  params: SegmentationParams) -> np.ndarray | None:
+    """Step 5's forearm exit: where the forearm leaves the hand region, or None.
+
+    Parameters
+    ----------
+    hand, comp, band : ndarray of shape (bh, bw), bool
+        The hand region, its blob and depth band (``band`` may be ``comp`` itself), on the
+        blob's box ``sl`` (crop coordinates).
+    touch : ndarray of shape (bh, bw), bool, or None
+        The removed large structures grown by a pixel, on the same box.
+    sl : tuple of slice
+        The blob's box (rows, columns), working-image pixels.
+    shape : tuple of int
+        ``(h, w)`` of the working image.
+    pixels : tuple of ndarray
+        ``(vv, uu)``, :func:`_nonzero` of ``hand`` (crop coordinates).
+    zz : ndarray of shape (n,), float32
+        Depths of those pixels, mm.
+    z_ref : float
+        Their median, mm.
+    px_per_mm : float
+        Working-image pixels per mm at ``z_ref``.
+    fx, fy : float
+        Focal lengths, working-image pixels.
+    params : SegmentationParams
+
+    Returns
+    -------
+    ndarray of shape (2,), float64, or None
+        ``(u, v)`` of the exit, crop coordinates: the only wide exit; else the one farthest from
+        the fingers (the widest without fingers); else, without a visible exit, the forearm's
+        end of a long region (:func:`_elongated_end`, None when it is not long).
+    """
+    exits = _exit_candidates(hand, comp, band, sl, shape, px_per_mm, params, touch)
+    if exits is not None and exits[0].size == 1:
+        # One exit: the fingers do not change the choice (they are not looked for).
+        return np.array([exits[0][0], exits[1][0]], np.float64)
+    fingers_uv = _fingers_uv(hand, z_ref, fx, fy, params)
+    if exits is not None:
+        return _pick_exit(exits, fingers_uv)
+    vv, uu = pixels
+    return _elongated_end(uu, vv, zz, px_per_mm, params, fingers_uv)
+
+
 def _upsample(img: np.ndarray, step: int) -> np.ndarray:
     """Each pixel repeated ``step`` times along both axes (nearest-neighbour upsampling)."""
     h, w = img.shape
@@ -1116,6 +1308,233 @@ def _upsample(img: np.ndarray, step: int) -> np.ndarray:
         # Exact for power-of-two factors (the source index is dst * 2^-k, no rounding).
         return cv2.resize(img, (w * step, h * step), interpolation=cv2.INTER_NEAREST)
     return np.broadcast_to(img[:, None, :, None], (h, step, w, step)).reshape(h * step, w * step)
+
+
+def _full_res_region(hand: np.ndarray, sl: tuple[slice, slice], step: int,
+                     full_shape: tuple[int, int]) -> tuple[tuple[int, int, int, int], np.ndarray]:
+    """The box refined at full resolution, and the grown hand region upsampled onto it.
+
+    The box is that of the blob grown by a working pixel, cut down to that of the grown hand
+    region and its 3x3 neighbours (which the depth-step test sees; the same result as on the
+    blob's box).
+
+    Parameters
+    ----------
+    hand : ndarray of shape (bh, bw), bool
+        The hand region, on the blob's box ``sl`` (crop coordinates).
+    sl : tuple of slice
+        The blob's box (rows, columns), working-image pixels.
+    step : int
+        Subsampling step of the working image.
+    full_shape : tuple of int
+        ``(H, W)`` of the full-resolution image.
+
+    Returns
+    -------
+    box : tuple of int
+        ``(gx0, gy0, gx1, gy1)``, full-resolution pixels, x1 and y1 exclusive.
+    pad : ndarray of shape (gy1 - gy0, gx1 - gx0), uint8, 0 or 1
+        The hand region (grown by a working pixel when ``step > 1``), each working pixel
+        covering its ``step x step`` full-resolution pixels, in box coordinates (a view when
+        ``step`` is 1 or not a power of two).
+    """
+    hf, wf = full_shape
+    y0, x0 = sl[0].start, sl[1].start
+    hx, hy, hbw, hbh = cv2.boundingRect(hand.view(np.uint8))
+    X0, Y0 = x0 + hx, y0 + hy
+    gx0 = max(0, (x0 - 1) * step, (X0 - 1) * step - 1)
+    gy0 = max(0, (y0 - 1) * step, (Y0 - 1) * step - 1)
+    gx1 = min(wf, (sl[1].stop + 1) * step, (X0 + hbw + 1) * step + 1)
+    gy1 = min(hf, (sl[0].stop + 1) * step, (Y0 + hbh + 1) * step + 1)
+    pad_lr = np.zeros(((gy1 - gy0 + step - 1) // step + 2, (gx1 - gx0 + step - 1) // step + 2),
+                      np.uint8)
+    py0, px0 = Y0 - gy0 // step, X0 - gx0 // step
+    pad_lr[py0:py0 + hbh, px0:px0 + hbw] = hand[hy:hy + hbh, hx:hx + hbw].view(np.uint8)
+    if step > 1:
+        pad_lr = cv2.dilate(pad_lr, _KERNEL3)
+        oy, ox = gy0 - (gy0 // step) * step, gx0 - (gx0 // step) * step
+        pad = _upsample(pad_lr, step)[oy:oy + gy1 - gy0, ox:ox + gx1 - gx0]
+    else:
+        pad = pad_lr[:gy1 - gy0, :gx1 - gx0]
+    return (gx0, gy0, gx1, gy1), pad
+
+
+def _full_res_band(dcf: np.ndarray, pad: np.ndarray, near: float, far_mm: float, step: int,
+                   params: SegmentationParams) -> np.ndarray:
+    """The mask at full resolution: in the depth band, in ``pad``, not beyond a depth step.
+
+    Parameters
+    ----------
+    dcf : ndarray of shape (bh, bw), float32, mm
+        Full-resolution depth on the box of :func:`_full_res_region`.
+    pad : ndarray of shape (bh, bw), uint8, 0 or 1
+        The grown hand region on that box.
+    near, far_mm : float
+        The hand's depth band, mm (the near end is lowered by ``depth_edge_mm``).
+    step : int
+        Subsampling step of the working image (1: the working image's depth-step test holds).
+    params : SegmentationParams
+
+    Returns
+    -------
+    ndarray of shape (bh, bw), uint8, 0 or 1
+        The mask, box coordinates.
+    """
+    # The band (0/255; NaN is out; bounds rounded to float32 as numpy compares them).
+    lo_f = float(np.float32(max(params.min_depth_mm, near - params.depth_edge_mm)))
+    inb8 = cv2.inRange(dcf, lo_f, float(np.float32(far_mm)))
+    full8 = cv2.bitwise_and(inb8, pad)
+    if step > 1:
+        # Depth steps at full resolution (only where the grown hand region is: the 3x3 minimum
+        # of a pixel in it sees its in-band neighbours, all of them within the padded box).
+        dbf = np.full(dcf.shape, _BIG_DEPTH, np.float32)
+        cv2.copyTo(dcf, inb8, dbf)
+        step_ok = cv2.compare(cv2.subtract(dbf, cv2.erode(dbf, _KERNEL3)),
+                              float(np.float32(params.depth_edge_mm)), cv2.CMP_LE)
+        full8 = cv2.bitwise_and(full8, step_ok)
+    return full8
+
+
+def _cut_at_wrist(full8: np.ndarray, palm_uv: np.ndarray, fdir: np.ndarray | None,
+                  t_cut: float | None, sl: tuple[slice, slice], step: int,
+                  box: tuple[int, int, int, int]):
+    """The wrist cut of :func:`_wrist_cut` applied to the full-resolution mask, in place.
+
+    Parameters
+    ----------
+    full8 : ndarray of shape (bh, bw), uint8, 0 or 1
+        The mask on the box ``box`` (box coordinates); the forearm side is set to 0.
+    palm_uv : ndarray of shape (2,), float32
+        Palm centre ``(u, v)``, crop coordinates of the blob's box ``sl`` (working-image pixels).
+    fdir : ndarray of shape (2,), float64, or None
+        Unit forearm direction (the same in working and full-resolution pixels); None without
+        a forearm (no cut).
+    t_cut : float or None
+        The cut's distance from the palm centre along ``fdir``, working-image pixels.
+    sl : tuple of slice
+        The blob's box (rows, columns), working-image pixels.
+    step : int
+        Subsampling step of the working image.
+    box : tuple of int
+        ``(gx0, gy0, gx1, gy1)`` of ``full8``, full-resolution pixels.
+
+    Returns
+    -------
+    (yy, xx, palm_g, wrist_g)
+        ``yy, xx`` (m,) int32: the mask's pixels left by the cut, row-major, box coordinates;
+        ``palm_g`` (2,) float64: the palm centre in box coordinates; ``wrist_g`` (2,) float64:
+        the centre of the cut in box coordinates (None without a forearm).
+    """
+    full = full8.view(bool)
+    # Geometry back to full-resolution pixel coordinates of the box.
+    scale = float(step)
+    palm_g = ((palm_uv + np.array([sl[1].start, sl[0].start], np.float64)) * scale
+              - np.array([box[0], box[1]]))
+    yy, xx = _nonzero(full)
+    if fdir is None:
+        return yy, xx, palm_g, None
+    s_full = (xx - palm_g[0]) * fdir[0] + (yy - palm_g[1]) * fdir[1]
+    t_cut_g = t_cut * scale
+    cut = s_full > t_cut_g
+    full[yy[cut], xx[cut]] = False
+    slab = np.abs(s_full - t_cut_g) <= max(1.0, 0.5 * scale)
+    if slab.any():
+        wrist_g = np.array([_mean(xx[slab]), _mean(yy[slab])])
+    else:
+        wrist_g = palm_g + fdir * t_cut_g
+    keep = ~cut
+    return yy[keep], xx[keep], palm_g, wrist_g
+
+
+def _one_piece(full8: np.ndarray, yy: np.ndarray, xx: np.ndarray, palm_g: np.ndarray,
+               at_palm: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One connected piece of the mask: the one at the palm centre, else the largest.
+
+    Parameters
+    ----------
+    full8 : ndarray of shape (bh, bw), uint8, 0 or 1
+        The (cut) mask, box coordinates; not empty.
+    yy, xx : ndarray of shape (m,), int32
+        Its pixels, row-major, box coordinates.
+    palm_g : ndarray of shape (2,), float64
+        Palm centre ``(u, v)``, box coordinates.
+    at_palm : bool
+        Whether to take the piece at the palm centre (there is a forearm, so the cut may have
+        split off pieces beside it).
+
+    Returns
+    -------
+    (full, yy, xx)
+        ``full`` (bh, bw) bool: the piece (a view of ``full8`` when that is one piece); ``yy,
+        xx``: its pixels, row-major, box coordinates.
+    """
+    n, labels = cv2.connectedComponents(full8, connectivity=8)
+    if n <= 2:
+        return full8.view(bool), yy, xx
+    lab = 0
+    if at_palm:
+        lab = int(labels[int(round(palm_g[1])), int(round(palm_g[0]))])
+    if lab == 0:
+        lab = 1 + int(np.argmax(np.bincount(labels.ravel(), minlength=n)[1:]))
+    full = labels == lab
+    yy, xx = _nonzero(full)
+    return full, yy, xx
+
+
+def _found_segment(full: np.ndarray, yy: np.ndarray, xx: np.ndarray, zf32: np.ndarray,
+                   zf: np.ndarray, box: tuple[int, int, int, int], wrist_g: np.ndarray | None,
+                   fdir: np.ndarray | None, d_full: np.ndarray, intrinsics: Intrinsics,
+                   params: SegmentationParams) -> HandSegment:
+    """The found segment of a full-resolution hand mask, its fingers regrown.
+
+    Parameters
+    ----------
+    full : ndarray of shape (bh, bw), bool
+        The hand mask on the box ``box`` (box coordinates).
+    yy, xx : ndarray of shape (m,), int32
+        Its pixels, row-major, box coordinates.
+    zf32, zf : ndarray of shape (m,), float32 and float64
+        Their depths, mm.
+    box : tuple of int
+        ``(gx0, gy0, gx1, gy1)`` of ``full``, full-resolution pixels.
+    wrist_g : ndarray of shape (2,), float64, or None
+        Centre of the wrist cut, box coordinates; None without a forearm.
+    fdir : ndarray of shape (2,), float64, or None
+        Unit forearm direction; None without a forearm.
+    d_full : ndarray of shape (H, W), float32, mm
+        The full-resolution depth.
+    intrinsics : Intrinsics
+        Its camera (full-resolution pixels).
+    params : SegmentationParams
+
+    Returns
+    -------
+    HandSegment
+        Found, every field in full-resolution pixels (the mask (H, W)).
+    """
+    gx0, gy0, gx1, gy1 = box
+    fxf, fyf = float(intrinsics.fx), float(intrinsics.fy)
+    gu, gv = xx + gx0, yy + gy0
+    center_mm = np.array([_mean((gu - intrinsics.cx) * zf) / fxf,
+                          _mean((gv - intrinsics.cy) * zf) / fyf, _mean(zf)], np.float32)
+    palm_uv_f, r_f = palm_from_mask(full)
+    bx0, by0, bbw, bbh = cv2.boundingRect(full.view(np.uint8))
+    bbox = (bx0 + gx0, by0 + gy0, bx0 + gx0 + bbw, by0 + gy0 + bbh)
+    mask = np.zeros(d_full.shape, bool)
+    mask[gy0:gy1, gx0:gx1] = full
+    z_ref = _median64(zf32)
+    goff = np.array([gx0, gy0], np.float32)
+    palm_c = (palm_uv_f + goff).astype(np.float32)
+    wrist_uv = None if wrist_g is None else (wrist_g + goff).astype(np.float32)
+    fdir32 = None if fdir is None else fdir.astype(np.float32)
+    if params.regrow_reach_mm > 0:
+        # regrow_fingers, on the new mask in place.
+        _regrow_into(mask, z_ref, palm_c, wrist_uv, fdir32, d_full, intrinsics, params, bbox)
+    return HandSegment(
+        found=True, reason='', mask=mask, center_mm=center_mm,
+        center_uv=np.array([_mean(gu), _mean(gv)], np.float32), depth_ref_mm=z_ref,
+        bbox=bbox, wrist_uv=wrist_uv, forearm_dir_uv=fdir32, palm_center_uv=palm_c,
+        palm_radius_px=float(r_f), palm_radius_mm=float(r_f) * z_ref / (0.5 * (fxf + fyf)))
 
 
 def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
@@ -1147,170 +1566,56 @@ def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
     hf, wf = d_full.shape
     if hf < 3 or wf < 3:
         return HandSegment.not_found(f'depth image too small ({hf}x{wf})')
-    step = max(1, int(round(wf / float(params.work_width))))
-    d = np.ascontiguousarray(d_full[::step, ::step])
-    h, w = d.shape
-    fx, fy = float(intrinsics.fx) / step, float(intrinsics.fy) / step
-    cx, cy = float(intrinsics.cx) / step, float(intrinsics.cy) / step
-    hi32 = float(np.float32(params.max_depth_mm))
+    # Steps 1-3 (module doc) on the working image.
+    d, step, fx, fy, cx, cy = _working_image(d_full, intrinsics, params.work_width)
     foreground = _foreground(d, params)
     if foreground is None:
         return HandSegment.not_found('no valid depth in range')
     dbig, fg = foreground
+    hi32 = float(np.float32(params.max_depth_mm))
     # (The depths of ``fg`` are at most ``hi32``.)
     fg, big = _drop_big_structures(fg, dbig, 0.5 * (fx + fy), params, hi32)
-    n, labels = cv2.connectedComponents(fg.view(np.uint8), connectivity=8, ltype=cv2.CV_32S)
-    if n <= 1:
+    # Step 4: the blobs, the hand region among them (crop coordinates of its blob's box ``sl``
+    # from here to the wrist cut), moved onto fingers farther along the blob.
+    blobs = _candidate_blobs(fg, dbig, fx, fy, hi32, params)
+    if blobs is None:
         return HandSegment.not_found('no valid depth in range')
-    # Metric area of each blob: sum of z^2 / (fx fy) (label 0, the background, is ignored).
-    # (Summed over the blob pixels only, in the same order: the same sums.)
-    on = np.flatnonzero(fg)
-    z_on = dbig.ravel()[on]
-    lab_on = labels.ravel()[on]
-    area_mm2 = np.bincount(lab_on, weights=z_on * z_on, minlength=n) / (fx * fy)
-    area_mm2[0] = 0.0
-    cands = np.flatnonzero(area_mm2 >= params.min_hand_area_mm2)
-    if params.min_hand_area_mm2 * fx * fy < params.min_hand_pixels * hi32 * hi32:
-        # Only then can a blob of the least area have too few pixels (a pixel covers at most
-        # hi32^2 / (fx fy) mm^2): tiny images or focal lengths.
-        cands = cands[np.bincount(lab_on, minlength=n)[cands] >= params.min_hand_pixels]
-    if cands.size == 0:
+    labels, on, area_mm2, crops = blobs
+    if not crops:
         return HandSegment.not_found(f'no blob of at least {params.min_hand_area_mm2:.0f} mm^2 '
                                      f'and {params.min_hand_pixels} pixels (largest '
                                      f'{area_mm2.max():.0f} mm^2)')
-    cands = cands[np.argsort(-area_mm2[cands])][:params.max_candidates]
-    crops = []
-    for lab in cands:
-        sel = lab_on == lab
-        zc = z_on[sel]
-        crops.append((_near_end(zc, params), sel, lab))
     best = _best_hand_region(crops, on, labels, dbig, big, fx, fy, cx, cy, params)
     if best is None:
         return HandSegment.not_found(f'no hand-sized blob ({params.min_hand_area_mm2:.0f} to '
                                      f'{params.max_hand_area_mm2:.0f} mm^2 within '
                                      f'{params.hand_depth_band_mm:.0f} mm of its near end)')
     near, sl, comp, band, hand, band_mm, touch = best
-    y0, x0 = sl[0].start, sl[1].start
     dc = dbig[sl]
-    far_mm = near + band_mm
-    vv, uu = _nonzero(hand)
-    zz = dc[hand]
-    z_ref = float(_median(zz))
-    moved = _reanchor_on_fingers(comp, dc, band, hand, near, fx, fy, params, z_ref)
-    if moved is not None and _is_flat(moved[1], dc[moved[1]], sl, fx, fy, cx, cy, params):
-        # The "fingers" beyond the band were the speckle of a flat surface (a table's edge).
-        moved = None
-    if moved is not None:
-        band, hand, near, far_mm = moved
-        vv, uu = _nonzero(hand)
-        zz = dc[hand]
-        z_ref = float(_median(zz))
+    band, hand, near, far_mm, zz, z_ref = _reanchored_hand(comp, dc, band, hand, near,
+                                                           near + band_mm, sl, fx, fy, cx, cy,
+                                                           params)
+    # Step 5: the forearm exit and the wrist cut.
     px_per_mm = 0.5 * (fx + fy) / z_ref
-    exits = _exit_candidates(hand, comp, band, sl, (h, w), px_per_mm, params, touch)
-    if exits is not None and exits[0].size == 1:
-        # One exit: the fingers do not change the choice (they are not looked for).
-        exit_uv = np.array([exits[0][0], exits[1][0]], np.float64)
-    else:
-        fing = _finger_pieces(hand, z_ref, fx, fy, params)
-        fv, fu = _nonzero(fing)
-        fingers_uv = None
-        if fu.size * (z_ref * z_ref) / (fx * fy) >= params.min_finger_area_mm2:
-            fingers_uv = np.array([_mean(fu), _mean(fv)])
-        exit_uv = None if exits is None else _pick_exit(exits, fingers_uv)
-        if exit_uv is None:
-            exit_uv = _elongated_end(uu, vv, zz, px_per_mm, params, fingers_uv)
-    palm_uv, r_px, fdir, t_cut = _wrist_cut(hand, exit_uv, px_per_mm, params, (vv, uu))
-
-    # Full resolution: the band test inside the (grown) low-resolution hand region, on the box
-    # of the blob grown by a pixel, cut down to that of the grown hand region and its 3x3
-    # neighbours (which the depth-step test sees; the same result as on the blob's box).
-    hx, hy, hbw, hbh = cv2.boundingRect(hand.view(np.uint8))
-    X0, Y0 = x0 + hx, y0 + hy
-    gx0 = max(0, (x0 - 1) * step, (X0 - 1) * step - 1)
-    gy0 = max(0, (y0 - 1) * step, (Y0 - 1) * step - 1)
-    gx1 = min(wf, (sl[1].stop + 1) * step, (X0 + hbw + 1) * step + 1)
-    gy1 = min(hf, (sl[0].stop + 1) * step, (Y0 + hbh + 1) * step + 1)
-    pad_lr = np.zeros(((gy1 - gy0 + step - 1) // step + 2, (gx1 - gx0 + step - 1) // step + 2),
-                      np.uint8)
-    py0, px0 = Y0 - gy0 // step, X0 - gx0 // step
-    pad_lr[py0:py0 + hbh, px0:px0 + hbw] = hand[hy:hy + hbh, hx:hx + hbw].view(np.uint8)
-    if step > 1:
-        pad_lr = cv2.dilate(pad_lr, _KERNEL3)
-        oy, ox = gy0 - (gy0 // step) * step, gx0 - (gx0 // step) * step
-        pad = _upsample(pad_lr, step)[oy:oy + gy1 - gy0, ox:ox + gx1 - gx0]
-    else:
-        pad = pad_lr[:gy1 - gy0, :gx1 - gx0]
+    pixels = _nonzero(hand)
+    exit_uv = _forearm_exit(hand, comp, band, touch, sl, dbig.shape, pixels, zz, z_ref,
+                            px_per_mm, fx, fy, params)
+    palm_uv, _, fdir, t_cut = _wrist_cut(hand, exit_uv, px_per_mm, params, pixels)
+    # Full resolution (box coordinates from here): the band test, the depth steps, the cut,
+    # one connected piece.
+    box, pad = _full_res_region(hand, sl, step, (hf, wf))
+    gx0, gy0, gx1, gy1 = box
     dcf = d_full[gy0:gy1, gx0:gx1]
-    # The band (0/255; NaN is out; bounds rounded to float32 as numpy compares them).
-    lo_f = float(np.float32(max(params.min_depth_mm, near - params.depth_edge_mm)))
-    inb8 = cv2.inRange(dcf, lo_f, float(np.float32(far_mm)))
-    full8 = cv2.bitwise_and(inb8, pad)
-    if step > 1:
-        # Depth steps at full resolution (only where the grown hand region is: the 3x3 minimum
-        # of a pixel in it sees its in-band neighbours, all of them within the padded box).
-        dbf = np.full(dcf.shape, _BIG_DEPTH, np.float32)
-        cv2.copyTo(dcf, inb8, dbf)
-        step_ok = cv2.compare(cv2.subtract(dbf, cv2.erode(dbf, _KERNEL3)),
-                              float(np.float32(params.depth_edge_mm)), cv2.CMP_LE)
-        full8 = cv2.bitwise_and(full8, step_ok)
-    full = full8.view(bool)
-    # Geometry back to full-resolution pixel coordinates of the crop.
-    scale = float(step)
-    palm_g = (palm_uv + np.array([x0, y0], np.float64)) * scale - np.array([gx0, gy0])
-    yy, xx = _nonzero(full)
-    if fdir is not None:
-        s_full = (xx - palm_g[0]) * fdir[0] + (yy - palm_g[1]) * fdir[1]
-        t_cut_g = t_cut * scale
-        cut = s_full > t_cut_g
-        full[yy[cut], xx[cut]] = False
-        slab = np.abs(s_full - t_cut_g) <= max(1.0, 0.5 * scale)
-        if slab.any():
-            wrist_g = np.array([_mean(xx[slab]), _mean(yy[slab])])
-        else:
-            wrist_g = palm_g + fdir * t_cut_g
-        keep = ~cut
-        yy, xx = yy[keep], xx[keep]
-    else:
-        wrist_g = None
+    full8 = _full_res_band(dcf, pad, near, far_mm, step, params)
+    yy, xx, palm_g, wrist_g = _cut_at_wrist(full8, palm_uv, fdir, t_cut, sl, step, box)
     if yy.size == 0:
         return HandSegment.not_found('the hand region is empty at full resolution')
-    # One connected piece: the one at the palm centre (with a forearm), else the largest.
-    n, labels = cv2.connectedComponents(full8, connectivity=8)
-    if n > 2:
-        lab = 0
-        if fdir is not None:
-            lab = int(labels[int(round(palm_g[1])), int(round(palm_g[0]))])
-        if lab == 0:
-            lab = 1 + int(np.argmax(np.bincount(labels.ravel(), minlength=n)[1:]))
-        full = labels == lab
-        yy, xx = _nonzero(full)
+    full, yy, xx = _one_piece(full8, yy, xx, palm_g, fdir is not None)
     # (``full`` holds exactly the pixels ``yy, xx``, in the same row-major order.)
     zf32 = dcf[full]
     zf = zf32.astype(np.float64)
-    fxf, fyf = float(intrinsics.fx), float(intrinsics.fy)
-    hand_area = float(np.add.reduce(zf * zf)) / (fxf * fyf)
+    hand_area = float(np.add.reduce(zf * zf)) / (float(intrinsics.fx) * float(intrinsics.fy))
     if hand_area < params.min_cut_hand_area_mm2 or zf.size < params.min_hand_pixels:
         return HandSegment.not_found(f'hand after the wrist cut is too small ({hand_area:.0f} '
                                      f'mm^2, {zf.size} pixels)')
-    gu, gv = xx + gx0, yy + gy0
-    center_mm = np.array([_mean((gu - intrinsics.cx) * zf) / fxf,
-                          _mean((gv - intrinsics.cy) * zf) / fyf, _mean(zf)], np.float32)
-    palm_uv_f, r_f = palm_from_mask(full)
-    bx0, by0, bbw, bbh = cv2.boundingRect(full.view(np.uint8))
-    mask = np.zeros((hf, wf), bool)
-    mask[gy0:gy1, gx0:gx1] = full
-    z_ref = _median64(zf32)
-    goff = np.array([gx0, gy0], np.float32)
-    palm_c = (palm_uv_f + goff).astype(np.float32)
-    wrist_uv = None if wrist_g is None else (wrist_g + goff).astype(np.float32)
-    fdir32 = None if fdir is None else fdir.astype(np.float32)
-    if params.regrow_reach_mm > 0:
-        # regrow_fingers, on the new mask in place.
-        box = (bx0 + gx0, by0 + gy0, bx0 + gx0 + bbw, by0 + gy0 + bbh)
-        _regrow_into(mask, z_ref, palm_c, wrist_uv, fdir32, d_full, intrinsics, params, box)
-    return HandSegment(
-        found=True, reason='', mask=mask, center_mm=center_mm,
-        center_uv=np.array([_mean(gu), _mean(gv)], np.float32), depth_ref_mm=z_ref,
-        bbox=(bx0 + gx0, by0 + gy0, bx0 + gx0 + bbw, by0 + gy0 + bbh),
-        wrist_uv=wrist_uv, forearm_dir_uv=fdir32, palm_center_uv=palm_c,
-        palm_radius_px=float(r_f), palm_radius_mm=float(r_f) * z_ref / (0.5 * (fxf + fyf)))
+    return _found_segment(full, yy, xx, zf32, zf, box, wrist_g, fdir, d_full, intrinsics, params)
