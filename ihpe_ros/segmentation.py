@@ -1579,7 +1579,9 @@ def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
     # from here to the wrist cut), moved onto fingers farther along the blob.
     blobs = _candidate_blobs(fg, dbig, fx, fy, hi32, params)
     if blobs is None:
-        return HandSegment.not_found('no valid depth in range')
+        return HandSegment.not_found('only structures wider than a palm in range (a wall, a '
+                                     'torso, a table)' if big is not None else
+                                     'no valid depth in range')
     labels, on, area_mm2, crops = blobs
     if not crops:
         return HandSegment.not_found(f'no blob of at least {params.min_hand_area_mm2:.0f} mm^2 '

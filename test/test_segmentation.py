@@ -196,6 +196,8 @@ def test_wall_only_is_no_hand():
     d = np.full((240, 320), 800.0, np.float32)
     seg = segment_hand(d, MSRA_INTRINSICS)
     assert not seg.found
+    # The reason says what was there: all of the valid depth was one large structure.
+    assert 'wider than a palm' in seg.reason
 
 
 def test_integer_depth_accepted_and_params_used():
