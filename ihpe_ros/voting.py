@@ -160,8 +160,8 @@ def shift_along_fingers(joints_mm: np.ndarray, refined: np.ndarray,
 def _surface_points(depth_mm: np.ndarray, pixels_uv: np.ndarray,
                     intrinsics: Intrinsics) -> np.ndarray:
     """(N, 2) int pixels with valid depth -> (N, 3) float64 surface points, mm."""
-    z = depth_mm[pixels_uv[:, 1], pixels_uv[:, 0]].astype(np.float64)
-    return intrinsics.unproject(np.column_stack([pixels_uv.astype(np.float64), z]))
+    u, v = pixels_uv[:, 0], pixels_uv[:, 1]
+    return _back_project(u, v, depth_mm[v, u], intrinsics)
 
 
 def _nearest_joints(points: np.ndarray, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
