@@ -135,7 +135,7 @@ def bridge_dropout_gaps(mask: np.ndarray, depth_mm: np.ndarray, gap_px: int,
         return mask
     m8 = mask.view(np.uint8)
     if contours is None:
-        contours, _ = cv2.findContours(m8.copy(), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        contours = _outer_contours(m8)
     if len(contours) <= 1:
         return mask
     main = max(range(len(contours)), key=lambda k: len(contours[k]))
@@ -150,8 +150,7 @@ def bridge_dropout_gaps(mask: np.ndarray, depth_mm: np.ndarray, gap_px: int,
     closed = cv2.morphologyEx(m8, cv2.MORPH_CLOSE, np.ones((2 * gap_px + 1,) * 2, np.uint8))
     add = closed.view(bool) & near_pieces
     add &= ~mask
-    depth = depth_mm[add]
-    add[add] = ~((depth > 0) & (depth < np.inf))        # no reading there (NaN compares False)
+    add[add] = ~_has_reading(depth_mm[add])              # no reading there
     if not add.any():
         return mask
     return mask | add
@@ -230,6 +229,50 @@ class _BoxView:
     palm_r_px: float          # palm radius, pixels
     fractions: np.ndarray     # (4,) root -> tip fractions of MCP, PIP, DIP, TIP
     intrinsics: Intrinsics
+
+
+@dataclass(frozen=True)
+class _FingerCandidates:
+    """Candidate tips and what the contour shows of each finger (``K`` rows, box pixels).
+
+    Attributes
+    ----------
+    index : ndarray of shape (K,), intp
+        Contour index of the tip.
+    arc : ndarray of shape (K,), intp
+        Contour points from the tip to the nearer valley beside it.
+    valley : ndarray of shape (K,), float64
+        Distance of the deeper valley to the palm centre, pixels.
+    tip_dist : ndarray of shape (K,), float64
+        Distance of the tip to the palm centre, pixels.
+    tip_cos : ndarray of shape (K,), float64
+        k-curvature cosine at the tip (1 = sharp).
+    tip_c, base : ndarray of shape (K, 2), float64
+        Contour tip and base midpoint, pixels.
+    axis : ndarray of shape (K, 2), float64
+        Unit axis tip -> base (not normalised where degenerate).
+    vis_len, width_px : ndarray of shape (K,), float64
+        Visible length (tip to base midpoint) and width half-way along it, pixels.
+    """
+
+    index: np.ndarray
+    arc: np.ndarray
+    valley: np.ndarray
+    tip_dist: np.ndarray
+    tip_cos: np.ndarray
+    tip_c: np.ndarray
+    base: np.ndarray
+    axis: np.ndarray
+    vis_len: np.ndarray
+    width_px: np.ndarray
+
+    def rows(self, keep: np.ndarray) -> _FingerCandidates:
+        """The rows ``keep`` (indices, ``(F,)`` intp), in that order."""
+        return _FingerCandidates(
+            index=self.index[keep], arc=self.arc[keep], valley=self.valley[keep],
+            tip_dist=self.tip_dist[keep], tip_cos=self.tip_cos[keep], tip_c=self.tip_c[keep],
+            base=self.base[keep], axis=self.axis[keep], vis_len=self.vis_len[keep],
+            width_px=self.width_px[keep])
 
 
 def _sliding_max(x: np.ndarray, half: int) -> np.ndarray:
@@ -329,25 +372,12 @@ def detect_stretched_fingers(mask: np.ndarray, depth_mm: np.ndarray, intrinsics:
     list of DetectedFinger
         Farthest tips first, at most ``params.max_fingers``; empty for an empty mask.
     """
-    m = np.ascontiguousarray(mask, dtype=bool)
-    if m.ndim != 2 or m.size == 0:
-        return []
     # Work on the mask's bounding box (plus a margin): local pixel coordinates until the end.
-    x0, y0, bw, bh = cv2.boundingRect(m.view(np.uint8))
-    if bw == 0 or bh == 0:
+    crop = _hand_crop(mask, depth_mm)
+    if crop is None:
         return []
-    bx0, by0 = max(0, x0 - 1), max(0, y0 - 1)
-    box = (slice(by0, y0 + bh + 1), slice(bx0, x0 + bw + 1))
-    boff = np.array([bx0, by0], np.float64)
-    m = np.ascontiguousarray(m[box])
-    m8 = m.view(np.uint8)
-    depth = np.asarray(depth_mm)
-    if depth.shape[:2] != mask.shape[:2]:
-        return []
-    d = np.asarray(depth[box], dtype=np.float32)
-    # Finite and positive: NaN fails the first test, +inf the second.
-    valid = d > 0
-    valid &= d < np.float32(np.inf)
+    m, d, offset = crop
+    valid = _has_reading(d)
     valid &= m
     on_hand = d[valid]
     if on_hand.size == 0:
@@ -355,132 +385,503 @@ def detect_stretched_fingers(mask: np.ndarray, depth_mm: np.ndarray, intrinsics:
     z_ref = _median(on_hand)
     f_mean = 0.5 * (float(intrinsics.fx) + float(intrinsics.fy))
     px_per_mm = f_mean / z_ref
-    contours, _ = cv2.findContours(m8.copy(), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    # (``m`` itself when there is nothing to join: gap 0, one outline, only speckle.)
-    bridged = bridge_dropout_gaps(m, d, params.bridge_gap_px,
+    # 0. Pieces that sensor dropout split off joined to the hand; its outer contour.
+    m, cont = _bridged_outline(m, d, params, px_per_mm)
+    # 1. Palm centre (the maximum of the distance transform, unless given) and radius.
+    palm = _palm_centre(m, palm_center_uv, offset)
+    if palm is None or cont is None or cont.shape[0] < 12:
+        return []
+    c, r_px = palm
+    # 2. Tips: local maxima of the distance to the palm centre, far enough and sharp enough.
+    dist, cosang, step_px = _scan_contour(cont, c, px_per_mm, params.curvature_step_mm)
+    nms = _arc_points(params.nms_arc_mm, px_per_mm, step_px)
+    thresh = max(params.tip_min_dist_r * r_px, params.tip_min_dist_mm * px_per_mm)
+    cand = _tip_candidates(dist, cosang, nms, thresh, params.max_tip_angle_deg)
+    if forearm_dir_uv is not None and cand.size:
+        cand = cand[_away_from_forearm(cont[cand] - c, forearm_dir_uv, params.forearm_max_cos)]
+    if cand.size == 0:
+        return []
+    tips = _farthest_apart(cand, dist, nms)
+    # 3. Each tip's base (at the nearer valley beside it), axis and width: finger-sized ones ...
+    found, ok = _measure_candidates(cont, dist, cosang, tips,
+                                    _arc_points(params.max_finger_arc_mm, px_per_mm, step_px))
+    ok &= _finger_sized(found.vis_len, found.width_px, px_per_mm, params)
+    # (The first finger is kept even with max_fingers < 1, as the detector always did.)
+    chosen = np.flatnonzero(ok)[:max(int(params.max_fingers), 1)]
+    if chosen.size == 0:
+        return []
+    found = found.rows(chosen)
+    # ... and their root (MCP), PIP, DIP and tip along the axis, inside the mask, in 3D.
+    view = _BoxView(mask=m, depth=d, valid=valid, offset=offset, z_ref=z_ref, f_mean=f_mean,
+                    palm_uv=c, palm_r_px=float(r_px),
+                    fractions=_joint_fractions(params.segment_fractions), intrinsics=intrinsics)
+    fingers = _fingers_along_axes(found.tip_c, found.base, found.axis, found.vis_len,
+                                  found.width_px, view, params)
+    # The shape measurements the verifier reads (CANDIDATE_FEATURES).
+    features = _candidate_features(fingers, found, chosen, tips.size, cont, view, px_per_mm)
+    for finger, row in zip(fingers, features):
+        finger.features = row
+    return fingers
+
+
+def _hand_crop(mask: np.ndarray, depth_mm: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The mask and depth on the mask's bounding box grown by one pixel (within the image).
+
+    Parameters
+    ----------
+    mask : ndarray of shape (H, W), bool (or 0/nonzero)
+    depth_mm : ndarray of shape (H, W), mm
+
+    Returns
+    -------
+    (mask, depth, offset) or None
+        ``(h, w)`` C-contiguous bool, ``(h, w)`` float32 mm, and the box origin in the image,
+        ``(2,)`` float64 pixels ``(u, v)``; None when the mask is not 2-D, has no pixel, or the
+        depth image has another size.
+    """
+    m = np.ascontiguousarray(mask, dtype=bool)
+    if m.ndim != 2 or m.size == 0:
+        return None
+    x0, y0, bw, bh = cv2.boundingRect(m.view(np.uint8))
+    if bw == 0 or bh == 0:
+        return None
+    bx0, by0 = max(0, x0 - 1), max(0, y0 - 1)
+    box = (slice(by0, y0 + bh + 1), slice(bx0, x0 + bw + 1))
+    depth = np.asarray(depth_mm)
+    if depth.shape[:2] != mask.shape[:2]:
+        return None
+    return (np.ascontiguousarray(m[box]), np.asarray(depth[box], dtype=np.float32),
+            np.array([bx0, by0], np.float64))
+
+
+def _has_reading(depth_mm: np.ndarray) -> np.ndarray:
+    """Where the sensor gave a reading: the depth is finite and positive.
+
+    Parameters
+    ----------
+    depth_mm : ndarray of any shape, mm
+
+    Returns
+    -------
+    ndarray of the same shape, bool
+        NaN fails the first test (``> 0``), +inf the second.
+    """
+    ok = depth_mm > 0
+    ok &= depth_mm < np.inf
+    return ok
+
+
+def _outer_contours(mask_u8: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Outer outlines of a mask, every pixel of them.
+
+    Parameters
+    ----------
+    mask_u8 : ndarray of shape (H, W), uint8 0/1 (left as it is)
+
+    Returns
+    -------
+    tuple of ndarray of shape (N_k, 1, 2), int32
+        ``cv2.findContours`` with ``RETR_EXTERNAL`` and ``CHAIN_APPROX_NONE``: ``(u, v)`` pixels.
+    """
+    contours, _ = cv2.findContours(mask_u8.copy(), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    return contours
+
+
+def _bridged_outline(mask: np.ndarray, depth_mm: np.ndarray, params: FingerParams,
+                     px_per_mm: float) -> tuple[np.ndarray, np.ndarray | None]:
+    """The mask with dropout gaps bridged (:func:`bridge_dropout_gaps`), and its longest outline.
+
+    Parameters
+    ----------
+    mask : ndarray of shape (h, w), C-contiguous bool
+    depth_mm : ndarray of shape (h, w), float32 mm
+    params : FingerParams
+        ``bridge_gap_px`` and ``bridge_min_piece_mm2`` are read.
+    px_per_mm : float
+        Pixels per mm at the hand's depth (for the least piece area).
+
+    Returns
+    -------
+    mask : ndarray of shape (h, w), bool
+        ``mask`` itself when nothing was joined.
+    contour : ndarray of shape (N, 2), float64, pixels, or None
+        The outer outline with the most points, ``(u, v)``; None without any.
+    """
+    contours = _outer_contours(mask.view(np.uint8))
+    # (``mask`` itself when there is nothing to join: gap 0, one outline, only speckle.)
+    bridged = bridge_dropout_gaps(mask, depth_mm, params.bridge_gap_px,
                                   params.bridge_min_piece_mm2 * px_per_mm * px_per_mm, contours)
-    if bridged is not m:
-        m, m8 = bridged, bridged.view(np.uint8)
-        contours, _ = cv2.findContours(m8.copy(), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    c_dt, r_px = palm_from_mask(m8)
+    if bridged is not mask:
+        mask = bridged
+        contours = _outer_contours(mask.view(np.uint8))
+    if not contours:
+        return mask, None
+    return mask, max(contours, key=len).reshape(-1, 2).astype(np.float64)
+
+
+def _palm_centre(mask: np.ndarray, palm_center_uv: np.ndarray | None,
+                 offset: np.ndarray) -> tuple[np.ndarray, float] | None:
+    """Palm centre and radius: the maximum of the mask's distance transform and its value.
+
+    Parameters
+    ----------
+    mask : ndarray of shape (h, w), C-contiguous bool
+    palm_center_uv : ndarray of shape (2,), optional
+        Palm centre in the image, pixels, used instead of the maximum (the radius is still the
+        maximum's).
+    offset : ndarray of shape (2,), float64
+        Origin of the mask's box in the image, pixels.
+
+    Returns
+    -------
+    (ndarray of shape (2,), float64, box pixels; float, pixels) or None
+        None when the centre is not finite or the radius not positive.
+    """
+    c_dt, r_px = palm_from_mask(mask.view(np.uint8))
     if palm_center_uv is None:
         c = c_dt.astype(np.float64)
     else:
-        c = np.asarray(palm_center_uv, np.float64).reshape(2) - boff
+        c = np.asarray(palm_center_uv, np.float64).reshape(2) - offset
     if not (math.isfinite(c[0]) and math.isfinite(c[1])) or r_px <= 0:
-        return []
-    if not contours:
-        return []
-    cont = max(contours, key=len).reshape(-1, 2).astype(np.float64)
-    n = cont.shape[0]
-    if n < 12:
-        return []
+        return None
+    return c, r_px
+
+
+def _arc_points(mm: float, px_per_mm: float, step_px: float) -> int:
+    """Contour points along an arc of ``mm`` (at least 1).
+
+    Parameters
+    ----------
+    mm : float
+        Arc length, mm.
+    px_per_mm : float
+        Pixels per mm at the hand's depth.
+    step_px : float
+        Mean distance between neighbouring contour points, pixels.
+
+    Returns
+    -------
+    int
+    """
+    return max(1, int(round(mm * px_per_mm / step_px)))
+
+
+def _scan_contour(contour: np.ndarray, palm_uv: np.ndarray, px_per_mm: float,
+                  curvature_step_mm: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """Distance to the palm centre and k-curvature at every point of a closed contour.
+
+    Parameters
+    ----------
+    contour : ndarray of shape (N, 2), float64
+        The outline, ``N >= 12`` points, box pixels.
+    palm_uv : ndarray of shape (2,), float64
+        Palm centre, box pixels.
+    px_per_mm : float
+        Pixels per mm at the hand's depth.
+    curvature_step_mm : float
+        Arc length of the k-curvature test, mm; also tried at 1.5 times it. Either is at most
+        ``N // 4`` points.
+
+    Returns
+    -------
+    dist : ndarray of shape (N,), float64, pixels
+        Distance of each point to the palm centre.
+    cos : ndarray of shape (N,), float64
+        Cosine of the k-curvature angle at each point, the larger of the two arcs' (1 = sharp).
+    step_px : float
+        Mean distance between neighbouring points, pixels (at least 1e-6).
+    """
+    n = contour.shape[0]
     # The contour's columns wrapped by a quarter of its length at both ends: ``ring[q + i - k]``
     # is point ``i - k`` (mod n) for shifts ``|k| <= q``, as np.roll gives them.
     q = n // 4
-    ring_u = np.concatenate((cont[-q:, 0], cont[:, 0], cont[:q, 0]))
-    ring_v = np.concatenate((cont[-q:, 1], cont[:, 1], cont[:q, 1]))
+    ring_u = np.concatenate((contour[-q:, 0], contour[:, 0], contour[:q, 0]))
+    ring_v = np.concatenate((contour[-q:, 1], contour[:, 1], contour[:q, 1]))
     cu, cv_ = ring_u[q:q + n], ring_v[q:q + n]
     step_px = max(float(np.hypot(ring_u[q + 1:q + 1 + n] - cu,
                                  ring_v[q + 1:q + 1 + n] - cv_).mean()), 1e-6)
+    ks = [min(_arc_points(curvature_step_mm * f, px_per_mm, step_px), q) for f in (1.0, 1.5)]
+    dist = np.hypot(cu - palm_uv[0], cv_ - palm_uv[1])
+    return dist, _k_curvature(ring_u, ring_v, q, ks), step_px
 
-    def arc_idx(mm: float) -> int:
-        return max(1, int(round(mm * px_per_mm / step_px)))
 
-    ks = [min(arc_idx(params.curvature_step_mm * f), q) for f in (1.0, 1.5)]
-    dist = np.hypot(cu - c[0], cv_ - c[1])
-    thresh = max(params.tip_min_dist_r * r_px, params.tip_min_dist_mm * px_per_mm)
-    nms = arc_idx(params.nms_arc_mm)
-    is_max = dist >= _sliding_max(dist, nms) - 1e-3
-    # k-curvature at two scales (thick fingertips need the longer arc): the sharper counts.
+def _k_curvature(ring_u: np.ndarray, ring_v: np.ndarray, q: int, ks: list[int]) -> np.ndarray:
+    """Largest cosine, over the arcs ``ks``, of the angle at each point between its neighbours.
+
+    Parameters
+    ----------
+    ring_u, ring_v : ndarray of shape (N + 2 q,), float64
+        The contour's columns, pixels, wrapped by ``q`` points at both ends.
+    q : int
+    ks : list of int
+        Arcs, contour points, each at most ``q``: the angle at point ``i`` is between the
+        vectors to points ``i - k`` and ``i + k``.
+
+    Returns
+    -------
+    ndarray of shape (N,), float64
+        In [-1, 1]; thick fingertips need the longer arc, so the sharper one counts.
+    """
+    n = ring_u.size - 2 * q
+    cu, cv_ = ring_u[q:q + n], ring_v[q:q + n]
     cosang = np.full(n, -1.0)
     for k in ks:
         au, av = ring_u[q - k:q - k + n] - cu, ring_v[q - k:q - k + n] - cv_
         bu, bv = ring_u[q + k:q + k + n] - cu, ring_v[q + k:q + k + n] - cv_
         cosk = (au * bu + av * bv) / np.maximum(np.hypot(au, av) * np.hypot(bu, bv), 1e-9)
         cosang = np.maximum(cosang, cosk)
-    sharp = cosang >= np.cos(np.deg2rad(params.max_tip_angle_deg))
-    cand = np.flatnonzero(is_max & sharp & (dist >= thresh))
-    if forearm_dir_uv is not None and cand.size:
-        fd = np.asarray(forearm_dir_uv, np.float64).reshape(2)
-        rel = cont[cand] - c
-        cosf = (rel[:, 0] * fd[0] + rel[:, 1] * fd[1]) / np.maximum(np.hypot(*rel.T), 1e-9)
-        cand = cand[cosf <= params.forearm_max_cos]
-    if cand.size == 0:
-        return []
-    # Plateaus give neighbouring maxima: keep the farthest within the NMS arc.
+    return cosang
+
+
+def _tip_candidates(dist: np.ndarray, cos: np.ndarray, nms: int, min_dist_px: float,
+                    max_angle_deg: float) -> np.ndarray:
+    """Contour points far from the palm centre, farthest around and sharp: candidate tips.
+
+    Parameters
+    ----------
+    dist : ndarray of shape (N,), float64
+        Distance of each contour point to the palm centre, pixels.
+    cos : ndarray of shape (N,), float64
+        k-curvature cosine of each point.
+    nms : int
+        A candidate is within 1e-3 pixels of the farthest of the ``nms`` points on either side.
+    min_dist_px : float
+        Least distance to the palm centre, pixels.
+    max_angle_deg : float
+        Largest k-curvature angle, degrees.
+
+    Returns
+    -------
+    ndarray of shape (C,), intp
+        Their contour indices, ascending.
+    """
+    is_max = dist >= _sliding_max(dist, nms) - 1e-3
+    sharp = cos >= np.cos(np.deg2rad(max_angle_deg))
+    return np.flatnonzero(is_max & sharp & (dist >= min_dist_px))
+
+
+def _away_from_forearm(rel_uv: np.ndarray, forearm_dir_uv: np.ndarray,
+                       max_cos: float) -> np.ndarray:
+    """Which points do not lie towards the forearm, seen from the palm centre.
+
+    Parameters
+    ----------
+    rel_uv : ndarray of shape (C, 2), float64
+        Points minus the palm centre, pixels.
+    forearm_dir_uv : ndarray of shape (2,)
+        Unit image vector from the palm towards the forearm.
+    max_cos : float
+        Largest cosine of a kept point's direction with the forearm's.
+
+    Returns
+    -------
+    ndarray of shape (C,), bool
+    """
+    fd = np.asarray(forearm_dir_uv, np.float64).reshape(2)
+    cosf = ((rel_uv[:, 0] * fd[0] + rel_uv[:, 1] * fd[1])
+            / np.maximum(np.hypot(*rel_uv.T), 1e-9))
+    return cosf <= max_cos
+
+
+def _farthest_apart(cand: np.ndarray, dist: np.ndarray, nms: int) -> np.ndarray:
+    """Non-maximum suppression along the contour: the farthest candidate of each arc.
+
+    Plateaus give neighbouring maxima; farthest first (ties in contour order), a candidate is
+    kept when it is more than ``nms`` points (either way round) from every one kept before.
+
+    Parameters
+    ----------
+    cand : ndarray of shape (C,), intp
+        Candidate contour indices, ``C >= 1``.
+    dist : ndarray of shape (N,), float64
+        Distance of each contour point to the palm centre, pixels.
+    nms : int
+        Suppression arc, contour points.
+
+    Returns
+    -------
+    ndarray of shape (K,), intp
+        The kept contour indices, farthest first.
+    """
+    n = dist.size
     order = cand[np.argsort(-dist[cand], kind='stable')].tolist()
     kept: list[int] = []
     for i in order:
         if all(min(abs(i - j), n - abs(i - j)) > nms for j in kept):
             kept.append(i)
+    return np.array(kept, np.intp)
 
-    # Every kept tip at once: the valleys beside it, its base, axis and width.
-    tips = np.array(kept, np.intp)                                           # (K,)
-    max_arc = min(arc_idx(params.max_finger_arc_mm), n // 2 - 1)
+
+def _valleys(dist: np.ndarray, tips: np.ndarray, max_arc: int) -> tuple[np.ndarray, np.ndarray]:
+    """The valleys beside each tip: the nearest points to the palm centre within an arc.
+
+    Parameters
+    ----------
+    dist : ndarray of shape (N,), float64
+        Distance of each contour point to the palm centre, pixels.
+    tips : ndarray of shape (K,), intp
+        Contour indices of the tips.
+    max_arc : int
+        Points searched on either side, ``1 <= max_arc < N / 2``.
+
+    Returns
+    -------
+    arc : ndarray of shape (K,), intp
+        Contour points from the tip to the nearer (along the contour) of its two valleys.
+    valley : ndarray of shape (K,), float64
+        Distance to the palm centre of the deeper valley, pixels.
+    """
+    n = dist.size
     offs = np.arange(1, max_arc + 1)
     left = dist[(tips[:, None] - offs[None, :]) % n]                          # (K, A)
     right = dist[(tips[:, None] + offs[None, :]) % n]
     jl = np.argmin(left, axis=1)
     jr = np.argmin(right, axis=1)
-    valley = np.minimum(left[np.arange(tips.size), jl], right[np.arange(tips.size), jr])
-    j = np.minimum(jl, jr) + 1
-    tip_c = cont[tips]
-    base = 0.5 * (cont[(tips - j) % n] + cont[(tips + j) % n])
+    rows = np.arange(tips.size)
+    valley = np.minimum(left[rows, jl], right[rows, jr])
+    return np.minimum(jl, jr) + 1, valley
+
+
+def _measure_candidates(contour: np.ndarray, dist: np.ndarray, cos: np.ndarray,
+                        tips: np.ndarray, max_arc: int) -> tuple[_FingerCandidates, np.ndarray]:
+    """Each tip's valleys, base, axis, visible length and width, all tips at once.
+
+    The base is the midpoint of the contour points as far from the tip as the nearer valley,
+    one on either side; the width is measured half-way, across the axis.
+
+    Parameters
+    ----------
+    contour : ndarray of shape (N, 2), float64
+        The outline, box pixels.
+    dist, cos : ndarray of shape (N,), float64
+        Distance of each point to the palm centre (pixels) and its k-curvature cosine.
+    tips : ndarray of shape (K,), intp
+        Contour indices of the tips.
+    max_arc : int
+        Valleys are looked for this many points on either side (at most ``N // 2 - 1``).
+
+    Returns
+    -------
+    candidates : _FingerCandidates
+        ``K`` rows.
+    ok : ndarray of shape (K,), bool
+        Not degenerate: the valley at least 2 points away and the base off the tip.
+    """
+    n = contour.shape[0]
+    arc, valley = _valleys(dist, tips, min(max_arc, n // 2 - 1))
+    tip_c = contour[tips]
+    base = 0.5 * (contour[(tips - arc) % n] + contour[(tips + arc) % n])
     axis = base - tip_c
     vis_len = np.hypot(axis[:, 0], axis[:, 1])
-    ok = (j >= 2) & (vis_len >= 1e-6)
+    ok = (arc >= 2) & (vis_len >= 1e-6)
     axis[ok] /= vis_len[ok, None]
-    width_px = _widths_across(cont, tips, np.maximum(1, j // 2), axis)
-    ok &= ~(vis_len / px_per_mm < params.min_finger_length_mm)
-    width_mm = width_px / px_per_mm
-    ok &= (params.min_finger_width_mm <= width_mm) & (width_mm <= params.max_finger_width_mm)
-    # (The first finger is kept even with max_fingers < 1, as the detector always did.)
-    chosen = np.flatnonzero(ok)[:max(int(params.max_fingers), 1)]
-    if chosen.size == 0:
-        return []
+    width_px = _widths_across(contour, tips, np.maximum(1, arc // 2), axis)
+    found = _FingerCandidates(index=tips, arc=arc, valley=valley, tip_dist=dist[tips],
+                              tip_cos=cos[tips], tip_c=tip_c, base=base, axis=axis,
+                              vis_len=vis_len, width_px=width_px)
+    return found, ok
 
+
+def _finger_sized(vis_len: np.ndarray, width_px: np.ndarray, px_per_mm: float,
+                  params: FingerParams) -> np.ndarray:
+    """Which candidates are long enough and of a finger's width.
+
+    Parameters
+    ----------
+    vis_len, width_px : ndarray of shape (K,), float64
+        Visible lengths and widths, pixels.
+    px_per_mm : float
+        Pixels per mm at the hand's depth.
+    params : FingerParams
+        ``min_finger_length_mm``, ``min_finger_width_mm`` and ``max_finger_width_mm`` are read.
+
+    Returns
+    -------
+    ndarray of shape (K,), bool
+    """
+    width_mm = width_px / px_per_mm
+    sized = ~(vis_len / px_per_mm < params.min_finger_length_mm)
+    sized &= (params.min_finger_width_mm <= width_mm) & (width_mm <= params.max_finger_width_mm)
+    return sized
+
+
+def _joint_fractions(segment_fractions: tuple[float, float, float]) -> np.ndarray:
+    """Where MCP, PIP, DIP and TIP lie on root -> tip.
+
+    Parameters
+    ----------
+    segment_fractions : tuple of 3 float
+        MCP-PIP, PIP-DIP, DIP-TIP lengths (any scale).
+
+    Returns
+    -------
+    ndarray of shape (4,), float64
+        0, then the cumulative lengths over their total (the last 1).
+    """
     # Cumulative fractions 0, a, a + b, a + b + c (the sums np.cumsum makes), over the total.
     fr = [0.0]
-    for part in params.segment_fractions:
+    for part in segment_fractions:
         fr.append(fr[-1] + float(part))
-    view = _BoxView(mask=m, depth=d, valid=valid, offset=boff, z_ref=z_ref, f_mean=f_mean,
-                    palm_uv=c, palm_r_px=float(r_px), fractions=np.array(fr) / fr[-1],
-                    intrinsics=intrinsics)
-    palm_z = _local_depth(d, valid, c, max(2, int(round(0.5 * r_px))))
-    palm_z = z_ref if not np.isfinite(palm_z) else palm_z
-    ax = axis[chosen]
-    fingers = _fingers_along_axes(tip_c[chosen], base[chosen], ax, vis_len[chosen],
-                                  width_px[chosen], view, params)
-    narrow = _widths_across(cont, tips[chosen], np.maximum(1, j[chosen] // 4), ax)
-    broad = _widths_across(cont, tips[chosen], np.maximum(1, (3 * j[chosen]) // 4), ax)
-    at = tips[chosen]
+    return np.array(fr) / fr[-1]
+
+
+def _candidate_features(fingers: list[DetectedFinger], found: _FingerCandidates,
+                        rank: np.ndarray, candidates: int, contour: np.ndarray,
+                        box: _BoxView, px_per_mm: float) -> np.ndarray:
+    """The :data:`CANDIDATE_FEATURES` of ``F`` fingers, in that order.
+
+    Parameters
+    ----------
+    fingers : list of F DetectedFinger
+        From :func:`_fingers_along_axes` (``joints_mm`` read).
+    found : _FingerCandidates
+        Their ``F`` rows.
+    rank : ndarray of shape (F,), intp
+        Their places among all ``candidates`` tips (0 the farthest).
+    candidates : int
+        Number of tips kept in the mask.
+    contour : ndarray of shape (N, 2), float64
+        The outline, box pixels.
+    box : _BoxView
+    px_per_mm : float
+        Pixels per mm at the hand's depth.
+
+    Returns
+    -------
+    ndarray of shape (F, len(CANDIDATE_FEATURES)), float32
+        Lengths in mm, distances also in palm radii, depth differences in mm.
+    """
+    palm_z = _local_depth(box.depth, box.valid, box.palm_uv,
+                          max(2, int(round(0.5 * box.palm_r_px))))
+    palm_z = box.z_ref if not np.isfinite(palm_z) else palm_z
+    narrow = _widths_across(contour, found.index, np.maximum(1, found.arc // 4), found.axis)
+    broad = _widths_across(contour, found.index, np.maximum(1, (3 * found.arc) // 4),
+                           found.axis)
     tip_z = np.array([f.joints_mm[3, 2] for f in fingers], np.float64)
     root_z = np.array([f.joints_mm[0, 2] for f in fingers], np.float64)
     columns = {
-        'visible_length_mm': vis_len[chosen] / px_per_mm,
-        'width_mm': width_px[chosen] / px_per_mm,
+        'visible_length_mm': found.vis_len / px_per_mm,
+        'width_mm': found.width_px / px_per_mm,
         'width_near_tip_mm': narrow / px_per_mm,
         'width_near_base_mm': broad / px_per_mm,
-        'tip_distance_mm': dist[at] / px_per_mm,
-        'tip_distance_r': dist[at] / r_px,
-        'tip_cos': cosang[at],
-        'valley_ratio': valley[chosen] / np.maximum(dist[at], 1e-6),
-        'palm_radius_mm': r_px / px_per_mm,
+        'tip_distance_mm': found.tip_dist / px_per_mm,
+        'tip_distance_r': found.tip_dist / box.palm_r_px,
+        'tip_cos': found.tip_cos,
+        'valley_ratio': found.valley / np.maximum(found.tip_dist, 1e-6),
+        'palm_radius_mm': box.palm_r_px / px_per_mm,
         'length_3d_mm': [_norm(f.joints_mm[3] - f.joints_mm[0]) for f in fingers],
         'tip_minus_root_depth_mm': tip_z - root_z,
         'tip_minus_palm_depth_mm': tip_z - palm_z,
-        'candidates': len(kept),
-        'rank': chosen,
+        'candidates': candidates,
+        'rank': rank,
         'px_per_mm': px_per_mm,
     }
     # In CANDIDATE_FEATURES' order, whatever the order above (a missing name fails here).
-    features = np.empty((chosen.size, len(CANDIDATE_FEATURES)), np.float64)
+    features = np.empty((len(fingers), len(CANDIDATE_FEATURES)), np.float64)
     for k, name in enumerate(CANDIDATE_FEATURES):
         features[:, k] = columns[name]
-    for finger, row in zip(fingers, features.astype(np.float32)):
-        finger.features = row
-    return fingers
+    return features.astype(np.float32)
 
 
 def _norm(x: np.ndarray) -> float:

@@ -554,3 +554,27 @@ def test_window_helpers_equal_the_point_by_point_ones():
     search = rng.integers(2, 9, len(uv))
     want = np.stack([_ref_inside(mask, p.copy(), int(s)) for p, s in zip(uv, search)])
     np.testing.assert_array_equal(_inside_many(mask, uv, search), want)
+
+
+def test_farthest_apart_suppresses_across_the_contour_start():
+    from ihpe_ros.fingers import _farthest_apart
+
+    dist = np.zeros(40)
+    cand = np.array([0, 1, 20, 22, 30, 36, 39], np.intp)
+    dist[cand] = [5.0, 6.0, 4.0, 4.0, 1.0, 3.0, 5.5]
+    # 39 is 2 points from 1 round the start, 0 is next to 1; 20 and 22 tie (the earlier in
+    # contour order is kept); 36 is 5 points from 1 round the start.
+    kept = _farthest_apart(cand, dist, 2)
+    assert kept.dtype == np.intp
+    assert kept.tolist() == [1, 20, 36, 30]
+    assert _farthest_apart(cand, dist, 1).tolist() == [1, 39, 20, 22, 36, 30]
+
+
+def test_has_reading_is_finite_and_positive_for_any_dtype():
+    from ihpe_ros.fingers import _has_reading
+
+    floats = np.array([0.0, -1.0, np.nan, np.inf, -np.inf, 1e-3, 500.0])
+    want = [False, False, False, False, False, True, True]
+    for dtype in (np.float16, np.float32, np.float64):
+        assert _has_reading(floats.astype(dtype)).tolist() == want
+    assert _has_reading(np.array([0, 1, 65535], np.uint16)).tolist() == [False, True, True]
