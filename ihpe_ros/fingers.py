@@ -449,7 +449,7 @@ def _hand_crop(mask: np.ndarray, depth_mm: np.ndarray
     bx0, by0 = max(0, x0 - 1), max(0, y0 - 1)
     box = (slice(by0, y0 + bh + 1), slice(bx0, x0 + bw + 1))
     depth = np.asarray(depth_mm)
-    if depth.shape[:2] != mask.shape[:2]:
+    if depth.shape != m.shape:
         return None
     return (np.ascontiguousarray(m[box]), np.asarray(depth[box], dtype=np.float32),
             np.array([bx0, by0], np.float64))

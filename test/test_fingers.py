@@ -222,6 +222,13 @@ def test_empty_or_invalid_inputs_give_no_fingers():
     assert detect_stretched_fingers(empty, np.zeros((240, 320), np.float32), intr) == []
     mask, _ = hand_mask(intr, 450.0)
     assert detect_stretched_fingers(mask, np.full((240, 320), np.nan, np.float32), intr) == []
+    # A depth image of another shape (one with a channel axis too) gives none, not an error.
+    depth = np.full((240, 320), 450.0, np.float32)
+    assert detect_stretched_fingers(mask, depth[:, :, None], intr) == []
+    assert detect_stretched_fingers(mask, depth[:200], intr) == []
+    # Any array-like mask is taken.
+    found = detect_stretched_fingers(mask, depth, intr)
+    assert found and len(detect_stretched_fingers(mask.tolist(), depth, intr)) == len(found)
 
 
 def test_stricter_threshold_detects_fewer():
