@@ -47,8 +47,10 @@ window of the calibrated ``width`` x ``height`` (full-resolution pixels; all zer
 image), then binned by ``binning_x`` x ``binning_y`` (0 and 1 are no binning). The principal point
 moves by the window's offset and both are scaled to the binned pixels, whose centres lie at
 ``binning * (u + 0.5) - 0.5`` of the full-resolution ones (:meth:`Intrinsics.scaled`'s
-convention; image_geometry's ``cx / binning`` differs by a quarter pixel at 2x2). RealSense and
-most depth drivers leave these fields 0.
+convention; image_geometry's ``cx / binning`` differs by a quarter pixel at 2x2). The offsets are
+the raw ``roi``'s also when ``do_rectify`` is set (image_geometry then derives a rectified window
+from the distortion; ``P`` describes a rectified image). RealSense and most depth drivers leave
+these fields 0.
 """
 
 from __future__ import annotations
