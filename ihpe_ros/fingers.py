@@ -370,7 +370,8 @@ def detect_stretched_fingers(mask: np.ndarray, depth_mm: np.ndarray, intrinsics:
     Returns
     -------
     list of DetectedFinger
-        Farthest tips first, at most ``params.max_fingers``; empty for an empty mask.
+        Farthest tips first, at most ``params.max_fingers``; empty for an empty mask, a depth
+        image of another shape than the mask, or no valid depth on the hand.
     """
     # Work on the mask's bounding box (plus a margin): local pixel coordinates until the end.
     crop = _hand_crop(mask, depth_mm)

@@ -1335,8 +1335,7 @@ def _full_res_region(hand: np.ndarray, sl: tuple[slice, slice], step: int,
         ``(gx0, gy0, gx1, gy1)``, full-resolution pixels, x1 and y1 exclusive.
     pad : ndarray of shape (gy1 - gy0, gx1 - gx0), uint8, 0 or 1
         The hand region (grown by a working pixel when ``step > 1``), each working pixel
-        covering its ``step x step`` full-resolution pixels, in box coordinates (a view when
-        ``step`` is 1 or not a power of two).
+        covering its ``step x step`` full-resolution pixels, in box coordinates.
     """
     hf, wf = full_shape
     y0, x0 = sl[0].start, sl[1].start

@@ -12,6 +12,7 @@ import pytest
 from ihpe_ros.errors import ImageDecodeError, IntrinsicsError
 from ihpe_ros.ros.image_codec import (
     DEPTH_ENCODINGS,
+    camera_model_from_camera_info,
     decode_depth,
     encode_depth,
     image_fields,
@@ -203,9 +204,34 @@ def test_roi_and_binning_give_the_camera_of_the_window(roi, binning):
     ({'binning': (True, 1)}, 'must be an integer'),
     ({'binning': (1, 2.0)}, 'must be an integer'),
     ({'roi': (0, 0, 3, 3), 'binning': (4, 4)}, 'smaller than its binning')])
-def test_an_impossible_roi_or_binning_is_an_intrinsics_error(change, message):
-    with pytest.raises(IntrinsicsError, match=message):
-        intrinsics_from_camera_info(_window_info(**change))
+def test_an_impossible_roi_or_binning_is_ignored_with_a_note(change, message):
+    """The message's camera matrix and size stay usable: the window is dropped, and why."""
+    model = camera_model_from_camera_info(_window_info(**change))
+    assert model.window is None and message in model.note
+    plain = intrinsics_from_camera_info(_info([380, 0, 320, 0, 381, 240, 0, 0, 1]))
+    assert model.calibrated == plain == intrinsics_from_camera_info(_window_info(**change))
+    assert model.for_image(640, 480) == plain
+
+
+def test_frames_are_matched_to_the_window_else_to_the_calibrated_size():
+    # The spec's case: a 320x200 window at (100, 40), binned 2x2, gives 160x100 images.
+    model = camera_model_from_camera_info(_window_info((100, 40, 320, 200), (2, 2)))
+    assert model.note == '' and model.describe() == '640x480 (roi window 160x100)'
+    window = model.for_image(160, 100)
+    assert (window.cx, window.cy, window.fx) == pytest.approx((109.75, 99.75, 190.0))
+    # Images of the calibrated size, or a common factor of it, get the calibrated camera: a
+    # driver that sets roi but publishes the full image (or decimates it) is not misread.
+    assert model.for_image(640, 480) == model.calibrated
+    half = model.for_image(320, 240)
+    assert (half.fx, half.cx, half.width) == pytest.approx((190.0, 159.75, 320))
+    assert model.for_image(300, 240) is None and model.for_image(161, 100) is None
+    # roi filled with the image's own size, or without an offset in binned pixels: the same
+    # camera as without it.
+    for loose in (_window_info((0, 0, 640, 480), (1, 1)), _window_info((0, 0, 640, 480))):
+        assert camera_model_from_camera_info(loose).window is None
+    # No roi, no binning: one camera, whatever the drivers leave in the fields.
+    plain = camera_model_from_camera_info(_info([380, 0, 320, 0, 381, 240, 0, 0, 1]))
+    assert plain.window is None and plain.note == '' and plain.describe() == '640x480'
 
 
 # -- property-based (issue 8): any field combination decodes or raises ImageDecodeError ------

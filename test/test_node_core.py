@@ -258,6 +258,35 @@ def test_camera_info_roi_and_binning_give_the_camera_of_the_image():
         pytest.approx((120.0, 120.0, 39.75, 29.75)))
 
 
+def test_a_loosely_filled_roi_still_gives_the_camera_meant():
+    """Drivers that do not follow CameraInfo.msg to the letter: an roi that holds the crop the
+    camera matrix already describes (offset + width past the message's width), an roi inside the
+    image while the full image is published, an roi in binned pixels. Each frame gets the camera
+    the old size matching gave it; an unusable roi is logged once, not counted."""
+    logged = []
+    c = TrackerCore(F, tracker=BlobTracker(), log=lambda reason, text: logged.append(reason))
+    roi = F.new('sensor_msgs/msg/RegionOfInterest', x_offset=30, y_offset=0, width=80, height=60,
+                do_rectify=True)
+    for _ in range(3):
+        c.on_camera_info(info(roi=roi))
+    out = c.process(image(disk()))
+    assert out is not None and (out.intrinsics.fx, out.intrinsics.cx) == (60.0, 40.0)
+    assert logged == ['camera_info_roi'] and not c.stats.rejected
+    inside = F.new('sensor_msgs/msg/RegionOfInterest', x_offset=20, y_offset=15, width=40,
+                   height=30, do_rectify=False)
+    c.on_camera_info(info(roi=inside))
+    out = c.process(image(disk()))                  # the full 80x60 image
+    assert (out.intrinsics.fx, out.intrinsics.cx, out.intrinsics.width) == (60.0, 40.0, 80)
+    binned = F.new('sensor_msgs/msg/RegionOfInterest', x_offset=0, y_offset=0, width=80,
+                   height=60, do_rectify=False)
+    c.on_camera_info(info(k=[120.0, 0, 80.5, 0, 120, 60.5, 0, 0, 1], width=160, height=120,
+                          binning_x=2, binning_y=2, roi=binned))
+    out = c.process(image(disk()))                  # 80x60: the 160x120 camera binned
+    assert (out.intrinsics.fx, out.intrinsics.cx, out.intrinsics.cy) == pytest.approx(
+        (60.0, 40.0, 30.0))
+    assert not c.stats.rejected
+
+
 def test_the_rectified_camera_matrix_p_is_used_over_k():
     c = core()
     p = np.array([66.0, 0, 41, 0, 0, 66.0, 31, 0, 0, 0, 1, 0])

@@ -206,30 +206,30 @@ def camera_infos(draw):
                        st.just([60.0, 0, 40, 0, 0, 60, 30, 0, 0, 0, 1, 0]), st.none()))
     width = draw(st.sampled_from([0, 1, 80, -1]))
     height = draw(st.sampled_from([0, 1, 60]))
-    binning = draw(st.sampled_from([0, 1, 2, 16, 17, 2 ** 32 - 1, True, 2.0]))
-    roi = draw(st.one_of(st.none(), st.builds(
-        lambda *v: SimpleNamespace(x_offset=v[0], y_offset=v[1], width=v[2], height=v[3]),
-        *[st.sampled_from([0, 1, 40, 80, -1, 0.5])] * 4)))
-    return SimpleNamespace(k=k, p=p, width=width, height=height, binning_x=binning,
-                           binning_y=1, roi=roi)
+    return SimpleNamespace(k=k, p=p, width=width, height=height)
 
 
-def _window_usable(info) -> bool:
-    """Whether a camera info's binning and roi describe a window of at least one binned pixel
-    (CameraInfo.msg: roi in calibrated pixels, all zeros the whole image)."""
-    b = info.binning_x
-    if isinstance(b, bool) or not isinstance(b, int) or not 0 <= b <= 16:
-        return False
-    w, h = info.width, info.height
-    if info.roi is not None:
-        r = [info.roi.x_offset, info.roi.y_offset, info.roi.width, info.roi.height]
-        if any(not isinstance(v, int) or v < 0 for v in r):
-            return False
-        if r[2] and r[3]:
-            if r[0] + r[2] > w or r[1] + r[3] > h:
-                return False
-            w, h = r[2], r[3]
-    return w >= max(1, b)
+@st.composite
+def camera_windows(draw):
+    """A usable camera matrix with an roi and binning: windows inside the calibrated image
+    (drawn from its size) and outside it, binnings from 0 to past MAX_BINNING, Python and numpy
+    integers and things that are no integers."""
+    width, height = draw(st.integers(1, 64)), draw(st.integers(1, 48))
+    if draw(st.integers(0, 3)):
+        # Inside the image (a size of 0 is the whole image).
+        x0, y0 = draw(st.integers(0, width - 1)), draw(st.integers(0, height - 1))
+        w, h = draw(st.integers(0, width - x0)), draw(st.integers(0, height - y0))
+    else:
+        x0, y0 = draw(st.integers(0, width + 2)), draw(st.integers(0, height + 2))
+        w, h = draw(st.integers(0, width + 2)), draw(st.integers(0, height + 2))
+    kind = draw(st.sampled_from([int, np.uint32, np.int64]))
+    bx, by = (draw(st.one_of(st.integers(0, 4).map(kind), st.integers(0, 18).map(kind),
+                             st.sampled_from([True, 2.0, -1]))) for _ in range(2))
+    roi = SimpleNamespace(x_offset=kind(x0), y_offset=kind(y0), width=kind(w), height=kind(h),
+                          do_rectify=draw(st.booleans()))
+    k = [50.0, 0, draw(st.floats(-10, 70)), 0, 52.0, draw(st.floats(-10, 50)), 0, 0, 1]
+    return SimpleNamespace(k=k, p=[0.0] * 12, width=width, height=height, binning_x=bx,
+                           binning_y=by, roi=roi)
 
 
 def _usable(values, size):
@@ -247,8 +247,7 @@ def _usable(values, size):
 @SETTINGS
 @given(info=camera_infos())
 def test_camera_info_with_zeros_or_nan_in_k(info):
-    usable = ((_usable(info.k, 9) or _usable(info.p, 12)) and info.width > 0 and info.height > 0
-              and _window_usable(info))
+    usable = (_usable(info.k, 9) or _usable(info.p, 12)) and info.width > 0 and info.height > 0
     INFO_SEEN['usable' if usable else 'rejected'] += 1
     event('camera_info usable' if usable else 'camera_info rejected')
     if usable:
@@ -262,6 +261,45 @@ def test_camera_info_with_zeros_or_nan_in_k(info):
     core.on_camera_info(info)  # never raises
     assert dict(core.stats.rejected) == ({} if usable else {'camera_info': 1})
     assert (core.camera_info is not None) == usable
+
+
+@SETTINGS
+@given(info=camera_windows())
+def test_a_window_is_the_roi_binned_or_is_dropped_with_a_note(info):
+    """Accepted windows are the roi (whole image when its size is 0) divided by the binning, and
+    a point falls on the window pixel of its full-resolution pixel; other roi/binning values are
+    dropped with a note, the calibrated camera kept. The message itself is always usable."""
+    from ihpe_ros.ros.image_codec import camera_model_from_camera_info
+
+    model = camera_model_from_camera_info(info)
+    cal = model.calibrated
+    assert (cal.fx, cal.cx, cal.width, cal.height) == (50.0, info.k[2], info.width, info.height)
+    r = info.roi
+    ok_int = [not isinstance(b, (bool, float)) and 0 <= int(b) <= 16
+              for b in (info.binning_x, info.binning_y)]
+    bx, by = (max(1, int(b)) if ok else 0 for b, ok in zip((info.binning_x, info.binning_y),
+                                                          ok_int))
+    full = int(r.width) == 0 or int(r.height) == 0
+    w, h = (info.width, info.height) if full else (int(r.width), int(r.height))
+    x0, y0 = (0, 0) if full else (int(r.x_offset), int(r.y_offset))
+    inside = full or (x0 + w <= info.width and y0 + h <= info.height)
+    fits = all(ok_int) and inside and w >= bx and h >= by
+    event('window ' + ('dropped' if not fits else 'none' if (x0, y0, w, h, bx, by) == (
+        0, 0, info.width, info.height, 1, 1) else 'applied'))
+    if not fits:
+        assert model.window is None and model.note
+        return
+    assert model.note == ''
+    if model.window is None:
+        return
+    win = model.window
+    assert (win.width, win.height) == (w // bx, h // by)
+    point = np.array([[3.0, -2.0, 400.0]])
+    u_full, v_full, _ = cal.project(point)[0]
+    u, v, _ = win.project(point)[0]
+    assert u == pytest.approx((u_full - x0 + 0.5) / bx - 0.5)
+    assert v == pytest.approx((v_full - y0 + 0.5) / by - 0.5)
+    assert model.for_image(win.width, win.height) == win
 
 
 def test_camera_info_k_nan_falls_back_to_p_and_mismatch_is_counted():

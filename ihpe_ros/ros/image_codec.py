@@ -2,7 +2,8 @@
 """``sensor_msgs/Image`` and ``sensor_msgs/CameraInfo`` <-> numpy, without rclpy or cv_bridge.
 
 The functions read only field names (``height``, ``width``, ``encoding``, ``is_bigendian``,
-``step``, ``data``; ``k``, ``p``), so they work on rclpy's messages (``data`` is an
+``step``, ``data``; ``width``, ``height``, ``k``, ``p``, ``binning_x``, ``binning_y``, ``roi``),
+so they work on rclpy's messages (``data`` is an
 ``array.array('B')``), on rosbags' message classes (``data`` is a numpy uint8 array) and on any
 object with those attributes (``data`` may also be ``bytes``, ``bytearray`` or ``memoryview``).
 
@@ -42,15 +43,20 @@ the camera matrix of the rectified image, which depth topics such as ``image_rec
 all zeros or not finite, it falls back to ``K`` (the raw image's camera matrix), and raises
 :class:`~ihpe_ros.errors.IntrinsicsError` when neither is usable.
 
-The operational fields are applied as ``CameraInfo.msg`` defines them: the image is the ``roi``
-window of the calibrated ``width`` x ``height`` (full-resolution pixels; all zeros is the whole
-image), then binned by ``binning_x`` x ``binning_y`` (0 and 1 are no binning). The principal point
-moves by the window's offset and both are scaled to the binned pixels, whose centres lie at
-``binning * (u + 0.5) - 0.5`` of the full-resolution ones (:meth:`Intrinsics.scaled`'s
-convention; image_geometry's ``cx / binning`` differs by a quarter pixel at 2x2). The offsets are
-the raw ``roi``'s also when ``do_rectify`` is set (image_geometry then derives a rectified window
-from the distortion; ``P`` describes a rectified image). RealSense and most depth drivers leave
-these fields 0.
+The operational fields are applied as ``CameraInfo.msg`` defines them
+(:func:`camera_model_from_camera_info`): an image of the size of the ``roi`` window of the
+calibrated ``width`` x ``height`` (full-resolution pixels; all zeros is the whole image), binned by
+``binning_x`` x ``binning_y`` (0 and 1 are no binning), gets that window's camera: the principal
+point moved by the window's offset, both scaled to the binned pixels, whose centres lie at
+``binning * (u + 0.5) - 0.5`` of the full-resolution ones (:meth:`Intrinsics.scaled`'s convention,
+that of block-averaging binning; image_geometry's ``cx / binning``, that of keeping every
+``binning``-th pixel, differs by a quarter pixel at 2x2). The offsets are the raw ``roi``'s also
+when ``do_rectify`` is set (image_geometry then derives a rectified window from the distortion;
+``P`` describes a rectified image). Any other image is matched to the calibrated size alone, as
+it is or scaled by one common factor (a binned or decimated stream whose CameraInfo keeps the full
+size), so that a driver that fills ``roi`` loosely (with the image's own size, or in binned
+pixels) still gets the camera it meant; an unusable ``roi`` or binning is ignored the same way,
+with a note. RealSense and most depth drivers leave these fields 0.
 """
 
 from __future__ import annotations
@@ -72,7 +78,10 @@ __all__ = [
     'ENCODINGS',
     'MAX_BINNING',
     'MAX_PIXELS',
+    'MAX_SCALE',
+    'CameraModel',
     'Encoding',
+    'camera_model_from_camera_info',
     'decode_depth',
     'encode_depth',
     'image_fields',
@@ -303,15 +312,76 @@ def _camera_matrix(values: object, size: int) -> tuple[float, float, float, floa
     return float(fx), float(fy), float(cx), float(cy)
 
 
-def intrinsics_from_camera_info(info: object, image_size: tuple[int, int] | None = None
-                                ) -> Intrinsics:
-    """Intrinsics from a ``sensor_msgs/CameraInfo`` (``P``'s left 3x3, falling back to ``K``).
+@dataclass(frozen=True)
+class CameraModel:
+    """The cameras a ``sensor_msgs/CameraInfo`` describes.
+
+    Attributes
+    ----------
+    calibrated : Intrinsics
+        The camera of the calibrated ``width`` x ``height`` image (``P``'s left 3x3, else ``K``).
+    window : Intrinsics or None
+        The camera of the ``roi`` window, binned (``CameraInfo.msg``); None when ``roi`` and
+        binning are unset, or when they are unusable (``note`` says why).
+    note : str
+        Why ``roi`` or binning were not applied ('' when they were, or were unset).
+    """
+
+    calibrated: Intrinsics
+    window: Intrinsics | None = None
+    note: str = ''
+
+    def for_image(self, width: int, height: int) -> Intrinsics | None:
+        """The camera of a ``width`` x ``height`` image, or None when no size fits.
+
+        The window's when the image has its size; else the calibrated camera's, as it is or
+        for the same camera at 1/16 to 16 times the size, both sides scaled alike to the pixel (a
+        binned or decimated stream whose CameraInfo keeps the full size: drivers that do not
+        fill ``binning_*``, or a downstream resize).
+        """
+        if self.window is not None and (self.window.width, self.window.height) == (width, height):
+            return self.window
+        cal = self.calibrated
+        if (cal.width, cal.height) == (width, height):
+            return cal
+        factor = width / cal.width
+        if 1.0 / MAX_SCALE <= factor <= MAX_SCALE and abs(cal.height * factor - height) < 0.5:
+            return cal.scaled(factor)
+        return None
+
+    def describe(self) -> str:
+        """The sizes this camera model fits, for messages: ``'640x480'`` or ``'640x480 (roi
+        window 320x240)'``."""
+        cal = self.calibrated
+        if self.window is None:
+            return f'{cal.width}x{cal.height}'
+        return f'{cal.width}x{cal.height} (roi window {self.window.width}x{self.window.height})'
+
+
+#: Largest factor between a CameraInfo's size and a binned or decimated image taken as the same
+#: camera (both ways).
+MAX_SCALE = 16.0
+
+#: Largest ``binning_x`` / ``binning_y`` taken (cameras bin by 2, 4 or 8).
+MAX_BINNING = 16
+
+
+def camera_model_from_camera_info(info: object, image_size: tuple[int, int] | None = None
+                                  ) -> CameraModel:
+    """The calibrated camera and the ``roi``/binning window of a ``sensor_msgs/CameraInfo``.
 
     Parameters
     ----------
     info : sensor_msgs/CameraInfo (rclpy or rosbags)
     image_size : (width, height), optional
-        Used when the message's ``width``/``height`` are 0.
+        The calibrated size when the message's ``width``/``height`` are 0.
+
+    Returns
+    -------
+    CameraModel
+        An unusable ``roi`` or binning (a window outside the calibrated image, a binning above
+        :data:`MAX_BINNING`, fields that are no integers) is not applied: ``window`` is None and
+        ``note`` says why; the frames are then matched to the calibrated size alone.
 
     Raises
     ------
@@ -332,17 +402,39 @@ def intrinsics_from_camera_info(info: object, image_size: tuple[int, int] | None
     if width <= 0 or height <= 0:
         raise IntrinsicsError(f'CameraInfo has no image size: {width}x{height}')
     fx, fy, cx, cy = params
-    x0, y0, width, height = _roi_window(getattr(info, 'roi', None), width, height)
+    calibrated = Intrinsics(fx, fy, cx, cy, width, height)
+    try:
+        window = _window(info, calibrated)
+    except IntrinsicsError as err:
+        return CameraModel(calibrated, None, f'{err}; roi and binning not applied')
+    return CameraModel(calibrated, window)
+
+
+def intrinsics_from_camera_info(info: object, image_size: tuple[int, int] | None = None
+                                ) -> Intrinsics:
+    """The camera of the images a ``sensor_msgs/CameraInfo`` describes: its ``roi`` window's
+    when one is set and usable, else the calibrated image's (:func:`camera_model_from_camera_info`,
+    same parameters and errors)."""
+    model = camera_model_from_camera_info(info, image_size)
+    return model.window or model.calibrated
+
+
+def _window(info: object, calibrated: Intrinsics) -> Intrinsics | None:
+    """The camera of a CameraInfo's ``roi`` window, binned; None when neither is set.
+
+    Raises IntrinsicsError when they are unusable.
+    """
+    x0, y0, width, height = _roi_window(getattr(info, 'roi', None), calibrated.width,
+                                        calibrated.height)
     bx, by = _binning(info, 'binning_x'), _binning(info, 'binning_y')
+    if (x0, y0, width, height, bx, by) == (0, 0, calibrated.width, calibrated.height, 1, 1):
+        return None
     if width < bx or height < by:
         raise IntrinsicsError(f'CameraInfo window {width}x{height} is smaller than its binning '
                               f'{bx}x{by}')
-    return Intrinsics(fx / bx, fy / by, (cx - x0 + 0.5) / bx - 0.5, (cy - y0 + 0.5) / by - 0.5,
-                      width // bx, height // by)
-
-
-#: Largest ``binning_x`` / ``binning_y`` taken (cameras bin by 2, 4 or 8).
-MAX_BINNING = 16
+    c = calibrated
+    return Intrinsics(c.fx / bx, c.fy / by, (c.cx - x0 + 0.5) / bx - 0.5,
+                      (c.cy - y0 + 0.5) / by - 0.5, width // bx, height // by)
 
 
 def _binning(info: object, name: str) -> int:

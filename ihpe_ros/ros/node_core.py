@@ -6,9 +6,10 @@
   the worker calls :meth:`TrackerCore.process_pending`, which processes the newest frame only.
   Latency is therefore bounded by about one frame's processing time, whatever the camera rate.
   Replay calls :meth:`TrackerCore.process` on every frame (nothing is dropped).
-* **camera_info cache**: :meth:`TrackerCore.on_camera_info` keeps the last valid intrinsics (of the
-  window its ``roi`` and binning describe); one whose size differs from the image by one common
-  factor (a binned stream) is scaled.
+* **camera_info cache**: :meth:`TrackerCore.on_camera_info` keeps the camera of the last valid
+  CameraInfo (:class:`~ihpe_ros.ros.image_codec.CameraModel`): a frame of its ``roi`` window's
+  size gets the window's camera, others the calibrated one, scaled when the sizes differ by one
+  common factor (a binned or decimated stream).
 * **Rejections** are counted per reason (:data:`REJECT_REASONS`) and reported by the optional
   ``log(reason, text)`` callback; no exception escapes :meth:`process` / :meth:`on_camera_info`.
 * **Diagnostics**: :meth:`TrackerCore.diagnostics` builds a ``diagnostic_msgs/DiagnosticArray``
@@ -35,7 +36,12 @@ from ihpe_ros.joints import NUM_FINGERS, NUM_JOINTS
 from ihpe_ros.overlay import render_overlay
 from ihpe_ros.result import TrackResult
 from ihpe_ros.ros import messages as msgs
-from ihpe_ros.ros.image_codec import DECODE_REASONS, decode_depth, intrinsics_from_camera_info
+from ihpe_ros.ros.image_codec import (
+    DECODE_REASONS,
+    CameraModel,
+    camera_model_from_camera_info,
+    decode_depth,
+)
 from ihpe_ros.ros.messages import MessageFactory, Stamp
 from ihpe_ros.ros.smoothing import OneEuroFilter
 
@@ -178,7 +184,8 @@ class TrackerCore:
         self.diagnostic_name = diagnostic_name
         self._lock = threading.Lock()
         self._pending: tuple[Any, int] | None = None
-        self.camera_info: Intrinsics | None = None
+        self.camera_info: CameraModel | None = None
+        self._camera_note = ''                  # the last roi/binning note logged
         self.stats = CoreStats()
         self._window = _Window(None)
         self._filter: OneEuroFilter | None = None
@@ -215,9 +222,9 @@ class TrackerCore:
             self._log(reason, text)
 
     def on_camera_info(self, msg: Any) -> None:
-        """Cache the intrinsics of a ``sensor_msgs/CameraInfo``; bad ones are counted, ignored."""
+        """Cache the camera of a ``sensor_msgs/CameraInfo``; bad ones are counted, ignored."""
         try:
-            intrinsics = intrinsics_from_camera_info(msg)
+            model = camera_model_from_camera_info(msg)
         except IntrinsicsError as err:
             self._reject('camera_info', f'ignoring CameraInfo: {err}')
             return
@@ -225,22 +232,30 @@ class TrackerCore:
             self._reject('camera_info', f'ignoring malformed CameraInfo: {err!r}')
             return
         with self._lock:
-            self.camera_info = intrinsics
+            self.camera_info = model
             self.stats.camera_infos += 1
+        self._note_camera(model)
 
     def prime_camera_info(self, msg: Any) -> bool:
-        """Take the intrinsics of a CameraInfo before the stream starts, counting nothing.
+        """Take the camera of a CameraInfo before the stream starts, counting nothing.
 
         Replay gives the bag's first usable CameraInfo this way, for the frames recorded before
         it; the main pass then counts every CameraInfo once. Returns whether it was usable.
         """
         try:
-            intrinsics = intrinsics_from_camera_info(msg)
+            model = camera_model_from_camera_info(msg)
         except Exception:  # noqa: BLE001 - unusable: the main pass counts and reports it
             return False
         with self._lock:
-            self.camera_info = intrinsics
+            self.camera_info = model
         return True
+
+    def _note_camera(self, model: CameraModel) -> None:
+        """Log (once per distinct note, not counted) that a CameraInfo's roi/binning is ignored."""
+        if model.note and model.note != self._camera_note and self._log is not None:
+            self._log('camera_info_roi', f'CameraInfo: {model.note}; frames are matched to its '
+                                         f'{model.describe()} size')
+        self._camera_note = model.note
 
     def reject_undecodable(self, what: str, err: Exception) -> None:
         """Count a message that could not be deserialised (replay: rosbags failed on its CDR).
@@ -303,21 +318,16 @@ class TrackerCore:
 
     # -- processing --------------------------------------------------------------------------
     def _intrinsics_for(self, depth: np.ndarray) -> Intrinsics | None:
-        info = self.camera_info
-        if info is None:
+        model = self.camera_info
+        if model is None:
             self._reject('no_camera_info', 'no valid CameraInfo received yet; skipping frame')
             return None
         h, w = depth.shape
-        if (info.width, info.height) == (w, h):
-            return info
-        # A binned or decimated stream: the same camera at 1/16 to 16 times the size, both sides
-        # scaled alike (to the pixel).
-        factor = w / info.width
-        if 0.0625 <= factor <= 16.0 and abs(info.height * factor - h) < 0.5:
-            return info.scaled(factor)
-        self._reject('camera_info_mismatch', f'CameraInfo is {info.width}x{info.height} but the '
-                                             f'image is {w}x{h}; skipping frame')
-        return None
+        intrinsics = model.for_image(w, h)
+        if intrinsics is None:
+            self._reject('camera_info_mismatch', f'CameraInfo is {model.describe()} but the '
+                                                 f'image is {w}x{h}; skipping frame')
+        return intrinsics
 
     def _sanitise(self, result: Any) -> TrackResult:
         if not isinstance(result, TrackResult):
