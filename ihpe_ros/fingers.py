@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from ihpe_ros.array_stats import median_float
 from ihpe_ros.camera import Intrinsics
 from ihpe_ros.joints import FINGER_JOINTS
 from ihpe_ros.segmentation import palm_from_mask
@@ -325,14 +326,6 @@ def meets_thresholds(finger: DetectedFinger, params: FingerParams) -> bool:
     return bool(thresholds_met(np.asarray(x)[:len(CANDIDATE_FEATURES)], params)[0])
 
 
-def _median(values: np.ndarray) -> float:
-    """Median of a non-empty 1-D array (``np.median``'s value, without its overhead)."""
-    n = values.size
-    lo, hi = (n - 1) // 2, n // 2
-    part = np.partition(values, (lo, hi)) if n > 2 else values
-    return 0.5 * (float(part[lo]) + float(part[hi]))
-
-
 def _local_depth(depth: np.ndarray, valid: np.ndarray, uv: np.ndarray, half: int) -> float:
     """Median valid depth in the window of half-size ``half`` (then 2, 4 times it) at ``uv``."""
     h, w = depth.shape
@@ -344,7 +337,7 @@ def _local_depth(depth: np.ndarray, valid: np.ndarray, uv: np.ndarray, half: int
             continue
         win = depth[y0:y1, x0:x1][valid[y0:y1, x0:x1]]
         if win.size:
-            return _median(win)
+            return median_float(win)
     return float('nan')
 
 
@@ -383,7 +376,7 @@ def detect_stretched_fingers(mask: np.ndarray, depth_mm: np.ndarray, intrinsics:
     on_hand = d[valid]
     if on_hand.size == 0:
         return []
-    z_ref = _median(on_hand)
+    z_ref = median_float(on_hand)
     f_mean = 0.5 * (float(intrinsics.fx) + float(intrinsics.fy))
     px_per_mm = f_mean / z_ref
     # 0. Pieces that sensor dropout split off joined to the hand; its outer contour.
@@ -1061,7 +1054,8 @@ def _fingers_along_axes(tip_c: np.ndarray, base: np.ndarray, axis: np.ndarray,
 
 
 def _median4(values: np.ndarray) -> np.ndarray:
-    """Row medians of an ``(F, 4)`` float64 array, as :func:`_median` computes each."""
+    """Row medians of an ``(F, 4)`` float64 array, as
+    :func:`~ihpe_ros.array_stats.median_float` computes each."""
     part = np.sort(values, axis=1)
     return 0.5 * (part[:, 1] + part[:, 2])
 

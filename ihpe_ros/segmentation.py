@@ -41,6 +41,7 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
+from ihpe_ros.array_stats import mean, median, median_float
 from ihpe_ros.camera import Intrinsics
 from ihpe_ros.errors import ImageDecodeError
 
@@ -277,31 +278,6 @@ def _disk(k: int) -> np.ndarray:
 
 _DISKS = tuple(_read_only(_disk(k)) for k in range(32))
 _SMOOTH3 = np.ones(3) / 3.0
-
-
-def _median(x: np.ndarray):
-    """``np.median`` of a 1-D array without NaNs (same value and dtype), without its overhead."""
-    n = x.size
-    k = n // 2
-    if n % 2:
-        return np.partition(x, k)[k]
-    p = np.partition(x, (k - 1, k))
-    return (p[k - 1] + p[k]) / 2
-
-
-def _median64(x: np.ndarray) -> float:
-    """``float(np.median(x.astype(np.float64)))`` of a non-empty 1-D float32 array."""
-    n = x.size
-    k = n // 2
-    if n % 2:
-        return float(np.partition(x, k)[k])
-    p = np.partition(x, (k - 1, k))
-    return (float(p[k - 1]) + float(p[k])) / 2
-
-
-def _mean(x: np.ndarray):
-    """``x.mean()`` of a non-empty 1-D array (the same float64 value), without its overhead."""
-    return np.add.reduce(x) / x.size
 
 
 def _bool_u8(mask: np.ndarray) -> np.ndarray:
@@ -615,7 +591,7 @@ def _hand_region_in_band(comp: np.ndarray, dc: np.ndarray, near: float,
                 too_big = too_big or bool(np.any(z <= near_cut))
                 continue
             contact = _border_contact(piece, sl, shape)
-            contact_mm = contact * _median64(z32) / f_mean if contact else 0.0
+            contact_mm = contact * median_float(z32) / f_mean if contact else 0.0
             if contact_mm > params.max_border_contact_mm:
                 continue
             if big is not None:
@@ -703,7 +679,7 @@ def _finger_area(region: np.ndarray, dc: np.ndarray, edge: np.ndarray, fx: float
     Thin pieces touching the image border (``edge``) do not count: an arm cut by the border
     looks thin there.
     """
-    z_ref = float(_median(dc[region]))
+    z_ref = float(median(dc[region]))
     fing = _finger_pieces(region, z_ref, fx, fy, params)
     if (fing & edge).any():
         n, lab = cv2.connectedComponents(fing.view(np.uint8), connectivity=8)
@@ -774,7 +750,7 @@ def _reanchor_on_fingers(comp, dc, band, hand, near, fx, fy, params, z_ref=None)
     if n_beyond == 0:
         return None
     if z_ref is None:
-        z_ref = float(_median(dc[hand]))
+        z_ref = float(median(dc[hand]))
     mm2 = (z_ref * z_ref) / (fx * fy)
     if float(n_beyond) * mm2 < params.min_finger_area_mm2:
         # Too little beyond the band for the fingers there to move it (they are a part of it).
@@ -785,7 +761,7 @@ def _reanchor_on_fingers(comp, dc, band, hand, near, fx, fy, params, z_ref=None)
     thin_out = float(np.count_nonzero(outside)) * mm2
     if thin_out < params.min_finger_area_mm2 or thin_out < params.reanchor_ratio * thin_in:
         return None
-    z_f = float(_median(dc[outside]))
+    z_f = float(median(dc[outside]))
     lo = z_f - 0.5 * params.hand_depth_band_mm
     hi = z_f + 0.5 * params.hand_depth_band_mm
     band2 = comp & (dc >= lo) & (dc <= hi)
@@ -857,7 +833,7 @@ def _pick_exit(exits, fingers_uv: np.ndarray | None) -> np.ndarray:
 def _elongated_end(uu: np.ndarray, vv: np.ndarray, zz: np.ndarray, px_per_mm: float,
                    params: SegmentationParams, fingers_uv: np.ndarray | None = None):
     """For a long blob without a visible exit, the end of its major axis holding the forearm."""
-    cu, cv_ = _mean(uu), _mean(vv)
+    cu, cv_ = mean(uu), mean(vv)
     du, dv = uu - cu, vv - cv_
     cov = np.array([[np.sum(du * du), np.sum(du * dv)], [np.sum(du * dv), np.sum(dv * dv)]])
     evals, evecs = np.linalg.eigh(cov)
@@ -867,8 +843,8 @@ def _elongated_end(uu: np.ndarray, vv: np.ndarray, zz: np.ndarray, px_per_mm: fl
     if (hi - lo) / px_per_mm < params.elongated_min_mm:
         return None
     end_len = 0.2 * (hi - lo)
-    z_lo = float(_median(zz[t <= lo + end_len]))
-    z_hi = float(_median(zz[t >= hi - end_len]))
+    z_lo = float(median(zz[t <= lo + end_len]))
+    z_hi = float(median(zz[t >= hi - end_len]))
     if fingers_uv is not None:
         tf = (fingers_uv[0] - cu) * axis[0] + (fingers_uv[1] - cv_) * axis[1]
         sign = -1.0 if tf > 0 else 1.0
@@ -896,7 +872,7 @@ def _wrist_cut(hand: np.ndarray, exit_uv, px_per_mm: float, params: Segmentation
         palm_uv, r_px = palm_from_mask(hand_u8)
         return palm_uv, r_px, None, None
     vv, uu = _nonzero(hand) if pixels is None else pixels
-    cen = np.array([_mean(uu), _mean(vv)])
+    cen = np.array([mean(uu), mean(vv)])
     axis = exit_uv - cen
     norm = math.hypot(axis[0], axis[1])
     if norm < 1e-6:
@@ -1215,7 +1191,7 @@ def _reanchored_hand(comp: np.ndarray, dc: np.ndarray, band: np.ndarray, hand: n
         the hand region's pixels in row-major order, mm; ``z_ref``: their median, mm.
     """
     zz = dc[hand]
-    z_ref = float(_median(zz))
+    z_ref = float(median(zz))
     moved = _reanchor_on_fingers(comp, dc, band, hand, near, fx, fy, params, z_ref)
     if moved is None or _is_flat(moved[1], dc[moved[1]], sl, fx, fy, cx, cy, params):
         # (When flat: the "fingers" beyond the band were the speckle of a flat surface, such
@@ -1223,7 +1199,7 @@ def _reanchored_hand(comp: np.ndarray, dc: np.ndarray, band: np.ndarray, hand: n
         return band, hand, near, far_mm, zz, z_ref
     band, hand, near, far_mm = moved
     zz = dc[hand]
-    return band, hand, near, far_mm, zz, float(_median(zz))
+    return band, hand, near, far_mm, zz, float(median(zz))
 
 
 def _fingers_uv(hand: np.ndarray, z_ref: float, fx: float, fy: float,
@@ -1249,7 +1225,7 @@ def _fingers_uv(hand: np.ndarray, z_ref: float, fx: float, fy: float,
     fing = _finger_pieces(hand, z_ref, fx, fy, params)
     fv, fu = _nonzero(fing)
     if fu.size * (z_ref * z_ref) / (fx * fy) >= params.min_finger_area_mm2:
-        return np.array([_mean(fu), _mean(fv)])
+        return np.array([mean(fu), mean(fv)])
     return None
 
 
@@ -1438,7 +1414,7 @@ def _cut_at_wrist(full8: np.ndarray, palm_uv: np.ndarray, fdir: np.ndarray | Non
     full[yy[cut], xx[cut]] = False
     slab = np.abs(s_full - t_cut_g) <= max(1.0, 0.5 * scale)
     if slab.any():
-        wrist_g = np.array([_mean(xx[slab]), _mean(yy[slab])])
+        wrist_g = np.array([mean(xx[slab]), mean(yy[slab])])
     else:
         wrist_g = palm_g + fdir * t_cut_g
     keep = ~cut
@@ -1514,14 +1490,14 @@ def _found_segment(full: np.ndarray, yy: np.ndarray, xx: np.ndarray, zf32: np.nd
     gx0, gy0, gx1, gy1 = box
     fxf, fyf = float(intrinsics.fx), float(intrinsics.fy)
     gu, gv = xx + gx0, yy + gy0
-    center_mm = np.array([_mean((gu - intrinsics.cx) * zf) / fxf,
-                          _mean((gv - intrinsics.cy) * zf) / fyf, _mean(zf)], np.float32)
+    center_mm = np.array([mean((gu - intrinsics.cx) * zf) / fxf,
+                          mean((gv - intrinsics.cy) * zf) / fyf, mean(zf)], np.float32)
     palm_uv_f, r_f = palm_from_mask(full)
     bx0, by0, bbw, bbh = cv2.boundingRect(full.view(np.uint8))
     bbox = (bx0 + gx0, by0 + gy0, bx0 + gx0 + bbw, by0 + gy0 + bbh)
     mask = np.zeros(d_full.shape, bool)
     mask[gy0:gy1, gx0:gx1] = full
-    z_ref = _median64(zf32)
+    z_ref = median_float(zf32)
     goff = np.array([gx0, gy0], np.float32)
     palm_c = (palm_uv_f + goff).astype(np.float32)
     wrist_uv = None if wrist_g is None else (wrist_g + goff).astype(np.float32)
@@ -1531,7 +1507,7 @@ def _found_segment(full: np.ndarray, yy: np.ndarray, xx: np.ndarray, zf32: np.nd
         _regrow_into(mask, z_ref, palm_c, wrist_uv, fdir32, d_full, intrinsics, params, bbox)
     return HandSegment(
         found=True, reason='', mask=mask, center_mm=center_mm,
-        center_uv=np.array([_mean(gu), _mean(gv)], np.float32), depth_ref_mm=z_ref,
+        center_uv=np.array([mean(gu), mean(gv)], np.float32), depth_ref_mm=z_ref,
         bbox=bbox, wrist_uv=wrist_uv, forearm_dir_uv=fdir32, palm_center_uv=palm_c,
         palm_radius_px=float(r_f), palm_radius_mm=float(r_f) * z_ref / (0.5 * (fxf + fyf)))
 

@@ -367,7 +367,8 @@ def _ref_inside(mask, uv, search):
 
 def _ref_finger(tip_c, base, axis, vis_len, width_px, box, params):
     """One finger's joints, written point by point (the detector's arithmetic, unvectorised)."""
-    from ihpe_ros.fingers import _local_depth, _median
+    from ihpe_ros.array_stats import median_float as _median
+    from ihpe_ros.fingers import _local_depth
 
     tip = tip_c + axis * min(0.5 * width_px, 0.5 * vis_len)
     radius = params.root_radius_r * box.palm_r_px
@@ -402,7 +403,8 @@ def _ref_finger(tip_c, base, axis, vis_len, width_px, box, params):
 
 def _reference_detect(mask, depth_mm, intr, params, palm_center_uv=None, forearm_dir_uv=None):
     """The detector written candidate by candidate (its first, loop form), for comparison."""
-    from ihpe_ros.fingers import _BoxView, _local_depth, _median, _sliding_max
+    from ihpe_ros.array_stats import median_float as _median
+    from ihpe_ros.fingers import _BoxView, _local_depth, _sliding_max
     from ihpe_ros.segmentation import palm_from_mask
 
     m = np.ascontiguousarray(mask, dtype=bool)
