@@ -549,81 +549,215 @@ def run_bench(model_dir: str | Path | None = None, frames: int = 100, seed: int 
     """
     from ihpe_ros.resources import models_dir
     from ihpe_ros.ros.messages import RosbagsFactory
-    from ihpe_ros.tracker import HandTracker, TrackerConfig
+    from ihpe_ros.tracker import TrackerConfig
 
     say = progress or (lambda text: None)
     config = TrackerConfig(cascade_starts=cascade_starts)
     model_dir = Path(model_dir) if model_dir is not None else Path(models_dir())
-    report: dict[str, Any] = {
+    report = _run_settings(model_dir, frames, seed, threads, cascade_starts)
+    with limit_threads(threads):
+        tracker, load = _load_tracker(model_dir, config)
+        report.update(load)
+        timed, frames_320, results_320 = _time_resolutions(tracker, RosbagsFactory(), frames,
+                                                           seed, repeats, say)
+        report.update(timed)
+        report['bench_process_rss_mb_after_tracking'] = _peak_rss_mb()
+        report.update(_peer_figures(frames_320, results_320, say))
+        if sklearn:
+            report.update(_sklearn_figures(tracker, frames_320, say))
+        else:
+            report['sklearn_speedup'] = math.nan
+        del frames_320, results_320
+    if replay_seconds > 0:
+        report.update(_replay_figures(model_dir, seed, replay_seconds, threads, cascade_starts,
+                                      say))
+    else:   # no replay process: the memory figure is this process's
+        report.update(replay_fps=math.nan, replay_fps_wall=math.nan, peak_rss_mb=_peak_rss_mb())
+    report['bench_process_peak_rss_mb'] = _peak_rss_mb()
+    return report
+
+
+def _run_settings(model_dir: Path, frames: int, seed: int, threads: int,
+                  cascade_starts: int) -> dict[str, Any]:
+    """The settings of the run and the machine it runs on (the first keys of the report).
+
+    Parameters
+    ----------
+    model_dir : Path
+    frames, seed, threads, cascade_starts : int
+        As given to :func:`run_bench`.
+
+    Returns
+    -------
+    dict
+        ``frames``, ``seed``, ``threads``, ``model_dir``, ``python`` and ``numpy`` (versions),
+        ``cpu_count``, ``cascade_starts`` and ``load_average`` (1, 5 and 15 min; None where
+        the platform has none).
+    """
+    return {
         'frames': int(frames), 'seed': int(seed), 'threads': int(threads),
         'model_dir': str(model_dir), 'python': sys.version.split()[0],
         'numpy': np.__version__, 'cpu_count': os.cpu_count(),
         'cascade_starts': int(cascade_starts),
         'load_average': list(os.getloadavg()) if hasattr(os, 'getloadavg') else None,
     }
-    with limit_threads(threads):
-        loads = []
-        for _ in range(3):
-            t0 = time.perf_counter()
-            tracker = HandTracker(model_dir, config=config)
-            loads.append(time.perf_counter() - t0)
-        report['model_load_s'] = float(np.median(loads))
-        report['model_load_first_s'] = float(loads[0])
-        report['model_bytes'] = _model_bytes(model_dir)
-        factory = RosbagsFactory()
-        per_res: dict[str, Any] = {}
-        frames_320 = results_320 = None
-        for res in RESOLUTIONS:
-            say(f'rendering {frames} synthetic frames at {res}')
-            data = _frames(res, frames, seed)
-            say(f'timing the tracker at {res}')
-            timed = time_tracker(tracker, data, factory, repeats=repeats)
-            per_res[res] = {k: v for k, v in timed.items() if k != 'results'}
-            report[f'fps_{res}'] = timed['fps']
-            report[f'p99_ms_{res}'] = timed['stages']['end_to_end']['p99_ms']
-            report[f'median_ms_{res}'] = timed['stages']['end_to_end']['median_ms']
-            if 'best_of' in timed:
-                report[f'fps_{res}_best_of'] = timed['best_of']['fps']
-                report[f'p99_ms_{res}_best_of'] = timed['best_of']['p99_ms']
-            if res == '320x240':
-                frames_320, results_320 = data, timed['results']
-            else:
-                del data, timed
-        report['resolutions'] = per_res
-        report['bench_process_rss_mb_after_tracking'] = _peak_rss_mb()
-        say('convex-hull peer on the 320x240 frames')
-        peer = compare_peer(frames_320, results_320)
-        report['peer'] = peer
-        report['tracker_stretched_tip_mm'] = peer['tracker_mean_mm']
-        report['peer_stretched_tip_mm'] = peer['peer_mean_mm']
-        report['tracker_stretched_tip_recall'] = peer['tracker_recall']
-        report['peer_stretched_tip_recall'] = peer['peer_recall']
-        report['stretched_tip_protocol'] = (
-            'tips reported as stretched paired one to one with the true stretched tips, nearest '
-            f'first, within {peer["gate_mm"]:.0f} mm; mean error of the pairs (see recall)')
-        if sklearn:
-            say('scikit-learn predict vs CompactForest on the same samples')
-            report['sklearn'] = compare_sklearn(tracker, frames_320)
-            report['sklearn_speedup'] = report['sklearn']['speedup']
+
+
+def _load_tracker(model_dir: Path, config: Any, loads: int = 3) -> tuple[Any, dict[str, Any]]:
+    """Load the tracker ``loads`` times, timing each load; the last tracker is the one timed.
+
+    Parameters
+    ----------
+    model_dir : Path
+    config : TrackerConfig
+    loads : int
+        How many times to load (the median load time is the headline figure).
+
+    Returns
+    -------
+    tracker : HandTracker
+    figures : dict
+        ``model_load_s`` (median load, s), ``model_load_first_s`` (the first load, s) and
+        ``model_bytes`` (size of the model folder's files, bytes).
+    """
+    from ihpe_ros.tracker import HandTracker
+
+    load_s = []
+    for _ in range(loads):
+        t0 = time.perf_counter()
+        tracker = HandTracker(model_dir, config=config)
+        load_s.append(time.perf_counter() - t0)
+    return tracker, {'model_load_s': float(np.median(load_s)),
+                     'model_load_first_s': float(load_s[0]),
+                     'model_bytes': _model_bytes(model_dir)}
+
+
+def _time_resolutions(tracker: Any, factory: Any, frames: int, seed: int, repeats: int,
+                      say: Callable[[str], None]) -> tuple[dict[str, Any], list, list]:
+    """Render the frames and time the tracker on them, one resolution after the other.
+
+    Only the 320x240 frames and results are kept (for the peer and scikit-learn comparisons);
+    those of 640x480 are freed before returning.
+
+    Parameters
+    ----------
+    tracker : HandTracker
+    factory : RosbagsFactory
+        Builds the input images and the output messages (see :func:`time_tracker`).
+    frames, seed, repeats : int
+        As given to :func:`run_bench`.
+    say : callable(str)
+
+    Returns
+    -------
+    figures : dict
+        Per resolution ``fps_<res>``, ``p99_ms_<res>``, ``median_ms_<res>`` (end to end, ms)
+        and, with ``repeats > 1``, ``fps_<res>_best_of`` and ``p99_ms_<res>_best_of``; then
+        ``resolutions`` (resolution -> :func:`time_tracker` dict without its ``results``).
+    frames_320 : list of LabelledFrame
+        The 320x240 frames (:func:`_frames`).
+    results_320 : list of TrackResult
+        The tracker's results on ``frames_320``, frame order.
+    """
+    figures: dict[str, Any] = {}
+    per_res: dict[str, Any] = {}
+    frames_320 = results_320 = None
+    for res in RESOLUTIONS:
+        say(f'rendering {frames} synthetic frames at {res}')
+        data = _frames(res, frames, seed)
+        say(f'timing the tracker at {res}')
+        timed = time_tracker(tracker, data, factory, repeats=repeats)
+        per_res[res] = {k: v for k, v in timed.items() if k != 'results'}
+        figures.update(_headline_times(res, timed))
+        if res == '320x240':
+            frames_320, results_320 = data, timed['results']
         else:
-            report['sklearn_speedup'] = math.nan
-        del frames_320, results_320
-    if replay_seconds > 0:
-        say(f'replaying a {replay_seconds:g} s sample bag in a child process')
-        with tempfile.TemporaryDirectory(prefix='ihpe_bench_') as tmp:
-            replay = bench_replay(model_dir, seed, replay_seconds, Path(tmp), threads,
-                                  cascade_starts)
-        report['replay'] = replay
-        report['replay_fps'] = replay['fps']
-        report['replay_fps_wall'] = replay.get('fps_wall', math.nan)
-        report['peak_rss_mb'] = replay['peak_rss_mb']
-    else:
-        report['replay_fps'] = report['replay_fps_wall'] = math.nan
-        report['peak_rss_mb'] = _peak_rss_mb()
-    report['bench_process_peak_rss_mb'] = _peak_rss_mb()
-    return report
+            del data, timed
+    figures['resolutions'] = per_res
+    return figures, frames_320, results_320
 
 
+def _headline_times(res: str, timed: dict) -> dict[str, float]:
+    """The headline keys of one resolution from its :func:`time_tracker` dict.
+
+    Returns
+    -------
+    dict
+        ``fps_<res>``, ``p99_ms_<res>``, ``median_ms_<res>`` (first pass, end to end) and,
+        when ``timed`` has ``best_of``, ``fps_<res>_best_of`` and ``p99_ms_<res>_best_of``.
+    """
+    end_to_end = timed['stages']['end_to_end']
+    out = {f'fps_{res}': timed['fps'], f'p99_ms_{res}': end_to_end['p99_ms'],
+           f'median_ms_{res}': end_to_end['median_ms']}
+    if 'best_of' in timed:
+        out[f'fps_{res}_best_of'] = timed['best_of']['fps']
+        out[f'p99_ms_{res}_best_of'] = timed['best_of']['p99_ms']
+    return out
+
+
+def _peer_figures(frames_320: list, results_320: list,
+                  say: Callable[[str], None]) -> dict[str, Any]:
+    """Score the tracker and the convex-hull peer on the 320x240 frames (:func:`compare_peer`).
+
+    Returns
+    -------
+    dict
+        ``peer`` (the :func:`compare_peer` dict), ``tracker_stretched_tip_mm`` and
+        ``peer_stretched_tip_mm`` (mean error of the paired tips, mm), the two
+        ``*_stretched_tip_recall`` and ``stretched_tip_protocol`` (how they are scored).
+    """
+    say('convex-hull peer on the 320x240 frames')
+    peer = compare_peer(frames_320, results_320)
+    return {
+        'peer': peer,
+        'tracker_stretched_tip_mm': peer['tracker_mean_mm'],
+        'peer_stretched_tip_mm': peer['peer_mean_mm'],
+        'tracker_stretched_tip_recall': peer['tracker_recall'],
+        'peer_stretched_tip_recall': peer['peer_recall'],
+        'stretched_tip_protocol': (
+            'tips reported as stretched paired one to one with the true stretched tips, nearest '
+            f'first, within {peer["gate_mm"]:.0f} mm; mean error of the pairs (see recall)'),
+    }
+
+
+def _sklearn_figures(tracker: Any, frames_320: list,
+                     say: Callable[[str], None]) -> dict[str, Any]:
+    """Time scikit-learn's ``predict`` against the tracker's forests (:func:`compare_sklearn`).
+
+    Returns
+    -------
+    dict
+        ``sklearn`` (the :func:`compare_sklearn` dict) and ``sklearn_speedup`` (scikit-learn
+        time / project time, per frame).
+    """
+    say('scikit-learn predict vs CompactForest on the same samples')
+    comparison = compare_sklearn(tracker, frames_320)
+    return {'sklearn': comparison, 'sklearn_speedup': comparison['speedup']}
+
+
+def _replay_figures(model_dir: Path, seed: int, replay_seconds: float, threads: int,
+                    cascade_starts: int, say: Callable[[str], None]) -> dict[str, Any]:
+    """Replay a ``replay_seconds`` s sample bag in a child process (:func:`bench_replay`).
+
+    The bag and the replay's output live in a temporary folder, removed afterwards.
+
+    Returns
+    -------
+    dict
+        ``replay`` (the :func:`bench_replay` dict), ``replay_fps`` and ``replay_fps_wall``
+        (frames/s after the setup and over the whole call) and ``peak_rss_mb`` (the child's
+        peak RSS, MB: the node-like memory figure).
+    """
+    say(f'replaying a {replay_seconds:g} s sample bag in a child process')
+    with tempfile.TemporaryDirectory(prefix='ihpe_bench_') as tmp:
+        replay = bench_replay(model_dir, seed, replay_seconds, Path(tmp), threads,
+                              cascade_starts)
+    return {'replay': replay, 'replay_fps': replay['fps'],
+            'replay_fps_wall': replay.get('fps_wall', math.nan),
+            'peak_rss_mb': replay['peak_rss_mb']}
+
+
+# ---------------------------------------------------------------------------------- report
 def _fmt(value: Any, spec: str = '.2f') -> str:
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return 'n/a'
@@ -632,6 +766,19 @@ def _fmt(value: Any, spec: str = '.2f') -> str:
 
 def format_report(report: dict) -> str:
     """The report as a table a person can read."""
+    lines = _settings_lines(report)
+    lines += _stage_table_lines(report)
+    lines += _speed_lines(report)
+    lines += _model_lines(report)
+    lines += _sklearn_lines(report)
+    lines += _peer_lines(report)
+    lines += _replay_lines(report)
+    lines += _memory_lines(report)
+    return '\n'.join(lines)
+
+
+def _settings_lines(report: dict) -> list[str]:
+    """The run's settings and, where known, the load average at its start."""
     lines = [f"ihpe-ros bench: {report['frames']} frames per resolution, seed {report['seed']}, "
              f"{report['threads']} thread(s), models {report['model_dir']}, cascade starts "
              f"{report.get('cascade_starts', 1)}"]
@@ -640,9 +787,14 @@ def format_report(report: dict) -> str:
                                                            report['load_average'])
                      + f" on {report.get('cpu_count')} CPUs (figures are only as good as an "
                        'idle machine)')
+    return lines
+
+
+def _stage_table_lines(report: dict) -> list[str]:
+    """A blank line, then per stage the median, p90 and p99 (ms) at each resolution."""
     res = report['resolutions']
     head = f"{'stage':<18}" + ''.join(f"{r + ' med':>13}{'p90':>8}{'p99':>8}" for r in res)
-    lines += ['', head + '   (ms)', '-' * len(head)]
+    lines = ['', head + '   (ms)', '-' * len(head)]
     for stage in STAGES:
         row = f'{stage:<18}'
         for r in res:
@@ -650,7 +802,13 @@ def format_report(report: dict) -> str:
             row += f"{_fmt(s['median_ms'], '13.2f')}{_fmt(s['p90_ms'], '8.2f')}" \
                    f"{_fmt(s['p99_ms'], '8.2f')}"
         lines.append(row)
-    lines.append('')
+    return lines
+
+
+def _speed_lines(report: dict) -> list[str]:
+    """A blank line, then frames/s and hands found per resolution (and the best-of passes)."""
+    res = report['resolutions']
+    lines = ['']
     for r in res:
         lines.append(f"{r}: {_fmt(res[r]['fps'], '.1f')} frames/s (1000 / median end to end), "
                      f"{_fmt(res[r]['throughput_fps'], '.1f')} frames/s throughput, hands found "
@@ -661,21 +819,36 @@ def format_report(report: dict) -> str:
                          f"interruptions): median {_fmt(best['median_ms'], '.2f')} ms = "
                          f"{_fmt(best['fps'], '.1f')} frames/s, p99 "
                          f"{_fmt(best['p99_ms'], '.2f')} ms")
-    lines.append(f"model load {_fmt(report['model_load_s'], '.3f')} s (first "
-                 f"{_fmt(report['model_load_first_s'], '.3f')} s), model files "
-                 f"{report['model_bytes'] / 1e6:.2f} MB")
+    return lines
+
+
+def _model_lines(report: dict) -> list[str]:
+    """The models' load time (median and first, s) and the size of their files (MB)."""
+    return [f"model load {_fmt(report['model_load_s'], '.3f')} s (first "
+            f"{_fmt(report['model_load_first_s'], '.3f')} s), model files "
+            f"{report['model_bytes'] / 1e6:.2f} MB"]
+
+
+def _sklearn_lines(report: dict) -> list[str]:
+    """The scikit-learn comparison (ms per frame and per large batch); none when not run."""
     sk = report.get('sklearn')
-    if sk:
-        lines.append(
-            f"forests vs scikit-learn predict (same {sk['n_forests']} forests, same samples, max "
-            f"|diff| {sk['max_abs_diff']:.2g}): per frame "
-            f"{_fmt(sk['per_frame_ms_project'], '.3f')} vs "
-            f"{_fmt(sk['per_frame_ms_sklearn'], '.3f')} ms = {_fmt(sk['speedup'], '.1f')}x; "
-            f"batch of {sk['large_batch']}: {_fmt(sk['large_batch_ms_project'], '.1f')} vs "
-            f"{_fmt(sk['large_batch_ms_sklearn'], '.1f')} ms = "
-            f"{_fmt(sk['large_batch_speedup'], '.1f')}x (median voters per frame "
-            f"{sk['voters_median']:.0f})")
+    if not sk:
+        return []
+    return [
+        f"forests vs scikit-learn predict (same {sk['n_forests']} forests, same samples, max "
+        f"|diff| {sk['max_abs_diff']:.2g}): per frame "
+        f"{_fmt(sk['per_frame_ms_project'], '.3f')} vs "
+        f"{_fmt(sk['per_frame_ms_sklearn'], '.3f')} ms = {_fmt(sk['speedup'], '.1f')}x; "
+        f"batch of {sk['large_batch']}: {_fmt(sk['large_batch_ms_project'], '.1f')} vs "
+        f"{_fmt(sk['large_batch_ms_sklearn'], '.1f')} ms = "
+        f"{_fmt(sk['large_batch_speedup'], '.1f')}x (median voters per frame "
+        f"{sk['voters_median']:.0f})"]
+
+
+def _peer_lines(report: dict) -> list[str]:
+    """Stretched-fingertip errors (mm), recall and precision of the tracker and of the peer."""
     p = report['peer']
+    lines = []
     for method, label in (('tracker', 'tracker'), ('peer', 'convex-hull peer')):
         lines.append(
             f"stretched fingertips, {label} ({p['tips']} true tips, 320x240, paired one to one "
@@ -689,23 +862,32 @@ def format_report(report: dict) -> str:
         f"{_fmt(p['tracker_named_median_mm'], '.1f')}); peer nearest tip without pairing: mean "
         f"{_fmt(p['peer_nearest_mean_mm'], '.1f')} mm; peer "
         f"{_fmt(p['peer_ms']['median_ms'], '.2f')} ms per frame")
+    return lines
+
+
+def _replay_lines(report: dict) -> list[str]:
+    """The replay's frames/s, wall and setup time (s) and peak RSS (MB); none when not run."""
     rp = report.get('replay')
-    if rp:
-        if 'error' in rp:
-            lines.append(f"replay failed: {rp['error']}")
-        else:
-            lines.append(f"replay: {rp['frames']} frames, {_fmt(rp['fps'], '.1f')} frames/s "
-                         f"(bag read, decode, track, encode, write); {rp['wall_s']:.2f} s with "
-                         f"{rp['setup_s']:.2f} s of setup (opening the bag, message types) = "
-                         f"{_fmt(rp['fps_wall'], '.1f')} frames/s over the whole call; hands "
-                         f"{rp['hands']}, peak RSS of the replay process "
-                         f"{_fmt(rp['peak_rss_mb'], '.0f')} MB")
-            if rp.get('first_tracker_error'):
-                lines.append(f"  replay tracker errors (first): {rp['first_tracker_error']}")
-    lines.append(f"peak RSS (node-like replay process) {_fmt(report['peak_rss_mb'], '.0f')} MB; "
-                 f"this bench process {_fmt(report['bench_process_peak_rss_mb'], '.0f')} MB "
-                 '(holds the rendered frames and the scikit-learn copies)')
-    return '\n'.join(lines)
+    if not rp:
+        return []
+    if 'error' in rp:
+        return [f"replay failed: {rp['error']}"]
+    lines = [f"replay: {rp['frames']} frames, {_fmt(rp['fps'], '.1f')} frames/s "
+             f"(bag read, decode, track, encode, write); {rp['wall_s']:.2f} s with "
+             f"{rp['setup_s']:.2f} s of setup (opening the bag, message types) = "
+             f"{_fmt(rp['fps_wall'], '.1f')} frames/s over the whole call; hands "
+             f"{rp['hands']}, peak RSS of the replay process "
+             f"{_fmt(rp['peak_rss_mb'], '.0f')} MB"]
+    if rp.get('first_tracker_error'):
+        lines.append(f"  replay tracker errors (first): {rp['first_tracker_error']}")
+    return lines
+
+
+def _memory_lines(report: dict) -> list[str]:
+    """Peak RSS (MB) of the node-like replay process and of this bench process."""
+    return [f"peak RSS (node-like replay process) {_fmt(report['peak_rss_mb'], '.0f')} MB; "
+            f"this bench process {_fmt(report['bench_process_peak_rss_mb'], '.0f')} MB "
+            '(holds the rendered frames and the scikit-learn copies)']
 
 
 def to_json(report: dict) -> str:
