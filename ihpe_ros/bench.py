@@ -352,11 +352,6 @@ def compare_sklearn(tracker: Any, frames: list, large_batch: int = 4096) -> dict
         X = pool[np.arange(large_batch) % len(pool)]
         large_ours += _best_of(lambda: forest.predict(X), repeat=2)
         large_sk += _best_of(lambda: _sk_predict(sk, X), repeat=2)
-    lazy = []
-    for frame in frames[:20]:   # the tracker's own voting path (features computed lazily)
-        result = tracker.track_mm(frame.depth_mm, frame.intrinsics)
-        if 'voting' in result.timings_ms:
-            lazy.append(result.timings_ms['voting'])
     voters = [len(x) for x in voting_x]
     return {
         'per_frame_ms_project': per_frame_ours,
@@ -497,7 +492,7 @@ def bench_replay(model_dir: Path, seed: int, seconds: float, workdir: Path,
                            str(int(cascade_starts))],
                           capture_output=True, text=True, env=env, check=False)
     if proc.returncode != 0:
-        return {'error': proc.stderr.strip().splitlines()[-1:] or ['replay failed'],
+        return {'error': (proc.stderr.strip().splitlines() or ['replay failed'])[-1],
                 'fps': math.nan, 'peak_rss_mb': math.nan}
     child = json.loads(proc.stdout.strip().splitlines()[-1])
     loop_s = child['wall_s'] - child['setup_s']
@@ -885,7 +880,9 @@ def _replay_lines(report: dict) -> list[str]:
 
 def _memory_lines(report: dict) -> list[str]:
     """Peak RSS (MB) of the node-like replay process and of this bench process."""
-    return [f"peak RSS (node-like replay process) {_fmt(report['peak_rss_mb'], '.0f')} MB; "
+    who = ('node-like replay process' if 'replay' in report
+           else 'no replay run: this bench process')
+    return [f"peak RSS ({who}) {_fmt(report['peak_rss_mb'], '.0f')} MB; "
             f"this bench process {_fmt(report['bench_process_peak_rss_mb'], '.0f')} MB "
             '(holds the rendered frames and the scikit-learn copies)']
 

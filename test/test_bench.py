@@ -70,6 +70,14 @@ def test_json_and_table_render(report, tmp_path):
     for stage in STAGES:
         assert stage in text
     assert 'scikit-learn' in text and 'convex-hull' in text
+    assert 'peak RSS (node-like replay process)' in text
+    # Without a replay the memory figure is the bench process's, and the table says so; a
+    # failed replay's reason is printed as text.
+    no_replay = {k: v for k, v in report.items() if k != 'replay'}
+    assert 'peak RSS (no replay run: this bench process)' in format_report(no_replay)
+    failed = dict(report, replay={'error': 'boom', 'fps': float('nan'),
+                                  'peak_rss_mb': float('nan')})
+    assert 'replay failed: boom' in format_report(failed)
 
 
 def test_sklearn_rebuild_matches_the_compact_forest():
