@@ -142,19 +142,10 @@ def bench() -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    import sys
-    from pathlib import Path
-
-    from ihpe_ros.camera import MSRA_INTRINSICS
     from ihpe_ros.errors import IhpeError
-    from ihpe_ros.progress import Progress
 
     if args.bench:
-        res = bench()
-        print(f'synth: {res["fps_320x240"]:.0f} frames/s at 320x240, '
-              f'{res["fps_640x480"]:.0f} frames/s at 640x480 (one core); '
-              f'10k MSRA-format frames ~ {res["msra_10k_mb"]:.0f} MB '
-              f'({res["msra_bytes_per_frame"] / 1e3:.1f} kB/frame)')
+        _print_bench(bench())
         return 0
     if not args.out and not args.preview:
         raise IhpeError('--out DIR is required (or --preview PNG, or --bench)')
@@ -163,51 +154,101 @@ def run(args: argparse.Namespace) -> int:
         raise IhpeError(f'--frames-per-gesture must be >= 1, got {args.frames_per_gesture}')
     if args.jobs < 1:
         raise IhpeError(f'--jobs must be >= 1, got {args.jobs}')
-    from ihpe_ros.synth import GESTURES, generate_frames
+    gestures = _gestures(args.gestures)
+    noise = not args.no_noise
+    if args.format == 'bag':
+        _write_bags(args, subjects[0], noise)
+    else:
+        _write_frames(args, subjects, gestures, noise)
+    return 0
+
+
+def _print_bench(res: dict) -> None:
+    """Print the :func:`bench` figures on one line."""
+    print(f'synth: {res["fps_320x240"]:.0f} frames/s at 320x240, '
+          f'{res["fps_640x480"]:.0f} frames/s at 640x480 (one core); '
+          f'10k MSRA-format frames ~ {res["msra_10k_mb"]:.0f} MB '
+          f'({res["msra_bytes_per_frame"] / 1e3:.1f} kB/frame)')
+
+
+def _gestures(text: str) -> list[str]:
+    """The gesture names of ``--gestures`` (default: the 17 MSRA15 gestures), checked."""
+    from ihpe_ros.errors import IhpeError
+    from ihpe_ros.synth import GESTURES
     from ihpe_ros.synth.poses import ALL_GESTURES
-    gestures = [g for g in args.gestures.split(',') if g] or list(GESTURES)
+    gestures = [g for g in text.split(',') if g] or list(GESTURES)
     bad = [g for g in gestures if g not in ALL_GESTURES]
     if bad:
         raise IhpeError(f'--gestures: unknown {bad}; expected names from {list(ALL_GESTURES)}')
-    noise = not args.no_noise
+    return gestures
 
-    if args.format == 'bag':
-        from ihpe_ros.synth.bag_export import BAG_INTRINSICS, write_sequence_bag
-        if not args.out:
-            raise IhpeError('--format bag needs --out DIR')
-        kinds = [k for k in args.kinds.split(',') if k]
-        bad = [k for k in kinds if k not in BAG_KINDS]
-        if bad:
-            raise IhpeError(f'--kinds: unknown {bad}; expected some of {list(BAG_KINDS)}')
-        intr = _intrinsics(args, BAG_INTRINSICS)
-        if isinstance(intr, str):
-            raise IhpeError('--realsense draws intrinsics per frame; give --fx/--width for bags')
-        with Progress(len(kinds), 'synth bags', unit='bags') as bar:
-            for k in kinds:
-                path = write_sequence_bag(Path(args.out), k, k, args.seed, storage=args.storage,
-                                          compression=not args.no_compression, intrinsics=intr,
-                                          seconds=args.seconds, subject=subjects[0],
-                                          scene=True, noise=noise)
-                bar.update()
-                print(f'wrote {path}', file=sys.stderr)
-        return 0
 
+def _write_bags(args: argparse.Namespace, subject: int, noise: bool) -> None:
+    """``--format bag``: one rosbag2 sequence (with its sidecars) per ``--kinds`` entry.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+    subject : int
+        Hand shape of every sequence, 0 … 8.
+    noise : bool
+        Sensor effects.
+    """
+    import sys
+    from pathlib import Path
+
+    from ihpe_ros.errors import IhpeError
+    from ihpe_ros.progress import Progress
+    from ihpe_ros.synth.bag_export import BAG_INTRINSICS, write_sequence_bag
+    if not args.out:
+        raise IhpeError('--format bag needs --out DIR')
+    kinds = [k for k in args.kinds.split(',') if k]
+    bad = [k for k in kinds if k not in BAG_KINDS]
+    if bad:
+        raise IhpeError(f'--kinds: unknown {bad}; expected some of {list(BAG_KINDS)}')
+    intr = _intrinsics(args, BAG_INTRINSICS)
+    if isinstance(intr, str):
+        raise IhpeError('--realsense draws intrinsics per frame; give --fx/--width for bags')
+    with Progress(len(kinds), 'synth bags', unit='bags') as bar:
+        for k in kinds:
+            path = write_sequence_bag(Path(args.out), k, k, args.seed, storage=args.storage,
+                                      compression=not args.no_compression, intrinsics=intr,
+                                      seconds=args.seconds, subject=subject,
+                                      scene=True, noise=noise)
+            bar.update()
+            print(f'wrote {path}', file=sys.stderr)
+
+
+def _write_frames(args: argparse.Namespace, subjects: list[int], gestures: list[str],
+                  noise: bool) -> None:
+    """``--format msra`` / ``icvl``: labelled frames into a dataset folder (with ``--out``) and
+    a contact sheet of up to 24 of them (with ``--preview``).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+    subjects : list of int
+        Subject ids, 0 … 8.
+    gestures : list of str
+    noise : bool
+        Sensor effects.
+    """
+    import random
+    import sys
+    from pathlib import Path
+
+    from ihpe_ros.camera import MSRA_INTRINSICS
+    from ihpe_ros.progress import Progress
+    from ihpe_ros.synth import generate_frames
     intr = _intrinsics(args, MSRA_INTRINSICS)
     total = len(subjects) * len(gestures) * args.frames_per_gesture
     frames = generate_frames(subjects, args.frames_per_gesture, args.seed, intrinsics=intr,
                              scene=args.scene, noise=noise, gestures=gestures,
                              random_poses=args.random_poses, jobs=args.jobs)
     preview = []
-    import random
     pick = set(random.Random(args.seed).sample(range(total), min(24, total)))
-    writer = None
-    if args.out:
-        if args.format == 'msra':
-            from ihpe_ros.datasets.msra import MsraWriter
-            writer = MsraWriter(Path(args.out))
-        else:
-            from ihpe_ros.datasets.icvl import IcvlWriter
-            writer = IcvlWriter(Path(args.out))
+    writer = _dataset_writer(args.format, args.out) if args.out else None
+    if writer is not None:
         writer.__enter__()
     try:
         with Progress(total, f'synth {args.format}', unit='frames') as bar:
@@ -224,4 +265,25 @@ def run(args: argparse.Namespace) -> int:
         from ihpe_ros.synth.preview import write_contact_sheet
         write_contact_sheet(Path(args.preview), preview)
         print(f'wrote {args.preview}', file=sys.stderr)
-    return 0
+
+
+def _dataset_writer(fmt: str, out: str):
+    """The dataset writer of ``--format`` ``fmt`` into folder ``out``, not entered yet.
+
+    Parameters
+    ----------
+    fmt : {'msra', 'icvl'}
+    out : str
+        ``--out``.
+
+    Returns
+    -------
+    MsraWriter or IcvlWriter
+        An ``IcvlWriter`` takes ICVL16 frames (:func:`to_icvl_frame`).
+    """
+    from pathlib import Path
+    if fmt == 'msra':
+        from ihpe_ros.datasets.msra import MsraWriter
+        return MsraWriter(Path(out))
+    from ihpe_ros.datasets.icvl import IcvlWriter
+    return IcvlWriter(Path(out))
