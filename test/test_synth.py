@@ -324,6 +324,11 @@ def test_bag_refuses_existing(tmp_path):
         write_sequence_bag(tmp_path, 'x', 'wave', seed=1, seconds=0.2)
     with pytest.raises(BagError, match='kind must be one of'):
         write_sequence_bag(tmp_path, 'y', 'jump', seed=1)
+    # No frame at all: refused before any folder is made (it was an IndexError after).
+    for seconds in (0.0, 0.01, float('nan')):
+        with pytest.raises(BagError, match='at least one frame'):
+            write_sequence_bag(tmp_path, 'z', 'wave', seed=1, seconds=seconds)
+    assert not (tmp_path / 'z').exists()
 
 
 def test_zoom_spread_grows_and_shrinks():

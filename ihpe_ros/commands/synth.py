@@ -15,7 +15,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='output layout (default msra)')
     parser.add_argument('--out', help='output folder (required unless --bench)')
     parser.add_argument('--subjects', default='0,1,2,3,4,5,6,7,8',
-                        help='comma-separated subject ids 0..8 (default all nine)')
+                        help='comma-separated subject ids 0..8 (default all nine); --format bag '
+                             'renders its sequences with the first one')
     parser.add_argument('--frames-per-gesture', type=int, default=20,
                         help='frames per subject and gesture (default 20)')
     parser.add_argument('--gestures', default='',
@@ -33,7 +34,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--realsense', action='store_true',
                         help='random RealSense-like 640x480 intrinsics per frame (fx 380-620)')
     parser.add_argument('--scene', action='store_true',
-                        help='add torso, table, ball and wall behind/below the hand')
+                        help='add torso, table, ball and wall behind/below the hand (--format '
+                             'bag always does)')
     parser.add_argument('--no-noise', action='store_true', help='perfect sensor (no effects)')
     parser.add_argument('--jobs', type=int, default=1, help='worker processes (default 1)')
     parser.add_argument('--preview', metavar='PNG', default=None,

@@ -3,8 +3,8 @@
 
 A bag ``out_dir/name/`` holds ``sensor_msgs/msg/Image`` (16UC1, little endian, mm) on
 :data:`DEPTH_TOPIC` and ``sensor_msgs/msg/CameraInfo`` on :data:`INFO_TOPIC`, both stamped alike
-at ``fps``, with the RealSense driver's sensor-data QoS (best effort, keep last 5, volatile) as
-``offered_qos_profiles``. Beside it:
+at ``fps``, offering the QoS realsense-ros publishes its images with (:func:`camera_qos`:
+reliable, keep last 10, volatile) as ``offered_qos_profiles``. Beside it:
 
 * ``name.groundtruth.csv``: ``stamp_ns,hand,stretched_index … stretched_thumb,j0_x … j20_z``
   (mm, camera optical frame), one row per frame;
@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -29,7 +30,7 @@ from ihpe_ros.synth.sensor import SensorModel
 from ihpe_ros.synth.sequences import KINDS, SequenceFrame, script_sequence
 
 __all__ = ['BAG_INTRINSICS', 'DEPTH_TOPIC', 'FRAME_ID', 'INFO_TOPIC', 'START_STAMP_NS',
-           'groundtruth_header', 'camera_qos', 'write_sequence_bag']
+           'camera_qos', 'groundtruth_header', 'write_sequence_bag']
 
 DEPTH_TOPIC = '/camera/camera/depth/image_rect_raw'
 INFO_TOPIC = '/camera/camera/depth/camera_info'
@@ -108,6 +109,9 @@ def write_sequence_bag(out_dir: Path, name: str, kind: str, seed: int, storage: 
     if kind not in KINDS:
         raise BagError(f'sequence kind must be one of {KINDS}, got {kind!r}')
     plugin = _storage_plugin(storage)
+    n_frames = seconds * fps
+    if not (math.isfinite(n_frames) and round(n_frames) >= 1):
+        raise BagError(f'a sequence needs at least one frame: {seconds} s at {fps} frames/s')
     out_dir = Path(out_dir)
     bag_dir = _new_bag_dir(out_dir, name)
     shape = subject_shape(subject)
