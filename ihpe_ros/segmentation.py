@@ -420,6 +420,194 @@ def _grown_crops(mask: np.ndarray, sl: tuple[slice, slice],
     return g1[ys, xs].view(bool), gr[ys, xs].view(bool)
 
 
+def _disk_centres(fg8: np.ndarray, dz: np.ndarray, rf: np.float32,
+                  z_max: float | None) -> tuple[np.ndarray, np.ndarray] | None:
+    """The centres of the structures' disks: the pixels at least their own radius inside ``fg``.
+
+    Parameters
+    ----------
+    fg8 : ndarray of shape (h, w), uint8, 0 or 1
+        The foreground, whole working image.
+    dz : ndarray of shape (h, w), float32
+        Depth, mm (any value outside ``fg8``).
+    rf : float32
+        ``structure_radius_mm`` times the focal length: the radius at depth ``z`` is
+        ``rf / max(z, 1)`` pixels.
+    z_max : float or None
+        An upper bound on the depths of ``fg8``, mm (their maximum when None).
+
+    Returns
+    -------
+    (centres, r_c), or None when there is no centre
+        ``centres`` (n,) intp: the centres' flat (row-major) indices in the whole working image,
+        ascending. ``r_c`` (n,) float32: their radii, pixels.
+    """
+    dt = cv2.distanceTransform(fg8, cv2.DIST_L2, 3)
+    if z_max is None:
+        _, z_max, _, _ = cv2.minMaxLoc(dz, mask=fg8)
+    # The radius at each pixel, float32 as numpy computes it; the farthest pixel has the least.
+    one = np.float32(1.0)
+    cand = np.flatnonzero(dt >= rf / max(np.float32(z_max), one))
+    if cand.size == 0:
+        return None
+    r_c = rf / np.maximum(dz.ravel()[cand], one)
+    is_c = dt.ravel()[cand] >= r_c
+    centres = cand[is_c]
+    if centres.size == 0:
+        return None
+    return centres, r_c[is_c]
+
+
+def _centres_box(centres: np.ndarray, r_c: np.ndarray,
+                 shape: tuple[int, int]) -> tuple[tuple[slice, slice], np.ndarray]:
+    """The box of the centres grown by the most any pixel can be from the centre removing it.
+
+    Only pixels within ``max r + 1`` of a centre can be removed, and a chamfer distance is at
+    least 0.955 times the chessboard one: the box is that of the centres grown by that much (a
+    shortest chamfer path stays in its ends' box, so the distances in it are those of the whole
+    image).
+
+    Parameters
+    ----------
+    centres : ndarray of shape (n,), intp
+        Flat (row-major) indices of the centres in the whole working image, ascending.
+    r_c : ndarray of shape (n,), float32
+        Their radii, pixels.
+    shape : tuple of int
+        ``(h, w)`` of the working image.
+
+    Returns
+    -------
+    sl : tuple of slice
+        The box (rows, columns), working-image pixels.
+    c_box : ndarray of shape (n,), intp
+        The centres' flat (row-major) indices in the box, ascending (box coordinates).
+    """
+    h, w = shape
+    cx = centres % w
+    m = int((float(r_c.max()) + 1.0) / 0.955) + 2
+    # (The centres are in row-major order: the first and the last give the rows.)
+    y0, y1 = max(0, int(centres[0]) // w - m), min(h, int(centres[-1]) // w + m + 1)
+    x0, x1 = max(0, int(cx.min()) - m), min(w, int(cx.max()) + m + 1)
+    return (slice(y0, y1), slice(x0, x1)), (centres // w - y0) * (x1 - x0) + (cx - x0)
+
+
+def _nearest_centre(c_box: np.ndarray,
+                    box_shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each pixel's distance to its nearest centre, and that centre's label, on the box.
+
+    Parameters
+    ----------
+    c_box : ndarray of shape (n,), intp
+        Flat (row-major) indices of the centres in the box, ascending (box coordinates).
+    box_shape : tuple of int
+        ``(bh, bw)`` of the box.
+
+    Returns
+    -------
+    dc : ndarray of shape (bh, bw), float32
+        Chamfer (3x3 L2) distance to the nearest centre, pixels.
+    near_lab : ndarray of shape (bh, bw), int32
+        The label of that centre (a label per centre).
+    lab_c : ndarray of shape (n,), intp
+        Each centre's label, in the order of ``c_box``.
+    """
+    # The distance transform's source: 0 at the centres.
+    src = np.ones(box_shape, np.uint8)
+    src.reshape(-1)[c_box] = 0
+    dc, near_lab = cv2.distanceTransformWithLabels(src, cv2.DIST_L2, 3,
+                                                   labelType=cv2.DIST_LABEL_PIXEL)
+    return dc, near_lab, near_lab.ravel()[c_box].astype(np.intp)
+
+
+def _per_label(lab_c: np.ndarray, values: np.ndarray, dtype: type) -> np.ndarray:
+    """A table from a centre's label to its value (0 for labels of no centre).
+
+    Parameters
+    ----------
+    lab_c : ndarray of shape (n,), intp
+        The centres' labels (of :func:`_nearest_centre`).
+    values : ndarray of shape (n,)
+        A value per centre, in the same order.
+    dtype : numpy dtype
+        The table's dtype (``values`` are cast to it).
+
+    Returns
+    -------
+    ndarray of shape (max(lab_c) + 1,), ``dtype``
+    """
+    table = np.zeros(int(lab_c.max()) + 1, dtype)
+    table[lab_c] = values
+    return table
+
+
+def _near_centres_in_one_blob(dc: np.ndarray, near_lab: np.ndarray, lab_c: np.ndarray,
+                              thr_c: np.ndarray, in_blob: np.ndarray) -> np.ndarray:
+    """The pixels of the centres' one blob within their nearest centre's threshold, on the box.
+
+    The fast path of :func:`_near_centres_in_own_blobs` when one blob holds all the centres:
+    within the least threshold of the nearest centre the test holds whatever centre it is.
+
+    Parameters
+    ----------
+    dc, near_lab : ndarray of shape (bh, bw), float32 pixels and int32
+        Distance to the nearest centre and its label (:func:`_nearest_centre`), box coordinates.
+    lab_c : ndarray of shape (n,), intp
+        The centres' labels.
+    thr_c : ndarray of shape (n,), float32
+        The centres' thresholds (radius + 1), pixels, in the order of ``lab_c``.
+    in_blob : ndarray of shape (bh, bw), uint8, 0 or 1
+        The pixels of the blob holding all the centres, box coordinates.
+
+    Returns
+    -------
+    ndarray of shape (bh, bw), uint8, 0 or 1
+        The removed pixels, box coordinates.
+    """
+    big_r = cv2.bitwise_and(cv2.compare(dc, float(thr_c.min()), cv2.CMP_LE), in_blob)
+    rest = cv2.bitwise_and(cv2.compare(dc, float(thr_c.max()), cv2.CMP_LE), in_blob)
+    rest = np.flatnonzero(cv2.subtract(rest, big_r).view(bool))
+    if rest.size:
+        nl = near_lab.ravel()[rest].astype(np.intp)
+        big_r.ravel()[rest[dc.ravel()[rest] <= _per_label(lab_c, thr_c, np.float32)[nl]]] = 1
+    return big_r
+
+
+def _near_centres_in_own_blobs(dc: np.ndarray, near_lab: np.ndarray, lab_c: np.ndarray,
+                               thr_c: np.ndarray, blob_c: np.ndarray, blob_r: np.ndarray,
+                               fg_r: np.ndarray) -> np.ndarray:
+    """The pixels of ``fg`` within their nearest centre's threshold and in its blob, on the box.
+
+    Parameters
+    ----------
+    dc, near_lab : ndarray of shape (bh, bw), float32 pixels and int32
+        Distance to the nearest centre and its label (:func:`_nearest_centre`), box coordinates.
+    lab_c : ndarray of shape (n,), intp
+        The centres' labels.
+    thr_c : ndarray of shape (n,), float32
+        The centres' thresholds (radius + 1), pixels, in the order of ``lab_c``.
+    blob_c : ndarray of shape (n,), int32
+        The centres' blob labels, in the same order.
+    blob_r : ndarray of shape (bh, bw), int32
+        The blob labels (8-connected components of ``fg``), box coordinates.
+    fg_r : ndarray of shape (bh, bw), uint8, 0 or 1
+        The foreground, box coordinates.
+
+    Returns
+    -------
+    ndarray of shape (bh, bw), uint8, 0 or 1
+        The removed pixels, box coordinates.
+    """
+    near8 = cv2.bitwise_and(cv2.compare(dc, float(thr_c.max()), cv2.CMP_LE), fg_r)
+    near = np.flatnonzero(near8.view(bool))
+    nl = near_lab.ravel()[near].astype(np.intp)
+    near = near[(dc.ravel()[near] <= _per_label(lab_c, thr_c, np.float32)[nl])
+                & (_per_label(lab_c, blob_c, np.int32)[nl] == blob_r.ravel()[near])]
+    big_r = np.zeros(dc.shape, np.uint8)
+    big_r.ravel()[near] = 1
+    return big_r
+
+
 def _drop_big_structures(fg: np.ndarray, dz: np.ndarray, f: float, params: SegmentationParams,
                          z_max: float | None = None) -> tuple[np.ndarray, np.ndarray | None]:
     """Remove the parts of ``fg`` wider than a palm (torso, head, table, wall).
@@ -448,77 +636,28 @@ def _drop_big_structures(fg: np.ndarray, dz: np.ndarray, f: float, params: Segme
     if params.structure_radius_mm <= 0:
         return fg, None
     fg8 = fg.view(np.uint8)
-    dt = cv2.distanceTransform(fg8, cv2.DIST_L2, 3)
-    if z_max is None:
-        _, z_max, _, _ = cv2.minMaxLoc(dz, mask=fg8)
-    # The radius at each pixel, float32 as numpy computes it; the farthest pixel has the least.
-    rf = np.float32(params.structure_radius_mm * f)
-    one = np.float32(1.0)
-    r_lo = rf / max(np.float32(z_max), one)
-    cand = np.flatnonzero(dt >= r_lo)
-    if cand.size == 0:
+    disks = _disk_centres(fg8, dz, np.float32(params.structure_radius_mm * f), z_max)
+    if disks is None:
         return fg, None
-    r_c = rf / np.maximum(dz.ravel()[cand], one)
-    is_c = dt.ravel()[cand] >= r_c
-    centres = cand[is_c]
-    if centres.size == 0:
-        return fg, None
-    r_c = r_c[is_c]
+    centres, r_c = disks
     # Only within the centre's own blob (a hand in front of a torso is a blob of its own).
     _, blob = cv2.connectedComponents(fg8, connectivity=8, ltype=cv2.CV_32S)
-    # Only pixels within ``max r + 1`` of a centre can be removed, and a chamfer distance is at
-    # least 0.955 times the chessboard one: the nearest-centre transform runs on the box of the
-    # centres grown by that much (a shortest chamfer path stays in its ends' box, so the
-    # distances in it are those of the whole image).
-    h, w = fg.shape
-    cx = centres % w
-    m = int((float(r_c.max()) + 1.0) / 0.955) + 2
-    # (The centres are in row-major order: the first and the last give the rows.)
-    y0, y1 = max(0, int(centres[0]) // w - m), min(h, int(centres[-1]) // w + m + 1)
-    x0, x1 = max(0, int(cx.min()) - m), min(w, int(cx.max()) + m + 1)
-    rh, rw = y1 - y0, x1 - x0
-    # The distance transform's source on that box only: 0 at the centres.
-    src = np.ones((rh, rw), np.uint8)
-    src.reshape(-1)[(centres // w - y0) * rw + (cx - x0)] = 0
-    is_c = src == 0
-    blob_r = np.ascontiguousarray(blob[y0:y1, x0:x1])
-    blob_f = blob_r.ravel()
-    dc, near_lab = cv2.distanceTransformWithLabels(src, cv2.DIST_L2, 3,
-                                                   labelType=cv2.DIST_LABEL_PIXEL)
-    # The centres' labels and blobs, in the same (row-major) order as ``r_c``.
-    lab_c = near_lab[is_c].astype(np.intp)
-    blob_c = blob_r[is_c]
+    blob_c = blob.ravel()[centres]
+    # The nearest centre of each pixel, on the box of the centres (box coordinates from here).
+    sl, c_box = _centres_box(centres, r_c, fg.shape)
+    fg_r = fg8[sl]
+    dc, near_lab, lab_c = _nearest_centre(c_box, fg_r.shape)
     # Each pixel within its nearest centre's radius (+1 px: chamfer distances leave a rim).
-    thr_c = r_c + one
-    thr_lo, thr_hi = float(thr_c.min()), float(thr_c.max())
-    fg_r = fg8[y0:y1, x0:x1]
+    thr_c = r_c + np.float32(1.0)
     b_lo, b_hi = int(blob_c.min()), int(blob_c.max())
     if b_lo == b_hi:
-        # One blob holds all the centres: the blob test is an image comparison, and within the
-        # least radius of the nearest centre the radius test holds whatever centre it is.
-        in_blob = cv2.bitwise_and(cv2.compare(blob_r, b_lo, cv2.CMP_EQ), fg_r)
-        big_r = cv2.bitwise_and(cv2.compare(dc, thr_lo, cv2.CMP_LE), in_blob)
-        rest = cv2.bitwise_and(cv2.compare(dc, thr_hi, cv2.CMP_LE), in_blob)
-        rest = np.flatnonzero(cv2.subtract(rest, big_r).view(bool))
-        if rest.size:
-            lab_thr = np.zeros(int(lab_c.max()) + 1, np.float32)
-            lab_thr[lab_c] = thr_c
-            nl = near_lab.ravel()[rest].astype(np.intp)
-            big_r.ravel()[rest[dc.ravel()[rest] <= lab_thr[nl]]] = 1
+        # One blob holds all the centres: the blob test is an image comparison.
+        in_blob = cv2.bitwise_and(cv2.compare(blob[sl], b_lo, cv2.CMP_EQ), fg_r)
+        big_r = _near_centres_in_one_blob(dc, near_lab, lab_c, thr_c, in_blob)
     else:
-        n_lab = int(lab_c.max()) + 1
-        lab_blob = np.zeros(n_lab, np.int32)
-        lab_thr = np.zeros(n_lab, np.float32)
-        lab_blob[lab_c] = blob_c
-        lab_thr[lab_c] = thr_c
-        near8 = cv2.bitwise_and(cv2.compare(dc, thr_hi, cv2.CMP_LE), fg_r)
-        near = np.flatnonzero(near8.view(bool))
-        nl = near_lab.ravel()[near].astype(np.intp)
-        near = near[(dc.ravel()[near] <= lab_thr[nl]) & (lab_blob[nl] == blob_f[near])]
-        big_r = np.zeros((rh, rw), np.uint8)
-        big_r.ravel()[near] = 1
+        big_r = _near_centres_in_own_blobs(dc, near_lab, lab_c, thr_c, blob_c, blob[sl], fg_r)
     big = np.zeros(fg.shape, bool)
-    big[y0:y1, x0:x1] = big_r.view(bool)
+    big[sl] = big_r.view(bool)
     return fg & ~big, big
 
 

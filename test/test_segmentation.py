@@ -514,6 +514,41 @@ def test_structure_removal_equals_its_definition():
     assert removed > 30
 
 
+def test_one_blob_fast_path_equals_the_per_blob_test():
+    """One blob holding all the disk centres: the fast path removes the general path's pixels."""
+    from ihpe_ros.segmentation import (
+        _centres_box,
+        _disk_centres,
+        _near_centres_in_one_blob,
+        _near_centres_in_own_blobs,
+        _nearest_centre,
+    )
+    rng = np.random.default_rng(14)
+    checked = 0
+    for _ in range(80):
+        fg, dz = _random_scene(rng)
+        fg8 = fg.view(np.uint8)
+        disks = _disk_centres(fg8, dz, np.float32(50.0 * 120.0), None)
+        if disks is None:
+            continue
+        centres, r_c = disks
+        _, blob = cv2.connectedComponents(fg8, connectivity=8, ltype=cv2.CV_32S)
+        blob_c = blob.ravel()[centres]
+        if blob_c.min() != blob_c.max():
+            continue
+        sl, c_box = _centres_box(centres, r_c, fg.shape)
+        dc, near_lab, lab_c = _nearest_centre(c_box, fg8[sl].shape)
+        thr_c = r_c + np.float32(1.0)
+        in_blob = (blob[sl] == blob_c[0]).view(np.uint8)
+        fast = _near_centres_in_one_blob(dc, near_lab, lab_c, thr_c, in_blob)
+        general = _near_centres_in_own_blobs(dc, near_lab, lab_c, thr_c, blob_c, blob[sl],
+                                             fg8[sl])
+        assert fast.dtype == np.uint8 and np.array_equal(fast, general)
+        assert fast.reshape(-1)[c_box].all()
+        checked += 1
+    assert checked > 10
+
+
 def test_grown_crops_equal_two_dilations():
     from ihpe_ros.segmentation import _grown_crop, _grown_crops
     rng = np.random.default_rng(12)
