@@ -446,8 +446,10 @@ def _disk_centres(fg8: np.ndarray, dz: np.ndarray, rf: np.float32,
     if z_max is None:
         _, z_max, _, _ = cv2.minMaxLoc(dz, mask=fg8)
     # The radius at each pixel, float32 as numpy computes it; the farthest pixel has the least.
+    # (At least 1: every foreground pixel is that far from the background, and no background
+    # pixel is, whatever the bound, also an infinite one.)
     one = np.float32(1.0)
-    cand = np.flatnonzero(dt >= rf / max(np.float32(z_max), one))
+    cand = np.flatnonzero(dt >= max(rf / max(np.float32(z_max), one), one))
     if cand.size == 0:
         return None
     r_c = rf / np.maximum(dz.ravel()[cand], one)
