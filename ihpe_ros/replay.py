@@ -24,7 +24,7 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
-from ihpe_ros.bagio import BagSource, SafeWriter, find_topic
+from ihpe_ros.bagio import BagMessage, BagSource, SafeWriter, find_topic
 from ihpe_ros.errors import BagError
 
 if TYPE_CHECKING:
@@ -143,6 +143,23 @@ def _progress(total: int, desc: str) -> Any:
     return Progress(total, desc)
 
 
+def _progress_bar(total: int, progress: bool) -> Any:
+    """The replay's progress bar over ``total`` depth frames (0: unknown), or a silent one.
+
+    Parameters
+    ----------
+    total : int
+    progress : bool
+        False: a :class:`_NoProgress`.
+
+    Returns
+    -------
+    Progress or _NoProgress
+        A context manager with ``update(n)``.
+    """
+    return _progress(total, 'replay') if progress else _NoProgress()
+
+
 def _prime_camera_info(source: BagSource, info_topic: str, core: TrackerCore) -> None:
     """Give the core the bag's first usable CameraInfo before any image (counting nothing).
 
@@ -204,7 +221,7 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
     -------
     ReplaySummary
     """
-    from ihpe_ros.overlay import render_overlay
+    # Imported before the clock starts: setup_s does not count module imports.
     from ihpe_ros.ros.gestures import GestureDetector
     from ihpe_ros.ros.messages import RosbagsFactory
     from ihpe_ros.ros.node_core import TrackerCore
@@ -215,16 +232,8 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
                        f'it')
     start = time.perf_counter()
     with BagSource(bag) as source:
-        depth = find_topic(source.topics, IMAGE, depth_topic, prefer=('depth', 'rect'))
-        if depth is None:
-            raise BagError(f'no sensor_msgs/msg/Image topic in {str(bag)!r}; topics: '
-                           f'{source.topics}')
-        source.prepare(source.topics[depth])
-        info = find_topic(source.topics, INFO, info_topic, prefer=_namespaces(depth))
-        summary = ReplaySummary(str(bag), str(output), depth, info, gestures=gestures)
-        if depth_topic is None and 'depth' not in depth.lower():
-            summary.problems.append(f'no Image topic with "depth" in its name; replaying '
-                                    f'{depth} (choose another with --depth-topic)')
+        depth, info = _pick_topics(source, depth_topic, info_topic)
+        summary = _new_summary(bag, output, depth, info, depth_topic, gestures)
         factory = RosbagsFactory()
         core = TrackerCore(factory, tracker=tracker, config=config)
         core.ensure_tracker()
@@ -234,57 +243,239 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
         summary.setup_s = time.perf_counter() - start
         overlays = _Overlays(Path(overlay_dir)) if overlay_dir is not None else None
         total = source.message_count(depth)
-        wanted = {depth} | ({info} if info else set())
-        last_diag: int | None = None
-        last_t = 0
-        frame_id = ''
         writer = SafeWriter(output, storage=storage, typestore=factory.typestore)
+        main_pass = _MainPass(source, depth, info, core, writer, factory, detector, overlays,
+                              summary, diagnostics_period_s)
         try:
-            with writer, (_progress(total, 'replay') if progress else _NoProgress()) as bar:
+            with writer, _progress_bar(total, progress) as bar:
                 _add_output_topics(writer, core.config.publish_debug_image, gestures)
                 try:
-                    for raw in source.messages(wanted):
-                        last_t = raw.timestamp
-                        if last_diag is None:
-                            last_diag = raw.timestamp
-                            core.start_window(raw.timestamp)
-                        try:
-                            msg = source.deserialize(raw)
-                        except Exception as err:  # noqa: BLE001 - corrupt CDR: count, go on
-                            if raw.topic == depth:
-                                summary.frames += 1
-                                bar.update(1)
-                            core.reject_undecodable(
-                                'image' if raw.topic == depth else 'camera_info', err)
-                            continue
-                        if raw.topic == info:
-                            core.on_camera_info(msg)
-                            continue
-                        summary.frames += 1
-                        bar.update(1)
-                        out = core.process(msg)
-                        if out is not None:
-                            frame_id = out.stamp.frame_id
-                            _write_outputs(writer, raw.timestamp, out, factory, detector,
-                                           summary)
-                            if overlays is not None:
-                                overlays.add(render_overlay(out.depth_mm, out.result,
-                                                            out.intrinsics))
-                        if raw.timestamp - last_diag >= diagnostics_period_s * 1e9:
-                            writer.write('/diagnostics', raw.timestamp, core.diagnostics(
-                                raw.timestamp, frame_id, _ros_time(raw.timestamp, summary)))
-                            last_diag = raw.timestamp
+                    main_pass.run(bar)
                 except KeyboardInterrupt:
                     summary.interrupted = True
-                if summary.frames:
-                    writer.write('/diagnostics', last_t,
-                                 core.diagnostics(last_t, frame_id, _ros_time(last_t, summary)))
+                main_pass.finish()
         finally:
-            if overlays is not None:
-                overlays.close()
-                summary.overlay_files = overlays.count
-                summary.video = str(overlays.video_path) if overlays.video_path else None
+            _close_overlays(overlays, summary)
         summary.problems += source.problems
+    return _finish_summary(summary, core, writer, start)
+
+
+def _pick_topics(source: BagSource, depth_topic: str | None,
+                 info_topic: str | None) -> tuple[str, str | None]:
+    """The depth Image topic and its CameraInfo topic, given or found by type.
+
+    The depth type's deserialiser is generated now, so that its cost falls in the setup.
+
+    Parameters
+    ----------
+    source : BagSource
+        The open input bag.
+    depth_topic, info_topic : str or None
+        The topics the user named (checked), or None to find them by type.
+
+    Returns
+    -------
+    depth : str
+    info : str or None
+        None when the bag has no CameraInfo topic.
+
+    Raises
+    ------
+    BagError
+        No Image topic in the bag, or a named topic missing or of another type.
+    """
+    depth = find_topic(source.topics, IMAGE, depth_topic, prefer=('depth', 'rect'))
+    if depth is None:
+        raise BagError(f'no sensor_msgs/msg/Image topic in {str(source.path)!r}; topics: '
+                       f'{source.topics}')
+    source.prepare(source.topics[depth])
+    info = find_topic(source.topics, INFO, info_topic, prefer=_namespaces(depth))
+    return depth, info
+
+
+def _new_summary(bag: Path, output: Path, depth: str, info: str | None,
+                 depth_topic: str | None, gestures: bool) -> ReplaySummary:
+    """The summary before the replay, with a note when the depth topic was guessed badly.
+
+    Parameters
+    ----------
+    bag, output : Path
+        The input and output bags.
+    depth, info : str, str or None
+        The topics replayed (:func:`_pick_topics`).
+    depth_topic : str or None
+        The depth topic the user named; None: ``depth`` was found by type.
+    gestures : bool
+        Whether the gesture detector runs.
+
+    Returns
+    -------
+    ReplaySummary
+    """
+    summary = ReplaySummary(str(bag), str(output), depth, info, gestures=gestures)
+    if depth_topic is None and 'depth' not in depth.lower():
+        summary.problems.append(f'no Image topic with "depth" in its name; replaying '
+                                f'{depth} (choose another with --depth-topic)')
+    return summary
+
+
+@dataclass
+class _MainPass:
+    """The main pass over the input bag: its messages through the core, the outputs to the bag.
+
+    Where the pass is in bag time is kept here, not in the loop, so that a pass ended by Ctrl-C
+    can still be finalised (:meth:`finish`).
+
+    Attributes
+    ----------
+    source : BagSource
+        The open input bag.
+    depth, info : str, str or None
+        The depth Image topic and its CameraInfo topic (None: none).
+    core : TrackerCore
+    writer : SafeWriter
+        The open output bag, its topics added.
+    factory : RosbagsFactory
+        Builds the gesture messages.
+    detector : GestureDetector or None
+        None: gestures off.
+    overlays : _Overlays or None
+        None: no overlays.
+    summary : ReplaySummary
+        Counts frames, clicks and zooms, and notes clamped ``/diagnostics`` stamps.
+    diagnostics_period_s : float
+        Bag-time interval between ``/diagnostics`` messages, s.
+    last_ns : int
+        Log time of the latest message read, ns (0 before the first).
+    last_diagnostics_ns : int or None
+        Log time of the latest ``/diagnostics`` message, ns: at first that of the first message
+        read (the first period starts there); None before it.
+    frame_id : str
+        The latest processed frame's ``frame_id`` (the diagnostics' ``hardware_id``).
+    """
+
+    source: BagSource
+    depth: str
+    info: str | None
+    core: TrackerCore
+    writer: SafeWriter
+    factory: Any
+    detector: Any
+    overlays: _Overlays | None
+    summary: ReplaySummary
+    diagnostics_period_s: float
+    last_ns: int = field(default=0, init=False)
+    last_diagnostics_ns: int | None = field(default=None, init=False)
+    frame_id: str = field(default='', init=False)
+
+    def run(self, bar: Any) -> None:
+        """Feed every depth and CameraInfo message to the core, in log-time order.
+
+        A read error ends the input early (noted in ``source.problems``); a ``KeyboardInterrupt``
+        is left to the caller, with the state so far kept for :meth:`finish`.
+
+        Parameters
+        ----------
+        bar : Progress or _NoProgress
+            Advanced by one per depth frame.
+        """
+        wanted = {self.depth} | ({self.info} if self.info else set())
+        for raw in self.source.messages(wanted):
+            self._message(raw, bar)
+
+    def _message(self, raw: BagMessage, bar: Any) -> None:
+        """One raw message: a CameraInfo to the core, a depth frame through it; an undecodable
+        one counted (a depth frame also as a frame).
+
+        Parameters
+        ----------
+        raw : BagMessage
+            Of the depth or the CameraInfo topic; ``raw.timestamp`` is its log time, ns.
+        bar : Progress or _NoProgress
+        """
+        self.last_ns = raw.timestamp
+        if self.last_diagnostics_ns is None:
+            self.last_diagnostics_ns = raw.timestamp
+            self.core.start_window(raw.timestamp)
+        try:
+            msg = self.source.deserialize(raw)
+        except Exception as err:  # noqa: BLE001 - corrupt CDR: count, go on
+            if raw.topic == self.depth:
+                self.summary.frames += 1
+                bar.update(1)
+            self.core.reject_undecodable('image' if raw.topic == self.depth else 'camera_info',
+                                         err)
+            return
+        if raw.topic == self.info:
+            self.core.on_camera_info(msg)
+            return
+        self._frame(raw.timestamp, msg, bar)
+
+    def _frame(self, log_time_ns: int, msg: Any, bar: Any) -> None:
+        """Track one depth frame and write its outputs, then ``/diagnostics`` when a period is
+        over.
+
+        Parameters
+        ----------
+        log_time_ns : int
+            The frame's log time, ns: the outputs' log time.
+        msg : sensor_msgs/Image
+        bar : Progress or _NoProgress
+        """
+        from ihpe_ros.overlay import render_overlay
+
+        self.summary.frames += 1
+        bar.update(1)
+        out = self.core.process(msg)
+        if out is not None:
+            self.frame_id = out.stamp.frame_id
+            _write_outputs(self.writer, log_time_ns, out, self.factory, self.detector,
+                           self.summary)
+            if self.overlays is not None:
+                self.overlays.add(render_overlay(out.depth_mm, out.result, out.intrinsics))
+        if log_time_ns - self.last_diagnostics_ns >= self.diagnostics_period_s * 1e9:
+            self._write_diagnostics(log_time_ns)
+            self.last_diagnostics_ns = log_time_ns
+
+    def finish(self) -> None:
+        """Write the last ``/diagnostics`` (at the latest message's log time) if any frame was
+        read; also after Ctrl-C."""
+        if self.summary.frames:
+            self._write_diagnostics(self.last_ns)
+
+    def _write_diagnostics(self, log_time_ns: int) -> None:
+        """The core's ``/diagnostics`` about the period that ends at ``log_time_ns`` (ns), written
+        at that log time."""
+        self.writer.write('/diagnostics', log_time_ns, self.core.diagnostics(
+            log_time_ns, self.frame_id, _ros_time(log_time_ns, self.summary)))
+
+
+def _close_overlays(overlays: _Overlays | None, summary: ReplaySummary) -> None:
+    """Close the overlay video (None: no overlays) and count the files in ``summary``."""
+    if overlays is not None:
+        overlays.close()
+        summary.overlay_files = overlays.count
+        summary.video = str(overlays.video_path) if overlays.video_path else None
+
+
+def _finish_summary(summary: ReplaySummary, core: TrackerCore, writer: SafeWriter,
+                    start: float) -> ReplaySummary:
+    """``summary`` completed: the core's counts, the messages written, the wall time.
+
+    Parameters
+    ----------
+    summary : ReplaySummary
+    core : TrackerCore
+    writer : SafeWriter
+        The closed output bag.
+    start : float
+        :func:`time.perf_counter` at the start of the call, s.
+
+    Returns
+    -------
+    ReplaySummary
+        ``summary`` itself.
+    """
     _add_counts(summary, core)
     summary.written = dict(writer.counts)
     summary.wall_s = time.perf_counter() - start
