@@ -26,8 +26,8 @@ from typing import Any, NamedTuple
 
 from ihpe_ros.errors import BagError
 
-__all__ = ['BagMessage', 'BagSource', 'SafeWriter', 'find_topic', 'jazzy_typestore',
-           'prepare_types']
+__all__ = ['BagMessage', 'BagSource', 'SafeWriter', 'check_new_bag', 'find_topic',
+           'jazzy_typestore', 'prepare_types']
 
 _MCAP_MAGIC = b'\x89MCAP0\r\n'
 #: The first bytes of a zstd frame. A CDR message starts with its encapsulation header
@@ -360,6 +360,18 @@ def find_topic(topics: dict[str, str], msgtype: str, given: str | None = None,
     return max(candidates, key=lambda t: (sum(p in t for p in prefer), -candidates.index(t)))
 
 
+def check_new_bag(path: Path, storage: str) -> None:
+    """Raise BagError unless a new bag can be written at ``path`` with ``storage``: the path
+    must not exist, its folder must, and the storage be 'mcap' or 'sqlite3' (what
+    :class:`SafeWriter` checks, for callers that want to know before any work)."""
+    if path.exists():
+        raise BagError(f'output bag {str(path)!r} exists already; choose a new path or remove it')
+    if storage not in ('mcap', 'sqlite3'):
+        raise BagError(f'storage must be mcap or sqlite3, got {storage!r}')
+    if not path.parent.exists():
+        raise BagError(f'folder {str(path.parent)!r} of the output bag does not exist')
+
+
 class SafeWriter:
     """Write a new rosbag2 at ``path`` via a temporary folder, renamed into place on close.
 
@@ -381,13 +393,7 @@ class SafeWriter:
     def __init__(self, path: str | os.PathLike, storage: str = 'mcap',
                  typestore: Any = None, compress: bool = False) -> None:
         self.path = Path(path)
-        if self.path.exists():
-            raise BagError(f'output bag {str(self.path)!r} exists already; choose a new path '
-                           f'or remove it')
-        if storage not in ('mcap', 'sqlite3'):
-            raise BagError(f'storage must be mcap or sqlite3, got {storage!r}')
-        if not self.path.parent.exists():
-            raise BagError(f'folder {str(self.path.parent)!r} of the output bag does not exist')
+        check_new_bag(self.path, storage)
         self.storage = storage
         self.compress = bool(compress)
         self.typestore = typestore or jazzy_typestore()

@@ -24,7 +24,7 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
-from ihpe_ros.bagio import BagMessage, BagSource, SafeWriter, find_topic
+from ihpe_ros.bagio import BagMessage, BagSource, SafeWriter, check_new_bag, find_topic
 from ihpe_ros.errors import BagError
 
 if TYPE_CHECKING:
@@ -227,9 +227,10 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
     from ihpe_ros.ros.node_core import TrackerCore
 
     bag, output = Path(bag), Path(output)
-    if output.exists():
-        raise BagError(f'output bag {str(output)!r} exists already; choose a new path or remove '
-                       f'it')
+    # Before any work: the models are not loaded nor the overlay folder made for nothing.
+    check_new_bag(output, storage)
+    if not diagnostics_period_s > 0:
+        raise ValueError(f'diagnostics_period_s must be positive, got {diagnostics_period_s!r}')
     start = time.perf_counter()
     with BagSource(bag) as source:
         depth, info = _pick_topics(source, depth_topic, info_topic)

@@ -165,6 +165,15 @@ def test_output_must_not_exist_and_topics_by_type(tmp_path):
     assert find_topic(infos, 'sensor_msgs/msg/CameraInfo', prefer=_namespaces(DEPTH)) == INFO
     with pytest.raises(BagError, match='does not exist'):
         replay_bag(tmp_path / 'missing', tmp_path / 'o3', tracker=BlobTracker())
+    # A bad storage or a missing output folder is refused before any work: no overlay folder,
+    # no model loading (the tracker factory would be called).
+    for output, storage in ((tmp_path / 'o4', 'rosbag'), (tmp_path / 'no' / 'o5', 'mcap')):
+        with pytest.raises(BagError, match='storage must be|does not exist'):
+            replay_bag(bag, output, tracker=BlobTracker(), storage=storage,
+                       overlay_dir=tmp_path / 'ov')
+        assert not (tmp_path / 'ov').exists()
+    with pytest.raises(ValueError, match='diagnostics_period_s must be positive'):
+        replay_bag(bag, tmp_path / 'o6', tracker=BlobTracker(), diagnostics_period_s=0)
 
 
 def test_safe_writer_finalises_on_interrupt(tmp_path):
