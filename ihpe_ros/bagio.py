@@ -10,8 +10,9 @@
   also when no ``metadata.yaml`` says so (a bare or truncated ``.mcap``).
 * :func:`find_topic` picks a topic by message type (or checks a given one).
 * :class:`SafeWriter` writes a new bag into a hidden temporary folder beside the target and renames
-  it into place when closed — also when the caller is interrupted (Ctrl-C) or fails — so the target
-  is either absent or a complete, finalised bag.
+  it into place when closed — also when the caller is interrupted (Ctrl-C), keeping what was done;
+  on any other error the partial bag is removed — so the target is either absent or a finalised
+  bag.
 """
 
 from __future__ import annotations
@@ -386,8 +387,11 @@ class SafeWriter:
         zstd compression: per chunk for mcap (readable by ``ros2 bag`` and Foxglove as is),
         per message for sqlite3.
 
-    Use as a context manager; :meth:`add_topic` then :meth:`write`. On leaving the block, by any
-    exit including ``KeyboardInterrupt``, the bag is finalised and renamed to ``path``.
+    Use as a context manager; :meth:`add_topic` then :meth:`write`. On leaving the block
+    normally or by ``KeyboardInterrupt`` (a user stopping a long replay keeps what was done), the
+    bag is finalised and renamed to ``path``. On any other exception (a full disk, a bug) the
+    partial bag is removed and ``path`` stays absent: it is never a bag that looks complete but
+    is not.
     """
 
     def __init__(self, path: str | os.PathLike, storage: str = 'mcap',
@@ -430,8 +434,22 @@ class SafeWriter:
                            self.typestore.serialize_cdr(msg, conn.msgtype))
         self.counts[topic] += 1
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, exc_type: type[BaseException] | None, *exc: object) -> None:
+        if exc_type is None or issubclass(exc_type, KeyboardInterrupt):
+            self.close()
+        else:
+            self.discard()
+
+    def discard(self) -> None:
+        """Close the writer and remove the partial bag; :attr:`path` is not created."""
+        if self._writer is None:
+            return
+        writer, self._writer = self._writer, None
+        try:
+            writer.close()
+        except Exception:  # noqa: BLE001 - the partial bag goes anyway
+            pass
+        shutil.rmtree(self.temp_path, ignore_errors=True)
 
     def close(self) -> None:
         """Finalise the bag and move it to :attr:`path`."""

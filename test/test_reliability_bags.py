@@ -261,11 +261,9 @@ def test_error_in_the_writer_leaves_no_half_written_output(tmp_path, monkeypatch
     monkeypatch.setattr(bagio.SafeWriter, 'write', failing)
     with pytest.raises(OSError, match='No space'):
         replay_bag(bag, tmp_path / 'out', tracker=BlobTracker(), progress=False)
-    # SafeWriter finalises what was written (a valid bag) or leaves nothing; never a partial
+    # No partial folder and no target: a bag that looks complete but is not would mislead.
     assert not list(tmp_path.glob('.out.partial*'))
-    if (tmp_path / 'out').exists():
-        with Reader(tmp_path / 'out') as reader:
-            list(reader.messages())
+    assert not (tmp_path / 'out').exists()
 
 
 def _write_raw_bag(path, messages, compression_mode=None):

@@ -186,6 +186,14 @@ def test_safe_writer_finalises_on_interrupt(tmp_path):
     out = read_out(tmp_path / 'out')
     assert out['/x'][0][1].data == 'hi'
     assert (tmp_path / 'out' / 'out.mcap').exists()
+    # Any other exception (a full disk): no bag that looks complete, no partial folder left.
+    with pytest.raises(OSError, match='disk full'):
+        with SafeWriter(tmp_path / 'out2') as w:
+            w.add_topic('/x', 'std_msgs/msg/String')
+            w.write('/x', 5, f.new('std_msgs/msg/String', data='hi'))
+            raise OSError('disk full')
+    assert not (tmp_path / 'out2').exists()
+    assert not list(tmp_path.glob('.out2.partial-*'))
 
 
 def test_overlay_and_cli(tmp_path, monkeypatch, capsys):
