@@ -401,11 +401,11 @@ class _MainPass:
         try:
             msg = self.source.deserialize(raw)
         except Exception as err:  # noqa: BLE001 - corrupt CDR: count, go on
+            self.core.reject_undecodable('image' if raw.topic == self.depth else 'camera_info',
+                                         err)
             if raw.topic == self.depth:
                 self.summary.frames += 1
                 bar.update(1)
-            self.core.reject_undecodable('image' if raw.topic == self.depth else 'camera_info',
-                                         err)
             return
         if raw.topic == self.info:
             self.core.on_camera_info(msg)
@@ -426,7 +426,6 @@ class _MainPass:
         from ihpe_ros.overlay import render_overlay
 
         self.summary.frames += 1
-        bar.update(1)
         out = self.core.process(msg)
         if out is not None:
             self.frame_id = out.stamp.frame_id
@@ -437,6 +436,9 @@ class _MainPass:
         if log_time_ns - self.last_diagnostics_ns >= self.diagnostics_period_s * 1e9:
             self._write_diagnostics(log_time_ns)
             self.last_diagnostics_ns = log_time_ns
+        # Last: a Ctrl-C raised in the bar's update comes after the frame is done and counted
+        # alike in the summary and in the core (and so in /diagnostics).
+        bar.update(1)
 
     def finish(self) -> None:
         """Write the last ``/diagnostics`` (at the latest message's log time) if any frame was

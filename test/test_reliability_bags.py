@@ -208,8 +208,9 @@ def test_ctrl_c_from_the_progress_bar_leaves_a_finalised_bag(tmp_path, monkeypat
     monkeypatch.setattr(replay_module, '_progress', lambda total, desc: InterruptingBar(at))
     summary = replay_bag(bag, tmp_path / 'out', tracker=BlobTracker(), storage=storage)
     assert summary.interrupted
-    assert summary.processed == at - 1
-    assert_valid_output(tmp_path / 'out', at - 1)
+    # The frame whose bar update was interrupted is done: the summary and the core agree.
+    assert summary.processed == summary.frames == at
+    assert_valid_output(tmp_path / 'out', at)
 
 
 def test_ctrl_c_from_the_tracker_on_a_synthetic_sequence(tmp_path):
@@ -241,7 +242,7 @@ def test_cli_interrupted_exit_code(tmp_path, monkeypatch, capsys):
     args = parser.parse_args([str(bag), '--output', str(tmp_path / 'out')])
     assert command.run(args) == 130
     assert 'interrupted' in capsys.readouterr().err
-    assert_valid_output(tmp_path / 'out', 2)
+    assert_valid_output(tmp_path / 'out', 3)     # the third frame was done when Ctrl-C came
 
 
 def test_error_in_the_writer_leaves_no_half_written_output(tmp_path, monkeypatch):
