@@ -145,3 +145,12 @@ def test_command_times_the_tracker_with_more_cascade_starts(tiny_models_dir, tmp
     assert data['replay']['cascade_starts'] == 3
     with pytest.raises(IhpeError, match='--cascade-starts'):
         bench.run(parser.parse_args(['--cascade-starts', '0']))
+
+
+def test_a_failed_replay_reports_the_last_line_of_its_error(tmp_path):
+    from ihpe_ros.bench import bench_replay
+
+    # A missing model folder: the child exits with a traceback; its last line is the reason.
+    result = bench_replay(tmp_path / 'no_models', seed=1, seconds=0.1, workdir=tmp_path)
+    assert result['error'].startswith('ihpe_ros.errors.ModelFileError: model folder')
+    assert math.isnan(result['fps']) and math.isnan(result['peak_rss_mb'])

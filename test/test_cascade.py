@@ -117,6 +117,7 @@ def test_no_hand_gives_nan_and_unfitted_raises(trained):
 
 @pytest.mark.parametrize('change, message', [
     ({'n_init': 0}, 'n_init must be an integer >= 1'),
+    ({'n_init': True}, 'n_init must be an integer >= 1'),
     ({'update_folds': -1}, 'update_folds must be an integer >= 0'),
     ({'n_palm_stages': 1.5}, 'n_palm_stages must be an integer'),
     ({'finger_candidates': 0}, 'finger_candidates must be None or an integer >= 1'),

@@ -587,3 +587,20 @@ def test_has_reading_is_finite_and_positive_for_any_dtype():
     for dtype in (np.float16, np.float32, np.float64):
         assert _has_reading(floats.astype(dtype)).tolist() == want
     assert _has_reading(np.array([0, 1, 65535], np.uint16)).tolist() == [False, True, True]
+
+
+@pytest.mark.parametrize('rows, cols', [((20, 30), (40, 52)), ((0, 5), (0, 9)),
+                                        ((50, 60), (70, 80)), ((0, 60), (0, 80))])
+def test_hand_crop_is_the_mask_box_grown_by_one_pixel_within_the_image(rows, cols):
+    from ihpe_ros.fingers import _hand_crop
+
+    mask = np.zeros((60, 80), bool)
+    mask[rows[0]:rows[1], cols[0]:cols[1]] = True
+    depth = depth_for(mask, 500.0)
+    m, d, offset = _hand_crop(mask, depth)
+    v0, v1 = max(0, rows[0] - 1), min(60, rows[1] + 1)
+    u0, u1 = max(0, cols[0] - 1), min(80, cols[1] + 1)
+    np.testing.assert_array_equal(offset, [u0, v0])
+    np.testing.assert_array_equal(m, mask[v0:v1, u0:u1])
+    np.testing.assert_array_equal(d, depth[v0:v1, u0:u1])
+    assert m.flags.c_contiguous and d.dtype == np.float32

@@ -203,7 +203,8 @@ def test_roi_and_binning_give_the_camera_of_the_window(roi, binning):
     ({'binning': (17, 1)}, 'outside 0..16'),
     ({'binning': (True, 1)}, 'must be an integer'),
     ({'binning': (1, 2.0)}, 'must be an integer'),
-    ({'roi': (0, 0, 3, 3), 'binning': (4, 4)}, 'smaller than its binning')])
+    ({'roi': (0, 0, 3, 3), 'binning': (4, 4)}, 'smaller than its binning'),
+    ({'roi': (0, 0, 1, 200), 'binning': (2, 1)}, 'smaller than its binning')])
 def test_an_impossible_roi_or_binning_is_ignored_with_a_note(change, message):
     """The message's camera matrix and size stay usable: the window is dropped, and why."""
     model = camera_model_from_camera_info(_window_info(**change))
@@ -232,6 +233,16 @@ def test_frames_are_matched_to_the_window_else_to_the_calibrated_size():
     # No roi, no binning: one camera, whatever the drivers leave in the fields.
     plain = camera_model_from_camera_info(_info([380, 0, 320, 0, 381, 240, 0, 0, 1]))
     assert plain.window is None and plain.note == '' and plain.describe() == '640x480'
+
+
+def test_a_stream_scaled_by_up_to_16_either_way_gets_the_calibrated_camera():
+    # MAX_SCALE is inclusive on both sides: 1/16 and 16 times the calibrated size still match.
+    model = camera_model_from_camera_info(_window_info())                 # 640x480
+    assert model.for_image(40, 30) == model.calibrated.scaled(1 / 16)
+    assert model.for_image(32, 24) is None                                # 1/20
+    small = camera_model_from_camera_info(_window_info(width=40, height=30))
+    assert small.for_image(640, 480) == small.calibrated.scaled(16)
+    assert small.for_image(680, 510) is None                              # 17 times
 
 
 # -- property-based (issue 8): any field combination decodes or raises ImageDecodeError ------

@@ -287,6 +287,20 @@ def test_a_loosely_filled_roi_still_gives_the_camera_meant():
     assert not c.stats.rejected
 
 
+def test_a_mismatch_names_the_roi_window_the_camera_info_fits():
+    # Calibrated 320x240, window 80x60 at (80, 60) binned 2x2: a 100x60 frame fits neither.
+    logged = []
+    c = TrackerCore(F, tracker=BlobTracker(),
+                    log=lambda reason, text: logged.append((reason, text)))
+    roi = F.new('sensor_msgs/msg/RegionOfInterest', x_offset=80, y_offset=60, width=160,
+                height=120, do_rectify=False)
+    c.on_camera_info(info(k=[240.0, 0, 160, 0, 240, 120, 0, 0, 1], width=320, height=240,
+                          binning_x=2, binning_y=2, roi=roi))
+    assert c.process(image(disk(shape=(60, 100)))) is None
+    assert logged == [('camera_info_mismatch', 'CameraInfo is 320x240 (roi window 80x60) but '
+                                               'the image is 100x60; skipping frame')]
+
+
 def test_the_rectified_camera_matrix_p_is_used_over_k():
     c = core()
     p = np.array([66.0, 0, 41, 0, 0, 66.0, 31, 0, 0, 0, 1, 0])

@@ -364,6 +364,15 @@ def test_undecodable_images_reach_the_diagnostics(tmp_path):
     assert diag.status[0].level == 1                             # WARN (a byte: int here)
 
 
+def test_undecodable_images_advance_the_progress_bar(tmp_path, monkeypatch):
+    bag = _write_raw_bag(tmp_path / 'in', _frames(6, corrupt={1, 4}))
+    bars = []
+    monkeypatch.setattr(replay_module, '_progress',
+                        lambda total, desc: bars.append(InterruptingBar(0)) or bars[-1])
+    summary = replay_bag(bag, tmp_path / 'out', tracker=BlobTracker())
+    assert bars[0].n == summary.frames == 6
+
+
 def test_log_times_after_2038_are_clamped_in_the_diagnostics_stamps(tmp_path):
     t0 = 2**31 * 10**9                                            # 19 January 2038, 03:14:08
     bag = _write_raw_bag(tmp_path / 'in', _frames(4, t0=t0))

@@ -196,6 +196,26 @@ def test_safe_writer_finalises_on_interrupt(tmp_path):
     assert not list(tmp_path.glob('.out2.partial-*'))
 
 
+def test_safe_writer_discards_even_when_closing_fails_and_keeps_the_first_error(tmp_path):
+    # The full disk that failed a write can fail the close too: the partial bag still goes and
+    # the caller still sees the error that stopped the block.
+    f = RosbagsFactory()
+    with pytest.raises(OSError, match='disk full'):
+        with SafeWriter(tmp_path / 'out') as w:
+            w.add_topic('/x', 'std_msgs/msg/String')
+            w.write('/x', 5, f.new('std_msgs/msg/String', data='hi'))
+            real_close = w._writer.close
+
+            def failing_close():
+                real_close()
+                raise RuntimeError('close failed too')
+
+            w._writer.close = failing_close
+            raise OSError('disk full')
+    assert not (tmp_path / 'out').exists()
+    assert not list(tmp_path.glob('.out.partial-*'))
+
+
 def test_overlay_and_cli(tmp_path, monkeypatch, capsys):
     bag = write_bag(tmp_path / 'in', n=3)
     summary = replay_bag(bag, tmp_path / 'out', tracker=BlobTracker(), progress=False,

@@ -329,6 +329,9 @@ def test_bag_refuses_existing(tmp_path):
         with pytest.raises(BagError, match='at least one frame'):
             write_sequence_bag(tmp_path, 'z', 'wave', seed=1, seconds=seconds)
     assert not (tmp_path / 'z').exists()
+    # One frame is enough: 1/30 s at 30 frames/s.
+    write_sequence_bag(tmp_path, 'one', 'wave', seed=1, seconds=1 / 30)
+    assert len(list(csv.reader(open(tmp_path / 'one.groundtruth.csv')))) == 1 + 1
 
 
 def test_zoom_spread_grows_and_shrinks():

@@ -360,3 +360,65 @@ def test_a_joint_at_or_behind_the_camera_does_not_break_voting(tiny_models_dir, 
     # That joint alone: no pixel is near it, nothing is refined.
     alone = vote_joints(model, depth, frame.mask, frame.intrinsics, pose, tips[-1:])
     assert not alone.refined.any()
+
+
+def test_the_search_box_holds_the_points_on_the_reach_sphere():
+    """The farthest points within reach lie on the sphere of that radius: sampled there, the
+    points of near joints far off the axis of a wide-angle camera (up to 45 degrees, where the
+    box's sqrt(1 + (X / Z)^2) matters) still land inside the box."""
+    from ihpe_ros.camera import Intrinsics
+    from ihpe_ros.voting import _search_box
+
+    intr = Intrinsics(100.0, 120.0, 320.0, 240.0, 640, 480)
+    rng = np.random.default_rng(4)
+    for joint in ([100.0, 0.0, 100.0], [-60.0, 50.0, 80.0], [0.0, 0.0, 60.0]):
+        joints = np.array([joint])
+        rows, cols = _search_box(intr, joints, 20.0, (480, 640))
+        d = rng.normal(size=(200_000, 3))
+        d *= 20.0 * (1 - 1e-9) / np.linalg.norm(d, axis=1)[:, None]
+        u, v = np.floor(intr.project(joints + d)[:, :2] + 0.5).T
+        assert np.all((u >= 0) & (u < 640) & (v >= 0) & (v < 480))    # none clipped
+        assert np.all((u >= cols.start) & (u < cols.stop))
+        assert np.all((v >= rows.start) & (v < rows.stop))
+
+
+def test_one_joint_nearer_than_the_reach_makes_the_search_box_the_whole_image():
+    from ihpe_ros.camera import Intrinsics
+    from ihpe_ros.voting import _search_box
+
+    intr = Intrinsics(240.0, 300.0, 160.0, 120.0, 320, 240)
+    joints = np.array([[0.0, 0.0, 400.0], [5.0, 0.0, 15.0]])
+    assert _search_box(intr, joints, 20.0, (240, 320)) == (slice(0, 240), slice(0, 320))
+
+
+def test_back_project_equals_unproject():
+    from ihpe_ros.camera import Intrinsics
+    from ihpe_ros.voting import _back_project
+
+    intr = Intrinsics(240.0, 300.0, 160.5, 119.5, 320, 240)     # fx != fy, cx != cy
+    rng = np.random.default_rng(6)
+    u, v = rng.integers(0, 320, 50), rng.integers(0, 240, 50)
+    depth = rng.uniform(200.0, 1200.0, 50).astype(np.float32)
+    points = _back_project(u, v, depth, intr)
+    assert points.dtype == np.float64
+    np.testing.assert_allclose(points, intr.unproject(
+        np.column_stack([u, v, depth]).astype(np.float64)), rtol=1e-12)
+
+
+def test_hand_pixels_are_the_masked_pixels_with_depth_inside_the_box():
+    from ihpe_ros.voting import _hand_pixels
+
+    depth = np.zeros((6, 8), np.float32)
+    depth[1:5, 2:7] = 500.0
+    depth[2, 3] = 0.0                                   # a dropout on the hand
+    mask = np.zeros((6, 8), bool)
+    mask[1:5, 1:7] = True                               # column 1: hand without depth
+    box = (slice(2, 6), slice(1, 8))
+    u, v, d = _hand_pixels(depth, mask, box)
+    inside = np.zeros_like(mask)
+    inside[box] = True
+    want_v, want_u = np.nonzero(mask & inside & (depth > 0))
+    np.testing.assert_array_equal(u, want_u)
+    np.testing.assert_array_equal(v, want_v)
+    np.testing.assert_array_equal(d, depth[want_v, want_u])
+    assert d.dtype == np.float32
