@@ -605,8 +605,7 @@ def _search_box(intrinsics: Intrinsics, joints_mm: np.ndarray, reach_mm: float,
     x, y, z = joints_mm[:, 0], joints_mm[:, 1], joints_mm[:, 2]
     if not np.all(z > reach_mm):
         return slice(0, h), slice(0, w)
-    u = intrinsics.fx * x / z + intrinsics.cx
-    v = intrinsics.fy * y / z + intrinsics.cy
+    u, v, _ = intrinsics.project(joints_mm).T
     shrink = reach_mm / (z - reach_mm)
     reach_u = intrinsics.fx * shrink * np.sqrt(1.0 + (x / z) ** 2)
     reach_v = intrinsics.fy * shrink * np.sqrt(1.0 + (y / z) ** 2)
