@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 
 import live_set
-import numpy as np
 from interleaved_stage_times import configured_tracker
 
 from ihpe_ros.bench import compare_peer, limit_threads
@@ -27,12 +26,24 @@ from ihpe_ros.experiment import run_experiment
 KEYS = ('mean_mm', 'all_fingertips_mm', 'stretched_fingertips_mm')
 
 
+class _Recorded:
+    """A tracker that keeps every result it returns (one pass serves both sets of figures)."""
+
+    def __init__(self, tracker) -> None:
+        self.tracker, self.results = tracker, []
+
+    def track_mm(self, depth_mm, intrinsics):
+        result = self.tracker.track_mm(depth_mm, intrinsics)
+        self.results.append(result)
+        return result
+
+
 def measure(tracker, frames: list) -> str:
-    """One line of figures for a tracker on the frames."""
-    report = run_experiment(frames, tracker).report()
+    """One line of figures for a tracker on the frames (each frame tracked once)."""
+    recorded = _Recorded(tracker)
+    report = run_experiment(frames, recorded).report()
     base, refined, det = report['baseline'], report['refined'], report['detection']
-    results = [tracker.track_mm(np.asarray(f.depth_mm, np.float32), f.intrinsics) for f in frames]
-    peer = compare_peer(frames, results)
+    peer = compare_peer(frames, recorded.results)
     errors = '  '.join(f'{k[:-3]} {base[k]:.2f} -> {refined[k]:.2f}' for k in KEYS)
     ours, theirs = peer['tracker_mean_mm'], peer['peer_mean_mm']
     return (f'hands {report["hand_found"]}/{report["frames"]}  {errors}  detection '
