@@ -27,8 +27,9 @@ The pipeline (all OpenCV / numpy, no per-pixel Python loop):
    radius ``r`` is the palm radius); the blob is cut perpendicular to the forearm direction at the
    narrowest slice between ``~1.0 r`` and ``~1.7 r`` (with floors in mm for hands seen edge-on).
 
-The blob search runs on the image subsampled to about 160 columns; the mask is then refined at
-full resolution. The result is a :class:`HandSegment`; "no hand" is ``found=False`` with a
+The blob search runs on the image subsampled by an integer step, to at least 160 columns and a
+focal length of at least 90 pixels (:func:`working_step`); the mask is then refined at full
+resolution. The result is a :class:`HandSegment`; "no hand" is ``found=False`` with a
 reason, never an exception (only an array of the wrong ndim or dtype raises
 :class:`~ihpe_ros.errors.ImageDecodeError`).
 """
@@ -45,7 +46,8 @@ from ihpe_ros.array_stats import mean, median, median_float
 from ihpe_ros.camera import Intrinsics
 from ihpe_ros.errors import ImageDecodeError
 
-__all__ = ['HandSegment', 'SegmentationParams', 'palm_from_mask', 'segment_hand']
+__all__ = ['HandSegment', 'SegmentationParams', 'palm_from_mask', 'segment_hand',
+           'working_step']
 
 _BIG_DEPTH = np.float32(1.0e6)
 
@@ -86,7 +88,12 @@ class SegmentationParams:
     min_finger_piece_mm2 : float
         Thin pieces smaller than this (mm^2) are speckle, not fingers.
     work_width : int
-        The blob search runs on the image subsampled by an integer step to about this width.
+        The blob search runs on the image subsampled by the largest integer step that leaves at
+        least this many columns and a focal length of at least ``min_work_focal_px``
+        (:func:`working_step`).
+    min_work_focal_px : float
+        Least focal length of the blob search's image, pixels (at 1.2 m, a 16 mm finger is then
+        at least 1.2 pixels wide).
     elongated_min_mm : float
         A blob without a visible exit but longer than this (mm, along its major axis) holds a
         forearm at one end: the farther end in depth, else the lower end in the image.
@@ -158,6 +165,7 @@ class SegmentationParams:
     max_border_contact_mm: float = 120.0
     near_percentile: float = 1.0
     work_width: int = 160
+    min_work_focal_px: float = 90.0
     arm_depth_band_mm: float = 450.0
     finger_max_width_mm: float = 26.0
     min_finger_area_mm2: float = 400.0
@@ -1165,9 +1173,38 @@ def _regrow_into(grown: np.ndarray, z_ref: float, palm_uv: np.ndarray, wrist_uv,
     return True
 
 
-def _working_image(d_full: np.ndarray, intrinsics: Intrinsics, work_width: int
+def working_step(width: int, focal_px: float, work_width: int, min_work_focal_px: float) -> int:
+    """The subsampling step of the blob search: as coarse as the two floors allow.
+
+    The largest integer step (at least 1) that leaves at least ``work_width`` columns and a
+    focal length of at least ``min_work_focal_px`` working pixels. Examples (the tracker first
+    decimates wider images to at most 400 columns): 320 columns at f = 192.6 or 241.4 px
+    (640x480 RealSense, MSRA15): step 2; 283 columns at f = 140 (848x480): step 1, where
+    rounding ``W / work_width`` gave 2; 320 columns at f = 160 (1280x720, 960x540): step 1.
+    At the coarser steps the blob search took the forearm, or a piece of the body, for the
+    hand in some frames (README, "Camera resolution").
+
+    Parameters
+    ----------
+    width : int
+        Image columns.
+    focal_px : float
+        Focal length of the image, pixels (the mean of fx and fy).
+    work_width : int
+    min_work_focal_px : float
+
+    Returns
+    -------
+    int
+    """
+    by_width = int(width) // max(int(work_width), 1)
+    by_focal = int(float(focal_px) // max(float(min_work_focal_px), 1e-9))
+    return max(1, min(by_width, by_focal))
+
+
+def _working_image(d_full: np.ndarray, intrinsics: Intrinsics, params: SegmentationParams
                    ) -> tuple[np.ndarray, int, float, float, float, float]:
-    """The image of the blob search: the depth subsampled by an integer step.
+    """The image of the blob search: the depth subsampled by :func:`working_step`.
 
     Parameters
     ----------
@@ -1175,8 +1212,8 @@ def _working_image(d_full: np.ndarray, intrinsics: Intrinsics, work_width: int
         Depth at full resolution.
     intrinsics : Intrinsics
         Camera of ``d_full`` (full-resolution pixels).
-    work_width : int
-        Wanted width of the working image; the step is ``W / work_width`` rounded (at least 1).
+    params : SegmentationParams
+        Its ``work_width`` and ``min_work_focal_px``.
 
     Returns
     -------
@@ -1187,7 +1224,8 @@ def _working_image(d_full: np.ndarray, intrinsics: Intrinsics, work_width: int
     fx, fy, cx, cy : float
         The intrinsics divided by ``step``: working-image pixels.
     """
-    step = max(1, int(round(d_full.shape[1] / float(work_width))))
+    focal = 0.5 * (float(intrinsics.fx) + float(intrinsics.fy))
+    step = working_step(d_full.shape[1], focal, params.work_width, params.min_work_focal_px)
     d = np.ascontiguousarray(d_full[::step, ::step])
     return (d, step, float(intrinsics.fx) / step, float(intrinsics.fy) / step,
             float(intrinsics.cx) / step, float(intrinsics.cy) / step)
@@ -1657,8 +1695,8 @@ def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
                  params: SegmentationParams = SegmentationParams()) -> HandSegment:
     """Find the hand in a depth frame and cut it at the wrist.
 
-    The blob search runs on a copy subsampled to about ``params.work_width`` columns; the mask
-    is then refined at full resolution.
+    The blob search runs on a copy subsampled by :func:`working_step`; the mask is then refined
+    at full resolution.
 
     Parameters
     ----------
@@ -1683,7 +1721,7 @@ def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
     if hf < 3 or wf < 3:
         return HandSegment.not_found(f'depth image too small ({hf}x{wf})')
     # Steps 1-3 (module doc) on the working image.
-    d, step, fx, fy, cx, cy = _working_image(d_full, intrinsics, params.work_width)
+    d, step, fx, fy, cx, cy = _working_image(d_full, intrinsics, params)
     foreground = _foreground(d, params)
     if foreground is None:
         return HandSegment.not_found('no valid depth in range')

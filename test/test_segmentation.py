@@ -23,6 +23,7 @@ from ihpe_ros.segmentation import (
     regrow_fingers,
     segment_hand,
     surface_points_mm,
+    working_step,
 )
 
 REAL = Path(__file__).resolve().parents[1].parent / 'shared' / 'real'
@@ -324,6 +325,48 @@ def test_a_flat_patch_nearer_than_the_hand_is_not_the_hand(subject, seed, camera
     seg = segment_hand(depth, intr)
     assert seg.found, seg.reason
     assert iou(seg.mask, truth) > 0.45
+
+
+@pytest.mark.parametrize('width, focal, step', [
+    (320, 192.6, 2), (320, 241.42, 2), (320, 190.0, 2), (320, 310.0, 2),  # 640x480, MSRA15
+    (283, 140.33, 1),   # 848x480 decimated by 3: by the width (rounding 283 / 160 gave 2)
+    (320, 160.0, 1),    # 1280x720 and 960x540 decimated to 320 columns: by the focal length
+    (640, 385.2, 4), (400, 300.0, 2), (159, 500.0, 1), (3, 10.0, 1)])
+def test_working_step_keeps_both_floors(width, focal, step):
+    assert working_step(width, focal, 160, 90.0) == step
+    # The largest such step: one more breaks a floor.
+    assert width // (step + 1) < 160 or focal / (step + 1) < 90.0
+
+
+# Frames at D4xx resolutions in which the blob search at half the tracker's resolution lost the
+# hand (IoU 0 to 0.15: it kept the forearm's far end or a piece of the body); the working image's
+# focal length was 70 or 80 pixels there. (camera, scene, gesture, frame), subject 8, seed 8008.
+COARSE_LOSS_FRAMES = (('848x480:421', False, '5', 0), ('848x480:421', True, '5', 2),
+                      ('848x480:421', True, 'MP', 0), ('1280x720:640', False, 'T', 0),
+                      ('1280x720:640', True, 'T', 1), ('1280x720:640', True, 'Y', 2))
+
+
+@pytest.mark.parametrize('camera, scene, gesture, k', COARSE_LOSS_FRAMES)
+def test_hands_at_d4xx_resolutions_are_found_on_a_fine_enough_working_image(camera, scene,
+                                                                            gesture, k):
+    synth = pytest.importorskip('ihpe_ros.synth')
+    from ihpe_ros.tracker import TrackerConfig, decimate, decimation_factor
+
+    size, _, focal = camera.partition(':')
+    w, h = (int(x) for x in size.split('x'))
+    f = float(focal)
+    intr = Intrinsics(f, f, (w - 1) / 2.0, (h - 1) / 2.0, w, h)
+    frame = list(synth.generate_frames([8], k + 1, 8008, intrinsics=intr, scene=scene,
+                                       gestures=[gesture]))[k]
+    factor = decimation_factor(w, TrackerConfig().max_width)
+    depth, intr = decimate(frame.depth_mm.astype(np.float32), intr, factor)
+    truth = frame.mask[::factor, ::factor]
+    coarse = segment_hand(depth, intr, SegmentationParams(work_width=intr.width // 2,
+                                                          min_work_focal_px=0.0))
+    assert not coarse.found or iou(coarse.mask, truth) < 0.2
+    seg = segment_hand(depth, intr)
+    assert seg.found, seg.reason
+    assert iou(seg.mask, truth) > 0.6
 
 
 def _real_frames():
