@@ -142,6 +142,190 @@ def save_model(path: str | Path, arrays: dict[str, np.ndarray], manifest: dict[s
     return npz_path, json_path
 
 
+def _require_files(*paths: Path) -> None:
+    """Raise :class:`~ihpe_ros.errors.ModelFileError` for the first of ``paths`` not a file.
+
+    Parameters
+    ----------
+    *paths : Path
+        Files checked in order (the manifest first, then the archive).
+    """
+    for p in paths:
+        if not p.is_file():
+            raise ModelFileError(f'model file {str(p)!r} does not exist')
+
+
+def _read_manifest(json_path: Path) -> dict[str, Any]:
+    """Parse the manifest ``json_path``, which must hold a JSON object.
+
+    Parameters
+    ----------
+    json_path : Path
+        The ``.json`` manifest (UTF-8).
+
+    Returns
+    -------
+    dict
+        The manifest as written by :func:`save_model` (not yet checked).
+
+    Raises
+    ------
+    ModelFileError
+        Unreadable, not UTF-8, not JSON, or not a JSON object.
+    """
+    try:
+        manifest = json.loads(json_path.read_text(encoding='utf-8'))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ModelFileError(f'model manifest {str(json_path)!r} is not valid JSON: '
+                             f'{err}') from err
+    if not isinstance(manifest, dict):
+        raise ModelFileError(f'model manifest {str(json_path)!r} must hold a JSON object')
+    return manifest
+
+
+def _check_version_and_kind(json_path: Path, manifest: dict[str, Any], kind: str | None) -> None:
+    """Refuse a manifest of another :data:`FORMAT_VERSION` or (when ``kind`` is given) kind.
+
+    Parameters
+    ----------
+    json_path : Path
+        The manifest's path, for the messages.
+    manifest : dict
+        The parsed manifest.
+    kind : str, optional
+        Expected ``manifest['kind']``; ``None`` accepts any.
+
+    Raises
+    ------
+    ModelFileError
+        ``format_version`` is not :data:`FORMAT_VERSION`, or ``kind`` does not match.
+    """
+    version = manifest.get('format_version')
+    if version != FORMAT_VERSION:
+        raise ModelFileError(f'model manifest {str(json_path)!r} has format_version {version!r}; '
+                             f'this ihpe_ros reads format_version {FORMAT_VERSION}')
+    if kind is not None and manifest.get('kind') != kind:
+        raise ModelFileError(f'model {str(json_path)!r} is of kind {manifest.get("kind")!r}, '
+                             f'expected {kind!r}')
+
+
+def _check_sha256(npz_path: Path, recorded: Any) -> None:
+    """Check that the archive's sha256 is the one its manifest ``recorded``.
+
+    Parameters
+    ----------
+    npz_path : Path
+        The ``.npz`` archive (read in full).
+    recorded : str or None
+        ``manifest['npz_sha256']``: 64 lower-case hex digits, or ``None`` if missing.
+
+    Raises
+    ------
+    ModelFileError
+        The digests differ (corrupt archive, or an archive of another manifest).
+    """
+    digest = _sha256(npz_path)
+    if digest != recorded:
+        raise ModelFileError(f'model file {str(npz_path)!r} has sha256 {digest}, but its manifest '
+                             f'records {recorded!r}: the file is corrupt or does not belong to '
+                             'this manifest')
+
+
+def _read_npz(npz_path: Path) -> dict[str, np.ndarray]:
+    """Read every array of ``npz_path`` into memory, refusing pickled (object) arrays.
+
+    Parameters
+    ----------
+    npz_path : Path
+        The ``.npz`` archive.
+
+    Returns
+    -------
+    dict of str to ndarray
+        Member name (without ``.npy``) -> array, in archive order.
+
+    Raises
+    ------
+    ModelFileError
+        Not a zip archive, truncated, a member fails its CRC, or an array would need pickle.
+    """
+    arrays: dict[str, np.ndarray] = {}
+    try:
+        with np.load(npz_path, allow_pickle=False) as archive:
+            for key in archive.files:
+                arrays[key] = archive[key]
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as err:
+        raise ModelFileError(f'model file {str(npz_path)!r} cannot be read as an .npz archive: '
+                             f'{err}') from err
+    return arrays
+
+
+def _check_array_table(npz_path: Path, arrays: dict[str, np.ndarray], table: Any) -> None:
+    """Check that ``arrays`` are exactly the manifest's ``table`` (names, shapes, dtypes).
+
+    Parameters
+    ----------
+    npz_path : Path
+        The archive's path, for the messages.
+    arrays : dict of str to ndarray
+        What :func:`_read_npz` read.
+    table : dict
+        ``manifest['arrays']``: name -> ``{'shape': list of int, 'dtype': numpy dtype str}``.
+
+    Raises
+    ------
+    ModelFileError
+        Other array names, or an array whose shape or dtype (byte order included) differs.
+    """
+    if set(table) != set(arrays):
+        raise ModelFileError(f'model file {str(npz_path)!r} holds arrays {sorted(arrays)}, but '
+                             f'its manifest lists {sorted(table)}')
+    for key, value in arrays.items():
+        entry = table[key]
+        if list(value.shape) != list(entry.get('shape', [])) or value.dtype.str != entry.get(
+                'dtype'):
+            raise ModelFileError(f'array {key!r} of {str(npz_path)!r} has shape {value.shape} '
+                                 f'dtype {value.dtype.str}; manifest says {entry}')
+
+
+def _shape_differs(shape: tuple[int, ...], pattern: tuple[int | None, ...]) -> bool:
+    """Whether ``shape`` does not fit ``pattern``: another length, or another size on an axis
+    where ``pattern`` is not ``None``."""
+    return len(pattern) != len(shape) or any(
+        s is not None and s != v for s, v in zip(pattern, shape))
+
+
+def _check_expected(npz_path: Path, arrays: dict[str, np.ndarray],
+                    expected: dict[str, tuple[tuple[int | None, ...] | None, str | None]],
+                    ) -> None:
+    """Check the arrays the caller needs: present, with the expected shape and dtype kind.
+
+    Parameters
+    ----------
+    npz_path : Path
+        The archive's path, for the messages.
+    arrays : dict of str to ndarray
+        What :func:`_read_npz` read.
+    expected : dict
+        ``array name -> (shape or None, dtype kinds or None)`` as in :func:`load_model`.
+
+    Raises
+    ------
+    ModelFileError
+        A listed array is missing, or has another shape or dtype kind.
+    """
+    for key, (shape, dtype_kind) in expected.items():
+        if key not in arrays:
+            raise ModelFileError(f'model file {str(npz_path)!r} lacks array {key!r}')
+        value = arrays[key]
+        if shape is not None and _shape_differs(value.shape, shape):
+            raise ModelFileError(f'array {key!r} of {str(npz_path)!r} has shape {value.shape}, '
+                                 f'expected {tuple(shape)}')
+        if dtype_kind is not None and value.dtype.kind not in dtype_kind:
+            raise ModelFileError(f'array {key!r} of {str(npz_path)!r} has dtype {value.dtype}, '
+                                 f'expected kind {dtype_kind!r}')
+
+
 def load_model(path: str | Path, kind: str | None = None, name: str = 'model',
                expected: dict[str, tuple[tuple[int | None, ...] | None, str | None]] | None = None,
                ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
@@ -171,57 +355,13 @@ def load_model(path: str | Path, kind: str | None = None, name: str = 'model',
         corrupt or truncated archive, missing array or wrong shape/dtype.
     """
     npz_path, json_path = model_paths(path, name)
-    for p in (json_path, npz_path):
-        if not p.is_file():
-            raise ModelFileError(f'model file {str(p)!r} does not exist')
-    try:
-        manifest = json.loads(json_path.read_text(encoding='utf-8'))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise ModelFileError(f'model manifest {str(json_path)!r} is not valid JSON: '
-                             f'{err}') from err
-    if not isinstance(manifest, dict):
-        raise ModelFileError(f'model manifest {str(json_path)!r} must hold a JSON object')
-    version = manifest.get('format_version')
-    if version != FORMAT_VERSION:
-        raise ModelFileError(f'model manifest {str(json_path)!r} has format_version {version!r}; '
-                             f'this ihpe_ros reads format_version {FORMAT_VERSION}')
-    if kind is not None and manifest.get('kind') != kind:
-        raise ModelFileError(f'model {str(json_path)!r} is of kind {manifest.get("kind")!r}, '
-                             f'expected {kind!r}')
-    digest = _sha256(npz_path)
-    if digest != manifest.get('npz_sha256'):
-        raise ModelFileError(f'model file {str(npz_path)!r} has sha256 {digest}, but its manifest '
-                             f'records {manifest.get("npz_sha256")!r}: the file is corrupt or '
-                             'does not belong to this manifest')
-    arrays: dict[str, np.ndarray] = {}
-    try:
-        with np.load(npz_path, allow_pickle=False) as archive:
-            for key in archive.files:
-                arrays[key] = archive[key]
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as err:
-        raise ModelFileError(f'model file {str(npz_path)!r} cannot be read as an .npz archive: '
-                             f'{err}') from err
-    table = manifest.get('arrays', {})
-    if set(table) != set(arrays):
-        raise ModelFileError(f'model file {str(npz_path)!r} holds arrays {sorted(arrays)}, but '
-                             f'its manifest lists {sorted(table)}')
-    for key, value in arrays.items():
-        entry = table[key]
-        if list(value.shape) != list(entry.get('shape', [])) or value.dtype.str != entry.get(
-                'dtype'):
-            raise ModelFileError(f'array {key!r} of {str(npz_path)!r} has shape {value.shape} '
-                                 f'dtype {value.dtype.str}; manifest says {entry}')
-    for key, (shape, dtype_kind) in (expected or {}).items():
-        if key not in arrays:
-            raise ModelFileError(f'model file {str(npz_path)!r} lacks array {key!r}')
-        value = arrays[key]
-        if shape is not None and (len(shape) != value.ndim or any(
-                s is not None and s != v for s, v in zip(shape, value.shape))):
-            raise ModelFileError(f'array {key!r} of {str(npz_path)!r} has shape {value.shape}, '
-                                 f'expected {tuple(shape)}')
-        if dtype_kind is not None and value.dtype.kind not in dtype_kind:
-            raise ModelFileError(f'array {key!r} of {str(npz_path)!r} has dtype {value.dtype}, '
-                                 f'expected kind {dtype_kind!r}')
+    _require_files(json_path, npz_path)
+    manifest = _read_manifest(json_path)
+    _check_version_and_kind(json_path, manifest, kind)
+    _check_sha256(npz_path, manifest.get('npz_sha256'))
+    arrays = _read_npz(npz_path)
+    _check_array_table(npz_path, arrays, manifest.get('arrays', {}))
+    _check_expected(npz_path, arrays, expected or {})
     return arrays, manifest
 
 
