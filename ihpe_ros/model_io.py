@@ -251,7 +251,12 @@ def _read_npz(npz_path: Path) -> dict[str, np.ndarray]:
     """
     arrays: dict[str, np.ndarray] = {}
     try:
-        with np.load(npz_path, allow_pickle=False) as archive:
+        loaded = np.load(npz_path, allow_pickle=False)
+        if not isinstance(loaded, np.lib.npyio.NpzFile):
+            # (np.load reads a bare .npy file as one array.)
+            raise ModelFileError(f'model file {str(npz_path)!r} is a single .npy array, not an '
+                                 '.npz archive')
+        with loaded as archive:
             for key in archive.files:
                 arrays[key] = archive[key]
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as err:
@@ -277,6 +282,10 @@ def _check_array_table(npz_path: Path, arrays: dict[str, np.ndarray], table: Any
     ModelFileError
         Other array names, or an array whose shape or dtype (byte order included) differs.
     """
+    if not isinstance(table, dict) or not all(isinstance(e, dict) for e in table.values()):
+        raise ModelFileError(f'the manifest of {str(npz_path)!r} has a malformed array table '
+                             '(expected name -> {"shape": [...], "dtype": "..."}): '
+                             f'{table!r:.200}')
     if set(table) != set(arrays):
         raise ModelFileError(f'model file {str(npz_path)!r} holds arrays {sorted(arrays)}, but '
                              f'its manifest lists {sorted(table)}')

@@ -111,6 +111,29 @@ def test_object_array_is_refused_not_unpickled(models, name):
 
 
 @pytest.mark.parametrize('name', NAMES)
+def test_a_bare_npy_array_in_place_of_the_archive(models, name):
+    """np.load reads a .npy file as one array: refused with the file named, not an
+    AttributeError."""
+    npz = models / f'{name}.npz'
+    with open(npz, 'wb') as fh:
+        np.save(fh, np.arange(12, dtype=np.float32))
+    _reseal(models / f'{name}.json', npz)
+    with pytest.raises(ModelFileError, match=rf'{name}\.npz.*single \.npy array'):
+        load_all(models)
+
+
+@pytest.mark.parametrize('name', NAMES)
+@pytest.mark.parametrize('table', [[1, 2], None, 3, {'roots': [1]}, {'roots': None}])
+def test_a_malformed_array_table_in_the_manifest(models, name, table):
+    path = models / f'{name}.json'
+    manifest = json.loads(path.read_text())
+    manifest['arrays'] = table
+    path.write_text(json.dumps(manifest))
+    with pytest.raises(ModelFileError, match=rf'{name}\.npz.*malformed array table'):
+        load_all(models)
+
+
+@pytest.mark.parametrize('name', NAMES)
 @pytest.mark.parametrize('version', [0, 2, '1', None, 99])
 def test_wrong_format_version(models, name, version):
     path = models / f'{name}.json'
