@@ -299,34 +299,97 @@ def pose_indexed_features(feature_image: np.ndarray, intrinsics: Intrinsics,
     if not padded:
         feature_image = pad_feature_image(feature_image)
     joints = np.asarray(joints_mm, dtype=np.float32)
-    fx, fy = np.float32(intrinsics.fx), np.float32(intrinsics.fy)
-    # Per joint first (J is small), then gathered per feature.
-    z_j = np.maximum(joints[..., 2], np.float32(1.0))                # (S, J)
-    kx_j = fx / z_j
-    ky_j = fy / z_j
-    u0_j = kx_j * joints[..., 0] + np.float32(intrinsics.cx)
-    v0_j = ky_j * joints[..., 1] + np.float32(intrinsics.cy)
+    per_joint = _joint_projections(joints, intrinsics)
     angles = np.asarray(angles, dtype=np.float64).reshape(-1)
     if sample_idx is None and joints.shape[0] == 1:
         # One sample (inference): scalar rotation, per-feature gathers of per-joint values.
-        c, s = np.float32(np.cos(angles[0])), np.float32(np.sin(angles[0]))
-        ox = offsets[..., 0]
-        oy = offsets[..., 1]
-        u = (ox * c - oy * s) * kx_j[0].take(joint)[:, None] + u0_j[0].take(joint)[:, None]
-        v = (ox * s + oy * c) * ky_j[0].take(joint)[:, None] + v0_j[0].take(joint)[:, None]
-        reads = read_feature_image(feature_image, u, v, padded=True)
-        second = np.where(use_ref_depth, z_j[0].take(joint), reads[:, 1])
-        return (reads[:, 0] - second)[None].astype(np.float32, copy=False)
-    if sample_idx is None:
-        # (One angle for all samples broadcasts, as it always did.)
-        angles = np.broadcast_to(angles, (joints.shape[0],))
-        c = np.cos(angles).astype(np.float32)[:, None, None]
-        s = np.sin(angles).astype(np.float32)[:, None, None]
-        pick = (slice(None), joint)
-    else:
-        c = np.cos(angles).astype(np.float32)[sample_idx, None]
-        s = np.sin(angles).astype(np.float32)[sample_idx, None]
-        pick = (sample_idx, joint)
+        u, v, z_ref = _one_sample_probes(per_joint, angles[0], joint, offsets)
+        return _depth_differences(feature_image, u, v, z_ref, use_ref_depth)[None]
+    u, v, z_ref = _batched_probes(per_joint, angles, joint, offsets, sample_idx)
+    return _depth_differences(feature_image, u, v, z_ref, use_ref_depth)
+
+
+def _joint_projections(joints: np.ndarray, intrinsics: Intrinsics) -> tuple[np.ndarray, ...]:
+    """Per joint, what placing a probe at it needs: pixels per mm, the joint's pixel, its depth.
+
+    Computed per joint first (J is small), then gathered per feature by the callers.
+
+    Parameters
+    ----------
+    joints : ndarray of shape (S, J, 3), float32
+        Joint estimates, mm.
+    intrinsics : Intrinsics
+
+    Returns
+    -------
+    tuple of five ndarrays of shape (S, J), float32
+        ``kx, u0, ky, v0, z``: ``fx / z`` and ``fy / z`` (pixels per mm at the joint's depth),
+        the joint's pixel column and row, and its depth clamped to at least 1 mm.
+    """
+    fx, fy = np.float32(intrinsics.fx), np.float32(intrinsics.fy)
+    z = np.maximum(joints[..., 2], np.float32(1.0))
+    kx = fx / z
+    ky = fy / z
+    u0 = kx * joints[..., 0] + np.float32(intrinsics.cx)
+    v0 = ky * joints[..., 1] + np.float32(intrinsics.cy)
+    return kx, u0, ky, v0, z
+
+
+def _one_sample_probes(per_joint: tuple[np.ndarray, ...], angle: np.float64, joint: np.ndarray,
+                       offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Probe pixels of every feature for one sample (the hot inference case).
+
+    Parameters
+    ----------
+    per_joint : tuple of five ndarrays of shape (1, J), float32
+        From :func:`_joint_projections`.
+    angle : float64
+        The sample's in-plane angle, radians.
+    joint : ndarray of shape (F,), int
+    offsets : ndarray of shape (F, 2, 2), float
+        Probe offsets, mm, hand in-plane frame.
+
+    Returns
+    -------
+    u, v : ndarray of shape (F, 2), float32
+        Pixel column and row of both probes of each feature (float64 with float64 offsets).
+    z_ref : ndarray of shape (F,), float32
+        Depth of each feature's reference joint, mm.
+    """
+    kx, u0, ky, v0, z = per_joint
+    c, s = np.float32(np.cos(angle)), np.float32(np.sin(angle))
+    ox = offsets[..., 0]
+    oy = offsets[..., 1]
+    u = (ox * c - oy * s) * kx[0].take(joint)[:, None] + u0[0].take(joint)[:, None]
+    v = (ox * s + oy * c) * ky[0].take(joint)[:, None] + v0[0].take(joint)[:, None]
+    return u, v, z[0].take(joint)
+
+
+def _batched_probes(per_joint: tuple[np.ndarray, ...], angles: np.ndarray, joint: np.ndarray,
+                    offsets: np.ndarray, sample_idx: np.ndarray | None
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Probe pixels of every feature for several samples, or of ``(sample, feature)`` pairs.
+
+    Parameters
+    ----------
+    per_joint : tuple of five ndarrays of shape (S, J), float32
+        From :func:`_joint_projections`.
+    angles : ndarray of shape (S,) or (1,), float64
+        In-plane angle of each sample (or one for all), radians.
+    joint : ndarray of shape (F,), int
+    offsets : ndarray of shape (F, 2, 2), float
+        Probe offsets, mm, hand in-plane frame.
+    sample_idx : ndarray of shape (F,), int, or None
+        The sample of each feature (pairs), or None for every sample with every feature.
+
+    Returns
+    -------
+    u, v : ndarray of shape (S, F, 2) (or (F, 2) with ``sample_idx``), float32
+        Pixel column and row of both probes of each feature (float64 with float64 offsets).
+    z_ref : ndarray of shape (S, F) (or (F,)), float32
+        Depth of each feature's reference joint, mm.
+    """
+    c, s = _rotations(angles, per_joint[0].shape[0], sample_idx)
     ox, oy = offsets[..., 0], offsets[..., 1]
     # Rotated offsets (mm), then scaled to pixels and moved to the joint, in place:
     # u = u0 + kx * (ox c - oy s), v = v0 + ky * (ox s + oy c), (..., F, 2).
@@ -334,16 +397,61 @@ def pose_indexed_features(feature_image: np.ndarray, intrinsics: Intrinsics,
     u -= oy * s
     v = ox * s
     v += oy * c
+    # The per-joint values of every feature's joint, one gather: (S, F, 5) or (F, 5).
     if sample_idx is None:
-        # The per-joint values of every feature's joint, one gather: (S, F, 5).
-        per_feature = np.stack((kx_j, u0_j, ky_j, v0_j, z_j), axis=-1).take(joint, axis=1)
+        per_feature = np.stack(per_joint, axis=-1).take(joint, axis=1)
     else:
-        per_feature = np.stack((kx_j, u0_j, ky_j, v0_j, z_j), axis=-1)[pick]     # (F, 5)
-    z = per_feature[..., 4]                                          # (S, F) or (F,)
+        per_feature = np.stack(per_joint, axis=-1)[sample_idx, joint]
     u *= per_feature[..., 0:1]
     u += per_feature[..., 1:2]
     v *= per_feature[..., 2:3]
     v += per_feature[..., 3:4]
-    reads = _read_padded_consuming(feature_image, u, v)              # (..., F, 2)
-    second = np.where(use_ref_depth, z, reads[..., 1])
+    return u, v, per_feature[..., 4]
+
+
+def _rotations(angles: np.ndarray, n_samples: int, sample_idx: np.ndarray | None
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Cosine and sine of the in-plane angles, shaped to broadcast against the offsets.
+
+    Parameters
+    ----------
+    angles : ndarray of shape (S,) or (1,), float64
+        Radians; one angle for all samples broadcasts (without ``sample_idx``).
+    n_samples : int
+        S.
+    sample_idx : ndarray of shape (F,), int, or None
+
+    Returns
+    -------
+    c, s : ndarray of shape (S, 1, 1) (or (F, 1) with ``sample_idx``), float32
+    """
+    if sample_idx is None:
+        angles = np.broadcast_to(angles, (n_samples,))
+        return (np.cos(angles).astype(np.float32)[:, None, None],
+                np.sin(angles).astype(np.float32)[:, None, None])
+    return (np.cos(angles).astype(np.float32)[sample_idx, None],
+            np.sin(angles).astype(np.float32)[sample_idx, None])
+
+
+def _depth_differences(feature_image: np.ndarray, u: np.ndarray, v: np.ndarray,
+                       z_ref: np.ndarray, use_ref_depth: np.ndarray) -> np.ndarray:
+    """Read both probes and take their difference (or the first minus the reference depth).
+
+    Parameters
+    ----------
+    feature_image : ndarray of shape (H + 2, W + 2), float32
+        From :func:`pad_feature_image`.
+    u, v : ndarray of shape (..., F, 2), float
+        Probe pixels; used as scratch space (their values are lost).
+    z_ref : ndarray of shape (..., F), float32
+        Reference joint depth of each feature, mm.
+    use_ref_depth : ndarray of shape (F,), bool
+
+    Returns
+    -------
+    ndarray of shape (..., F), float32, mm
+        ``I(p0) - (z_ref if use_ref_depth else I(p1))``.
+    """
+    reads = _read_padded_consuming(feature_image, u, v)
+    second = np.where(use_ref_depth, z_ref, reads[..., 1])
     return (reads[..., 0] - second).astype(np.float32, copy=False)
