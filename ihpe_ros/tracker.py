@@ -10,6 +10,7 @@ call. It imports no ROS. One call maps a depth image and its intrinsics to a
 from __future__ import annotations
 
 import inspect
+import math
 import numbers
 import time
 from dataclasses import dataclass, field
@@ -65,6 +66,12 @@ class TrackerConfig:
         Wider images are processed decimated by the smallest integer factor that brings them to
         at most this width (640x480 -> 320x240): features are metric, so the models do not care,
         and a hand at arm's length still spans tens of pixels. 0 disables decimation.
+    min_focal_px : float
+        ... but by a smaller factor where the decimated focal length would fall below this,
+        pixels (:func:`decimation_factor`). The training cameras have 190-310 px once
+        decimated; 848x480 (f = 421 px) becomes 283x160 at 140 px, while 424x240 (f = 211 px)
+        stays undecimated instead of going to 212x120 at 105 px, which tracked worse (README,
+        "Camera resolution").
     """
 
     segmentation: SegmentationParams = field(default_factory=SegmentationParams)
@@ -77,6 +84,13 @@ class TrackerConfig:
     far_mm: float = 5000.0
     cascade_starts: int = 1
     max_width: int = 400
+    min_focal_px: float = 120.0
+
+    def decimation_for(self, intrinsics: Intrinsics) -> int:
+        """The factor the tracker decimates an image of this camera by (1: not at all)."""
+        return decimation_factor(intrinsics.width, self.max_width,
+                                 0.5 * (float(intrinsics.fx) + float(intrinsics.fy)),
+                                 self.min_focal_px)
 
     def __post_init__(self) -> None:
         starts = self.cascade_starts
@@ -123,11 +137,16 @@ def depth_to_mm(depth: np.ndarray) -> np.ndarray:
     raise ValueError(f'expected uint16 (mm) or float (m) depth, got dtype {depth.dtype}')
 
 
-def decimation_factor(width: int, max_width: int) -> int:
-    """Smallest integer factor that brings ``width`` to at most ``max_width`` (1 if off)."""
+def decimation_factor(width: int, max_width: int, focal_px: float = math.inf,
+                      min_focal_px: float = 0.0) -> int:
+    """Smallest integer factor that brings ``width`` to at most ``max_width`` (1 if off), lowered
+    while it would take the focal length ``focal_px`` (pixels) below ``min_focal_px``."""
     if max_width <= 0 or width <= max_width:
         return 1
-    return -(-int(width) // int(max_width))
+    factor = -(-int(width) // int(max_width))
+    while factor > 1 and focal_px / factor < min_focal_px:
+        factor -= 1
+    return factor
 
 
 def decimate(depth_mm: np.ndarray, intrinsics: Intrinsics,
@@ -354,7 +373,7 @@ class HandTracker:
         if depth_mm.shape != (intrinsics.height, intrinsics.width):
             return None, (f'image is {depth_mm.shape[1]}x{depth_mm.shape[0]} but the camera '
                           f'info says {intrinsics.width}x{intrinsics.height}')
-        factor = decimation_factor(intrinsics.width, config.max_width)
+        factor = config.decimation_for(intrinsics)
         if factor > 1:
             depth_mm, intrinsics = decimate(depth_mm, intrinsics, factor)
         if np.issubdtype(depth_mm.dtype, np.unsignedinteger):

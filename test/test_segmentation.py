@@ -310,13 +310,13 @@ TABLE_PATCH_FRAMES = ((8, 8008, 'msra', '2', 2), (8, 8008, 'msra', 'MP', 0),
 @pytest.mark.parametrize('subject, seed, camera, gesture, k', TABLE_PATCH_FRAMES)
 def test_a_flat_patch_nearer_than_the_hand_is_not_the_hand(subject, seed, camera, gesture, k):
     synth = pytest.importorskip('ihpe_ros.synth')
-    from ihpe_ros.tracker import TrackerConfig, decimate, decimation_factor
+    from ihpe_ros.tracker import TrackerConfig, decimate
 
     seed, intr = (seed, MSRA_INTRINSICS) if camera == 'msra' else (seed + 7919, 'realsense')
     frame = list(synth.generate_frames([subject], k + 1, seed, intrinsics=intr, scene=True,
                                        gestures=[gesture]))[k]
     depth, intr = frame.depth_mm.astype(np.float32), frame.intrinsics
-    factor = decimation_factor(intr.width, TrackerConfig().max_width)
+    factor = TrackerConfig().decimation_for(intr)
     truth = frame.mask[::factor, ::factor]
     if factor > 1:
         depth, intr = decimate(depth, intr, factor)
@@ -350,7 +350,7 @@ COARSE_LOSS_FRAMES = (('848x480:421', False, '5', 0), ('848x480:421', True, '5',
 def test_hands_at_d4xx_resolutions_are_found_on_a_fine_enough_working_image(camera, scene,
                                                                             gesture, k):
     synth = pytest.importorskip('ihpe_ros.synth')
-    from ihpe_ros.tracker import TrackerConfig, decimate, decimation_factor
+    from ihpe_ros.tracker import TrackerConfig, decimate
 
     size, _, focal = camera.partition(':')
     w, h = (int(x) for x in size.split('x'))
@@ -358,7 +358,7 @@ def test_hands_at_d4xx_resolutions_are_found_on_a_fine_enough_working_image(came
     intr = Intrinsics(f, f, (w - 1) / 2.0, (h - 1) / 2.0, w, h)
     frame = list(synth.generate_frames([8], k + 1, 8008, intrinsics=intr, scene=scene,
                                        gestures=[gesture]))[k]
-    factor = decimation_factor(w, TrackerConfig().max_width)
+    factor = TrackerConfig().decimation_for(intr)
     depth, intr = decimate(frame.depth_mm.astype(np.float32), intr, factor)
     truth = frame.mask[::factor, ::factor]
     coarse = segment_hand(depth, intr, SegmentationParams(work_width=intr.width // 2,

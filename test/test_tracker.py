@@ -8,7 +8,7 @@ import pytest
 
 from ihpe_ros.camera import Intrinsics
 from ihpe_ros.errors import ModelFileError
-from ihpe_ros.tracker import HandTracker, clamp_to_frustum, depth_to_mm
+from ihpe_ros.tracker import HandTracker, TrackerConfig, clamp_to_frustum, depth_to_mm
 
 
 @pytest.fixture(scope='module')
@@ -173,6 +173,16 @@ def test_decimation_keeps_pixels_and_their_rays():
 
     assert decimation_factor(640, 400) == 2 and decimation_factor(320, 400) == 1
     assert decimation_factor(1280, 400) == 4 and decimation_factor(640, 0) == 1
+    # The focal-length floor lowers the factor: 424x240 (f 211) stays whole, 848x480 (f 421)
+    # goes to 283 columns at 140 px; a 640x480 camera of the training range goes to 320.
+    assert decimation_factor(424, 400, 211.0, 120.0) == 1
+    assert decimation_factor(848, 400, 421.0, 120.0) == 3
+    assert decimation_factor(848, 400, 421.0, 150.0) == 2
+    assert decimation_factor(640, 400, 380.0, 120.0) == 2
+    assert decimation_factor(1280, 400, 640.0, 120.0) == 4
+    assert decimation_factor(1280, 400, 300.0, 200.0) == 1
+    assert TrackerConfig().decimation_for(Intrinsics(211.0, 211.0, 211.5, 119.5, 424, 240)) == 1
+    assert TrackerConfig().decimation_for(Intrinsics(385.2, 385.2, 319.5, 239.5, 640, 480)) == 2
     camera = Intrinsics(600.0, 610.0, 319.5, 241.0, 640, 480)
     depth = np.arange(480 * 640, dtype=np.float32).reshape(480, 640)
     small, small_camera = decimate(depth, camera, 2)

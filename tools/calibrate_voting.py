@@ -22,7 +22,7 @@ import numpy as np
 from ihpe_ros.commands.train import parse_subjects
 from ihpe_ros.joints import FINGER_JOINTS
 from ihpe_ros.synth import generate_camera_mix
-from ihpe_ros.tracker import HandTracker, TrackerConfig, decimation_factor
+from ihpe_ros.tracker import HandTracker, TrackerConfig
 from ihpe_ros.voting import VotingParams
 
 JOINT_NAMES = ('PIP', 'DIP', 'TIP')
@@ -35,7 +35,7 @@ def collect(tracker: HandTracker, frames) -> dict[str, tuple[np.ndarray, ...]]:
         result = tracker.track_mm(frame.depth_mm.astype(np.float32), frame.intrinsics)
         if not result.hand:
             continue
-        factor = decimation_factor(frame.intrinsics.width, tracker.config.max_width)
+        factor = tracker.config.decimation_for(frame.intrinsics)
         focal = 0.5 * (frame.intrinsics.fx + frame.intrinsics.fy) / factor
         for finger in np.flatnonzero(result.stretched & np.asarray(frame.stretched, bool)):
             chain = FINGER_JOINTS[finger, 1:]

@@ -21,7 +21,7 @@ import numpy as np
 from ihpe_ros.commands.train import parse_subjects
 from ihpe_ros.segmentation import segment_hand
 from ihpe_ros.synth import generate_camera_mix
-from ihpe_ros.tracker import TrackerConfig, decimate, decimation_factor
+from ihpe_ros.tracker import TrackerConfig, decimate
 
 
 def main() -> int:
@@ -33,11 +33,11 @@ def main() -> int:
     cv2.setNumThreads(1)
     frames, _ = generate_camera_mix(parse_subjects(args.subjects), args.frames_per_gesture,
                                     args.seed, cameras='both', scene=True)
-    max_width = TrackerConfig().max_width
+    config = TrackerConfig()
     ious, times, found = [], [], 0
     for frame in frames:
         depth, intr, mask = frame.depth_mm.astype(np.float32), frame.intrinsics, frame.mask
-        factor = decimation_factor(intr.width, max_width)
+        factor = config.decimation_for(intr)
         if factor > 1:                      # as HandTracker does: every factor-th pixel
             depth, intr = decimate(depth, intr, factor)
             mask = mask[::factor, ::factor]
