@@ -493,3 +493,36 @@ def test_hmi_gestures_render_without_changing_the_msra_frames():
     assert mixed[3].stretched[[0, 4]].all() and not mixed[3].stretched[1:4].any()
     with pytest.raises(ValueError, match='unknown gestures'):
         list(generate_frames([3], 1, seed=4, gestures=['pinch']))
+
+
+@pytest.mark.parametrize('hand_y_mm, seen', [(-500.0, False), (150.0, True)])
+def test_a_table_above_the_camera_is_left_out(hand_y_mm, seen):
+    """The table lies 80-350 mm below the hand; one above the camera would hide the hand."""
+    from ihpe_ros.synth.render import RenderBuffers
+    from ihpe_ros.synth.scene import PART_TABLE, render_scene
+
+    intr = MSRA_INTRINSICS
+    shape = (intr.height, intr.width)
+    draws = []
+    for k in range(2):
+        buffers = RenderBuffers(np.full(shape, np.inf), np.zeros(shape, np.int8),
+                                np.zeros(shape, np.float32))
+        rng = np.random.default_rng(3)
+        render_scene(intr, buffers, np.array([0.0, hand_y_mm, 600.0]), rng, body=False,
+                     table=True, ball=False, wall=False)
+        assert (buffers.part == PART_TABLE).any() == seen
+        draws.append(rng.random())
+    # The table's random draws are made either way: the stream goes on the same.
+    reference = np.random.default_rng(3)
+    reference.random(3)
+    assert draws[0] == draws[1] == reference.random()
+
+
+def test_labelled_scene_frames_show_their_hand():
+    """No scene frame of the live-like sets hides its hand (a table above the camera did)."""
+    # (ihpe-ros evaluate --synthetic --scene --cameras both: the RealSense half of seed 8008 is
+    # seed 8008 + 7919; frames 4 of gestures 6 and L, frames 3 of MP and 1 of T of seed 9009.)
+    frames = list(generate_frames([8], 5, 8008 + 7919, intrinsics='realsense', scene=True,
+                                  gestures=['6', 'L']))
+    frames += list(generate_frames([8], 4, 9009, scene=True, gestures=['MP', 'T']))
+    assert min(int(f.mask.sum()) for f in frames) > 150

@@ -22,6 +22,8 @@ def render_scene(intr: Intrinsics, buffers: RenderBuffers, hand_centre_mm: np.nd
                  ball: bool | None = None, wall: bool | None = None) -> RenderBuffers:
     """Add a torso 300-600 mm behind the hand, maybe a table, a ball and a wall (in place).
 
+    The table is left out when it would lie above the camera (then it would hide the hand).
+
     Parameters
     ----------
     intr : Intrinsics
@@ -57,8 +59,12 @@ def render_scene(intr: Intrinsics, buffers: RenderBuffers, hand_centre_mm: np.nd
         tilt = np.radians(rng.normal(0.0, 4.0))
         n = np.array([0.0, np.cos(tilt), np.sin(tilt)])
         far = c[2] + rng.uniform(100.0, 900.0)
-        render_plane(intr, buffers, n, float(n @ np.array([0.0, below, c[2]])), PART_TABLE,
-                     (100.0, far))
+        height = float(n @ np.array([0.0, below, c[2]]))
+        # Only a table the camera looks down on: with the camera below its top, the camera
+        # would see its underside, and the hand above it would be hidden (in 2 of 204 live-like
+        # frames, wholly). The draws above are made either way, so no other frame changes.
+        if height > 0.0:
+            render_plane(intr, buffers, n, height, PART_TABLE, (100.0, far))
     if ball:
         r = rng.uniform(30.0, 70.0)
         side = rng.choice([-1.0, 1.0])
