@@ -282,7 +282,7 @@ def _check_array_table(npz_path: Path, arrays: dict[str, np.ndarray], table: Any
     ModelFileError
         Other array names, or an array whose shape or dtype (byte order included) differs.
     """
-    if not isinstance(table, dict) or not all(isinstance(e, dict) for e in table.values()):
+    if not isinstance(table, dict) or not all(_is_array_entry(e) for e in table.values()):
         raise ModelFileError(f'the manifest of {str(npz_path)!r} has a malformed array table '
                              '(expected name -> {"shape": [...], "dtype": "..."}): '
                              f'{table!r:.200}')
@@ -295,6 +295,15 @@ def _check_array_table(npz_path: Path, arrays: dict[str, np.ndarray], table: Any
                 'dtype'):
             raise ModelFileError(f'array {key!r} of {str(npz_path)!r} has shape {value.shape} '
                                  f'dtype {value.dtype.str}; manifest says {entry}')
+
+
+def _is_array_entry(entry: Any) -> bool:
+    """Whether ``entry`` is ``{'shape': list of int, 'dtype': str, ...}``."""
+    if not isinstance(entry, dict) or not isinstance(entry.get('dtype'), str):
+        return False
+    shape = entry.get('shape')
+    return isinstance(shape, list) and all(
+        isinstance(n, int) and not isinstance(n, bool) for n in shape)
 
 
 def _shape_differs(shape: tuple[int, ...], pattern: tuple[int | None, ...]) -> bool:

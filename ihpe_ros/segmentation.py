@@ -1176,13 +1176,14 @@ def _regrow_into(grown: np.ndarray, z_ref: float, palm_uv: np.ndarray, wrist_uv,
 def working_step(width: int, focal_px: float, work_width: int, min_work_focal_px: float) -> int:
     """The subsampling step of the blob search: as coarse as the two floors allow.
 
-    The largest integer step (at least 1) that leaves at least ``work_width`` columns and a
-    focal length of at least ``min_work_focal_px`` working pixels. Examples (the tracker first
-    decimates wider images to at most 400 columns): 320 columns at f = 192.6 or 241.4 px
-    (640x480 RealSense, MSRA15): step 2; 283 columns at f = 140 (848x480): step 1, where
-    rounding ``W / work_width`` gave 2; 320 columns at f = 160 (1280x720, 960x540): step 1.
-    At the coarser steps the blob search took the forearm, or a piece of the body, for the
-    hand in some frames (README, "Camera resolution").
+    The largest integer step (at least 1) with ``width // step >= work_width`` and
+    ``focal_px / step >= min_work_focal_px`` (``work_width`` below 1 counts as 1). Examples (the
+    tracker first decimates wider images to at most 400 columns): 320 columns at f = 192.6 or
+    241.4 px (640x480 RealSense, MSRA15): step 2; 283 columns at f = 140 (848x480): step 1,
+    where rounding ``W / work_width`` gave 2; 320 columns at f = 160 (1280x720, 960x540): step 1.
+    At the coarser steps the blob search lost the hand in some frames: it found no hand-sized
+    blob, or it took the forearm's far end or a part of the scene for the hand (README, "Camera
+    resolution").
 
     Parameters
     ----------

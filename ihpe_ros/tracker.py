@@ -67,11 +67,11 @@ class TrackerConfig:
         at most this width (640x480 -> 320x240): features are metric, so the models do not care,
         and a hand at arm's length still spans tens of pixels. 0 disables decimation.
     min_focal_px : float
-        ... but by a smaller factor where the decimated focal length would fall below this,
-        pixels (:func:`decimation_factor`). The training cameras have 190-310 px once
-        decimated; 848x480 (f = 421 px) becomes 283x160 at 140 px, while 424x240 (f = 211 px)
-        stays undecimated instead of going to 212x120 at 105 px, which tracked worse (README,
-        "Camera resolution").
+        ... but by a smaller factor where the decimated focal length (the mean of fx and fy)
+        would fall below this, pixels (:func:`decimation_factor`). The training cameras have
+        190-310 px once decimated; 848x480 (f = 421 px) becomes 283x160 at 140 px, while
+        424x240 (f = 211 px) stays undecimated instead of going to 212x120 at 105 px, which
+        tracked worse (README, "Camera resolution").
     """
 
     segmentation: SegmentationParams = field(default_factory=SegmentationParams)

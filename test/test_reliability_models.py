@@ -123,11 +123,18 @@ def test_a_bare_npy_array_in_place_of_the_archive(models, name):
 
 
 @pytest.mark.parametrize('name', NAMES)
-@pytest.mark.parametrize('table', [[1, 2], None, 3, {'roots': [1]}, {'roots': None}])
+@pytest.mark.parametrize('table', [[1, 2], None, 3, {'roots': [1]}, {'roots': None},
+                                   {'shape': 5}, {'shape': None}, {'shape': [3.5]},
+                                   {'shape': True}, {'shape': [True]}, {'dtype': 7}])
 def test_a_malformed_array_table_in_the_manifest(models, name, table):
     path = models / f'{name}.json'
     manifest = json.loads(path.read_text())
-    manifest['arrays'] = table
+    if isinstance(table, dict) and set(table) & {'shape', 'dtype'}:
+        # One entry of an otherwise good table spoilt.
+        key = sorted(manifest['arrays'])[0]
+        manifest['arrays'][key] = {**manifest['arrays'][key], **table}
+    else:
+        manifest['arrays'] = table
     path.write_text(json.dumps(manifest))
     with pytest.raises(ModelFileError, match=rf'{name}\.npz.*malformed array table'):
         load_all(models)

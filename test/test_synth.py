@@ -503,19 +503,17 @@ def test_a_table_above_the_camera_is_left_out(hand_y_mm, seen):
 
     intr = MSRA_INTRINSICS
     shape = (intr.height, intr.width)
-    draws = []
-    for k in range(2):
-        buffers = RenderBuffers(np.full(shape, np.inf), np.zeros(shape, np.int8),
-                                np.zeros(shape, np.float32))
-        rng = np.random.default_rng(3)
-        render_scene(intr, buffers, np.array([0.0, hand_y_mm, 600.0]), rng, body=False,
-                     table=True, ball=False, wall=False)
-        assert (buffers.part == PART_TABLE).any() == seen
-        draws.append(rng.random())
-    # The table's random draws are made either way: the stream goes on the same.
+    buffers = RenderBuffers(np.full(shape, np.inf), np.zeros(shape, np.int8),
+                            np.zeros(shape, np.float32))
+    rng = np.random.default_rng(3)
+    render_scene(intr, buffers, np.array([0.0, hand_y_mm, 600.0]), rng, body=False,
+                 table=True, ball=False, wall=False)
+    assert (buffers.part == PART_TABLE).any() == seen
+    # The table's three draws (height, tilt, far edge) are made either way, so the stream goes
+    # on the same whether it is drawn or not.
     reference = np.random.default_rng(3)
     reference.random(3)
-    assert draws[0] == draws[1] == reference.random()
+    assert rng.random() == reference.random()
 
 
 def test_labelled_scene_frames_show_their_hand():

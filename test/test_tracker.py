@@ -168,6 +168,26 @@ def test_cascade_starts_is_checked_up_front(tiny_models_dir, test_frames):
                     cascade=NoStarts(inner))
 
 
+@pytest.mark.parametrize('size, focal, factor', [((424, 240), 211.0, 1), ((848, 480), 421.0, 3),
+                                                 ((640, 480), 385.2, 2), ((320, 240), 241.42, 1)])
+def test_the_tracker_decimates_by_its_config(monkeypatch, tiny_models_dir, size, focal, factor):
+    """HandTracker decimates as TrackerConfig.decimation_for says (the focal-length floor too)."""
+    import ihpe_ros.tracker as tracker_module
+
+    factors = []
+    real = tracker_module.decimate
+
+    def spy(depth, intrinsics, k):
+        factors.append(k)
+        return real(depth, intrinsics, k)
+
+    monkeypatch.setattr(tracker_module, 'decimate', spy)
+    w, h = size
+    camera = Intrinsics(focal, focal, (w - 1) / 2.0, (h - 1) / 2.0, w, h)
+    HandTracker(tiny_models_dir).track_mm(np.full((h, w), 600.0, np.float32), camera)
+    assert factors == ([factor] if factor > 1 else [])
+
+
 def test_decimation_keeps_pixels_and_their_rays():
     from ihpe_ros.tracker import decimate, decimation_factor
 

@@ -10,7 +10,8 @@ hand (``generate_frames(..., scene=True)``) through a camera of that size and fo
 all-fingertip and stretched-fingertip errors, the median of the per-frame mean joint errors
 (robust to the few frames where the hand is lost) and the stretched-finger detection's precision
 and recall. ``--max-width`` sets the tracker's ``TrackerConfig.max_width`` (the width it
-decimates wider images to, by an integer factor).
+decimates wider images to, by an integer factor, but not below a focal length of
+``TrackerConfig.min_focal_px``).
 """
 
 from __future__ import annotations
