@@ -20,6 +20,8 @@
     learned_naming: true         # read-only; false = fingers named by Eq. 3 (nearest baseline)
     cascade_starts: 1            # read-only; 1..9 initial palms (5: 4-9 % less error, ~1.3 ms more)
     vote_radius_mm: 10.0         # read-only; mm, 2..50
+    max_width: 400               # read-only; 0..4096 columns, wider images decimated (0: never)
+    min_focal_px: 120.0          # read-only; px, 0..2000, decimate no further than this focal length
     model_dir: ''                # read-only; '' = models shipped with the package
 /**/hand_gestures:
   ros__parameters:

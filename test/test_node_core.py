@@ -192,12 +192,19 @@ def test_node_settings_reach_the_real_tracker():
 
     tracker = default_tracker_factory(NodeConfig(
         min_depth_m=0.2, max_depth_m=0.9, refine=False, verify_fingers=False,
-        learned_naming=False, cascade_starts=5, vote_radius_mm=12.0))
+        learned_naming=False, cascade_starts=5, vote_radius_mm=12.0, max_width=700,
+        min_focal_px=50.0))
     settings = tracker.config
     assert settings.segmentation.min_depth_mm == pytest.approx(200.0)
     assert settings.segmentation.max_depth_mm == pytest.approx(900.0)
     assert not (settings.refine or settings.verify_fingers or settings.learned_naming)
     assert settings.cascade_starts == 5 and settings.voting.radius_mm == 12.0
+    assert settings.max_width == 700 and settings.min_focal_px == 50.0
+    # The defaults are the tracker's own.
+    from ihpe_ros.tracker import TrackerConfig
+    plain = default_tracker_factory(NodeConfig()).config
+    assert (plain.max_width, plain.min_focal_px) == (TrackerConfig().max_width,
+                                                     TrackerConfig().min_focal_px)
 
 
 def test_camera_info_rejections_are_not_counted_as_frames():

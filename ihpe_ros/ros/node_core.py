@@ -83,6 +83,8 @@ class NodeConfig:
     learned_naming: bool = True
     cascade_starts: int = 1
     vote_radius_mm: float = 10.0
+    max_width: int = 400
+    min_focal_px: float = 120.0
 
 
 @dataclass
@@ -135,7 +137,8 @@ def default_tracker_factory(config: NodeConfig) -> Any:
                                         max_depth_mm=1000.0 * config.max_depth_m),
         voting=VotingParams(radius_mm=config.vote_radius_mm), refine=config.refine,
         verify_fingers=config.verify_fingers, learned_naming=config.learned_naming,
-        cascade_starts=config.cascade_starts)
+        cascade_starts=config.cascade_starts, max_width=config.max_width,
+        min_focal_px=config.min_focal_px)
     return tracking.HandTracker(model_dir=config.model_dir or None, config=settings)
 
 

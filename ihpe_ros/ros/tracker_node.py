@@ -82,6 +82,11 @@ PARAMETERS: dict[str, tuple[Any, str, tuple | None, bool]] = {
                        '1.3 ms more per frame at 320x240)', (1, 9), True),
     'vote_radius_mm': (10.0, 'Pixels closer than this to a joint of a stretched finger vote '
                        'for it, mm', (2.0, 50.0), True),
+    'max_width': (400, 'Wider depth images are tracked decimated by an integer factor to at '
+                  'most this many columns (640x480 -> 320x240); 0: never decimate',
+                  (0, 4096), True),
+    'min_focal_px': (120.0, 'Decimate no further than this focal length, pixels (424x240 at '
+                     'f = 211 px stays whole)', (0.0, 2000.0), True),
     'model_dir': ('', 'Tracker model folder; empty: the models shipped with the package',
                   None, True),
 }
@@ -175,7 +180,8 @@ class TrackerNode(Node):
             refine=bool(values['refine']), verify_fingers=bool(values['verify_fingers']),
             learned_naming=bool(values['learned_naming']),
             cascade_starts=int(values['cascade_starts']),
-            vote_radius_mm=float(values['vote_radius_mm']))
+            vote_radius_mm=float(values['vote_radius_mm']),
+            max_width=int(values['max_width']), min_focal_px=float(values['min_focal_px']))
 
     def _log_rejection(self, reason: str, text: str) -> None:
         now = time.monotonic()
