@@ -291,8 +291,8 @@ def _check_array_table(npz_path: Path, arrays: dict[str, np.ndarray], table: Any
                              f'its manifest lists {sorted(table)}')
     for key, value in arrays.items():
         entry = table[key]
-        if list(value.shape) != list(entry.get('shape', [])) or value.dtype.str != entry.get(
-                'dtype'):
+        # (_is_array_entry checked above that each entry has a list shape and a dtype string.)
+        if list(value.shape) != entry['shape'] or value.dtype.str != entry['dtype']:
             raise ModelFileError(f'array {key!r} of {str(npz_path)!r} has shape {value.shape} '
                                  f'dtype {value.dtype.str}; manifest says {entry}')
 
