@@ -1109,68 +1109,152 @@ def _regrow_into(grown: np.ndarray, z_ref: float, palm_uv: np.ndarray, wrist_uv,
     y1)``, when given, is the box of ``grown``'s pixels, which then form one 8-connected piece
     holding the pixel at ``palm_uv``.
     """
-    h, w = depth_mm.shape
     reach_px = params.regrow_reach_mm * 0.5 * (intrinsics.fx + intrinsics.fy) / max(z_ref, 1.0)
+    region = _regrow_region(grown, depth_mm, z_ref, palm_uv, reach_px, params)
+    if region is None:
+        return False
+    band8, disc_box, (u0, v0, u1, v1) = region
+    # The whole (connected) mask within the disc's box: it stays one piece there.
+    whole = piece_box is not None and (disc_box[0] <= piece_box[0] and disc_box[1] <= piece_box[1]
+                                       and piece_box[2] <= disc_box[2]
+                                       and piece_box[3] <= disc_box[3])
+    mask = grown[v0:v1, u0:u1]
+    cu, cv = float(palm_uv[0]), float(palm_uv[1])
+    keep = _hand_side_of_wrist(band8.shape, (cu - u0, cv - v0), reach_px, wrist_uv,
+                               forearm_dir_uv, (u0, v0))
+    mask8 = np.ascontiguousarray(mask).view(np.uint8)
+    band8 = cv2.bitwise_or(cv2.bitwise_and(band8, keep), mask8)
+    if not whole:
+        n_mask = cv2.countNonZero(mask8)
+        if n_mask == 0 or cv2.countNonZero(band8) == n_mask:
+            return True
+    bridge = max(1, int(round(params.regrow_bridge_mm * intrinsics.fx / max(z_ref, 1.0))))
+    seed = (int(round(cu)) - u0, int(round(cv)) - v0) if whole else cv2.minMaxLoc(mask8)[3]
+    add8 = _joined_to_mask(band8, mask, mask8, bridge, seed, check_whole=not whole)
+    mask |= cv2.bitwise_and(add8, band8).view(bool)
+    return True
+
+
+def _regrow_region(grown: np.ndarray, depth_mm: np.ndarray, z_ref: float, palm_uv: np.ndarray,
+                   reach_px: float, params: SegmentationParams
+                   ) -> tuple[np.ndarray, tuple[int, ...], tuple[int, ...]] | None:
+    """The depth band of the regrowth and the box it is worked on.
+
+    Parameters
+    ----------
+    grown : ndarray of shape (H, W), bool
+        The hand mask.
+    depth_mm : ndarray of shape (H, W), float32 mm
+    z_ref : float
+        The hand's reference depth, mm.
+    palm_uv : ndarray of shape (2,)
+        Palm centre, pixels.
+    reach_px : float
+        Radius of the regrowth disc, pixels.
+    params : SegmentationParams
+
+    Returns
+    -------
+    (band8, disc_box, box) or None
+        ``disc_box`` ``(u0, v0, u1, v1)``: the disc's box, clipped to the image. ``box``, the
+        same form: that box shrunk to the band's and the mask's pixels (nothing outside it can
+        join). ``band8`` (v1 - v0, u1 - u0) of ``box``, uint8 0/255: the pixels within
+        ``regrow_near_mm`` / ``regrow_far_mm`` of ``z_ref`` (NaN out; bounds rounded to float32
+        as numpy compares them). None when either box is empty.
+    """
+    h, w = depth_mm.shape
     cu, cv = float(palm_uv[0]), float(palm_uv[1])
     u0, u1 = max(0, int(cu - reach_px)), min(w, int(cu + reach_px) + 1)
     v0, v1 = max(0, int(cv - reach_px)), min(h, int(cv + reach_px) + 1)
     if u1 <= u0 or v1 <= v0:
-        return False
-    # The whole (connected) mask within the disc's box: it stays one piece there.
-    whole = piece_box is not None and (u0 <= piece_box[0] and v0 <= piece_box[1]
-                                       and piece_box[2] <= u1 and piece_box[3] <= v1)
-    d = depth_mm[v0:v1, u0:u1]
-    mask = grown[v0:v1, u0:u1]
-    # The depth band (0/255; NaN is out; bounds rounded to float32 as numpy compares them).
-    band8 = cv2.inRange(d, float(np.float32(z_ref - params.regrow_near_mm)),
+        return None
+    band8 = cv2.inRange(depth_mm[v0:v1, u0:u1], float(np.float32(z_ref - params.regrow_near_mm)),
                         float(np.float32(z_ref + params.regrow_far_mm)))
-    # Nothing outside this box can join: shrink it to the band and the mask (exact, see below).
-    bx, by, bw, bh = cv2.boundingRect(cv2.bitwise_or(band8, mask.view(np.uint8)))
+    bx, by, bw, bh = cv2.boundingRect(
+        cv2.bitwise_or(band8, grown[v0:v1, u0:u1].view(np.uint8)))
     if bw == 0 or bh == 0:
-        return False
-    mask = mask[by:by + bh, bx:bx + bw]
-    u0, v0 = u0 + bx, v0 + by
-    # The disc and the hand side of the wrist, drawn (1/16 pixel precision).
+        return None
+    return (band8[by:by + bh, bx:bx + bw], (u0, v0, u1, v1),
+            (u0 + bx, v0 + by, u0 + bx + bw, v0 + by + bh))
+
+
+def _hand_side_of_wrist(shape: tuple[int, int], palm_uv: tuple[float, float], reach_px: float,
+                        wrist_uv, forearm_dir_uv, origin: tuple[int, int]) -> np.ndarray:
+    """The regrowth's allowed pixels: the disc around the palm, minus the forearm's side.
+
+    Drawn at 1/16 pixel precision.
+
+    Parameters
+    ----------
+    shape : (h, w)
+        The box, pixels.
+    palm_uv : (u, v)
+        Palm centre in box coordinates, pixels.
+    reach_px : float
+        The disc's radius, pixels.
+    wrist_uv, forearm_dir_uv : ndarray of shape (2,) or None
+        Wrist point (image coordinates) and unit forearm direction; no half-plane when None.
+    origin : (u0, v0)
+        The box's corner in the image, pixels.
+
+    Returns
+    -------
+    ndarray of shape ``shape``, uint8, 0 or 1
+    """
+    bh, bw = shape
     keep = np.zeros((bh, bw), np.uint8)
-    cv2.circle(keep, (int(round((cu - u0) * 16)), int(round((cv - v0) * 16))),
+    cv2.circle(keep, (int(round(palm_uv[0] * 16)), int(round(palm_uv[1] * 16))),
                int(reach_px * 16), 1, -1, cv2.LINE_8, 4)
     if forearm_dir_uv is not None and wrist_uv is not None:
         fu_, fv_ = float(forearm_dir_uv[0]), float(forearm_dir_uv[1])
-        wu, wv = float(wrist_uv[0]) - u0, float(wrist_uv[1]) - v0
+        wu, wv = float(wrist_uv[0]) - origin[0], float(wrist_uv[1]) - origin[1]
         big_l = 2.0 * (bw + bh + abs(wu) + abs(wv))
         # The forearm side: the wrist line's two far ends, pushed along the forearm.
         q = np.array([[wu - fv_ * big_l, wv + fu_ * big_l], [wu + fv_ * big_l, wv - fu_ * big_l],
                       [wu + fv_ * big_l + fu_ * big_l, wv - fu_ * big_l + fv_ * big_l],
                       [wu - fv_ * big_l + fu_ * big_l, wv + fu_ * big_l + fv_ * big_l]])
         cv2.fillConvexPoly(keep, np.round(q * 16).astype(np.int32), 0, cv2.LINE_8, 4)
-    band8 = cv2.bitwise_and(band8[by:by + bh, bx:bx + bw], keep)
-    mask8 = np.ascontiguousarray(mask).view(np.uint8)
-    band8 = cv2.bitwise_or(band8, mask8)
-    if not whole:
-        n_mask = cv2.countNonZero(mask8)
-        if n_mask == 0 or cv2.countNonZero(band8) == n_mask:
-            return True
-    # Connectivity across the few-pixel dropout seams that sensors leave at depth steps. The
-    # dilated squares of two pixels meet inside the two pixels' bounding box, so cropping to
-    # the bounding box of ``band`` does not change which pixels join.
-    bridge = max(1, int(round(params.regrow_bridge_mm * intrinsics.fx / max(z_ref, 1.0))))
+    return keep
+
+
+def _joined_to_mask(band8: np.ndarray, mask: np.ndarray, mask8: np.ndarray, bridge: int,
+                    seed: tuple[int, int], check_whole: bool) -> np.ndarray:
+    """The pixels of ``band8`` joined to the mask across dropout seams up to ``bridge`` wide.
+
+    The dilated squares of two pixels meet inside the two pixels' bounding box, so working on
+    the box of ``band8`` does not change which pixels join.
+
+    Parameters
+    ----------
+    band8 : ndarray of shape (h, w), uint8, 0 or nonzero
+        The candidate pixels (mask included).
+    mask, mask8 : ndarray of shape (h, w), bool and its uint8 view
+        The hand mask in the box.
+    bridge : int
+        Half-width of the dilation's square, pixels.
+    seed : (u, v)
+        A pixel of the mask, box coordinates.
+    check_whole : bool
+        Whether the mask may lie in several parts of the dilated band (then every part holding
+        a mask pixel joins, not only the seed's).
+
+    Returns
+    -------
+    ndarray of shape (h, w), uint8, 0 or nonzero
+        The joined parts of the dilated band (to be intersected with ``band8``).
+    """
     joined = cv2.dilate(band8, _square(bridge))
-    # The part of ``joined`` at the mask's first pixel; when it holds the whole mask (the mask is
-    # one blob, so nearly always), it is the only part that joins.
-    if whole:
-        seed = (int(round(cu)) - u0, int(round(cv)) - v0)
-    else:
-        _, _, _, seed = cv2.minMaxLoc(mask8)
+    # The part of ``joined`` at the seed; when it holds the whole mask (the mask is one blob,
+    # so nearly always), it is the only part that joins.
     cv2.floodFill(joined, None, seed, 2, 0, 0, 8)
     add8 = cv2.compare(joined, 2, cv2.CMP_EQ)
-    if not whole and cv2.countNonZero(cv2.bitwise_and(add8, mask8)) < n_mask:
+    if check_whole and cv2.countNonZero(cv2.bitwise_and(add8, mask8)) < cv2.countNonZero(mask8):
         n, labels = cv2.connectedComponents(cv2.compare(joined, 0, cv2.CMP_GT), connectivity=8)
         keep = np.zeros(n, bool)
         keep[labels[mask]] = True
         keep[0] = False
         add8 = keep[labels].view(np.uint8)
-    mask |= cv2.bitwise_and(add8, band8).view(bool)
-    return True
+    return add8
 
 
 def working_step(width: int, focal_px: float, work_width: int, min_work_focal_px: float) -> int:
