@@ -7,7 +7,8 @@
   last complete record. Read errors in the middle of a bag end the iteration and are recorded in
   :attr:`BagSource.problems` instead of raising, so callers process everything readable.
   Messages compressed one by one (rosbag2's ``compression_mode: message``, zstd) are decompressed
-  also when no ``metadata.yaml`` says so (a bare or truncated ``.mcap``).
+  here, one at a time, also when no ``metadata.yaml`` says so (a bare or truncated ``.mcap``): a
+  corrupt one is a message that does not deserialise, not the end of the read.
 * :func:`find_topic` picks a topic by message type (or checks a given one).
 * :class:`SafeWriter` writes a new bag into a hidden temporary folder beside the target and renames
   it into place when closed — also when the caller is interrupted (Ctrl-C), keeping what was done;
@@ -174,6 +175,24 @@ class _McapSalvage:
                                      f'{err}')
 
 
+def _bag_folder_reader(reader: Any) -> Any:
+    """The rosbag2 folder reader inside an opened ``AnyReader`` of one bag, or None.
+
+    (rosbags' ``AnyReader.readers[0]`` is a ``rosbag2.Reader`` whose ``storage`` reads the folder
+    of ``metadata.yaml`` and its storage files; a bare ``.mcap``/``.db3`` has no such reader.)
+    """
+    bags = getattr(reader, 'readers', None)
+    if not bags or len(bags) != 1:
+        return None
+    folder = getattr(bags[0], 'storage', None)
+    return folder if hasattr(folder, 'metadata') and hasattr(folder, 'storages') else None
+
+
+def _compressed_per_message(folder: Any) -> bool:
+    """Whether a rosbag2 folder reader's metadata says ``compression_mode: message``."""
+    return getattr(getattr(folder, 'metadata', None), 'compression_mode', None) == 'message'
+
+
 class BagSource:
     """A readable rosbag2 (context manager).
 
@@ -201,6 +220,8 @@ class BagSource:
         self._reader: Any = None
         self._salvage: _McapSalvage | None = None
         self._typestore: Any = None
+        #: Whether the bag's metadata says its messages are compressed one by one.
+        self._declared_compressed = False
 
     def __enter__(self) -> BagSource:
         self.open()
@@ -251,6 +272,7 @@ class BagSource:
             return
         self._reader = reader
         self.topics = {c.topic: c.msgtype for c in reader.connections}
+        self._declared_compressed = _compressed_per_message(_bag_folder_reader(reader))
 
     def close(self) -> None:
         if self._reader is not None:
@@ -278,9 +300,10 @@ class BagSource:
             self._problem(f'{self.path}: a message on {msg.topic} looks zstd-compressed but does '
                           f'not decompress: {err!r}')
             return msg
-        self._problem(f'{self.path}: messages are zstd-compressed one by one (compression '
-                      f'mode "message") and were read without the metadata that says so; '
-                      f'decompressed while reading')
+        if not self._declared_compressed:
+            self._problem(f'{self.path}: messages are zstd-compressed one by one (compression '
+                          f'mode "message") and were read without the metadata that says so; '
+                          f'decompressed while reading')
         return msg._replace(rawdata=data)
 
     def messages(self, topics: set[str] | None = None) -> Iterator[BagMessage]:
@@ -305,14 +328,37 @@ class BagSource:
             conns = [c for c in reader.connections if topics is None or c.topic in topics]
             if not conns:
                 return
-            for conn, timestamp, raw in reader.messages(connections=conns):
+            for topic, msgtype, timestamp, raw in self._raw_messages(reader, conns):
                 count += 1
-                yield self._plain(BagMessage(conn.topic, conn.msgtype, timestamp, bytes(raw)))
+                yield self._plain(BagMessage(topic, msgtype, timestamp, bytes(raw)))
         except BagError:
             raise
         except Exception as err:  # noqa: BLE001 - keep what was read, report the rest
             self._problem(f'{self.path}: read error after {count} messages, the rest of the bag '
                           f'is skipped: {err!r}')
+
+    @staticmethod
+    def _raw_messages(reader: Any, conns: list) -> Iterator[tuple[str, str, int, bytes]]:
+        """``(topic, msgtype, timestamp, data)`` of the connections ``conns``, in time order.
+
+        A rosbag2 whose messages are compressed one by one is read from its storage files
+        directly, its messages still compressed: :meth:`_plain` then decompresses each, so that
+        one corrupt message is one message that does not deserialise (the caller counts it)
+        instead of an error inside rosbags' iterator that ends the whole read. Any other bag,
+        or a rosbags version without these attributes, is read through ``reader.messages``.
+        """
+        folder = _bag_folder_reader(reader)
+        storages = getattr(folder, 'storages', None)
+        if not _compressed_per_message(folder) or not storages:
+            for conn, timestamp, raw in reader.messages(connections=conns):
+                yield conn.topic, conn.msgtype, timestamp, raw
+            return
+        wanted = {(c.topic, c.msgtype) for c in conns}
+        for storage in storages:      # (the files of a split bag follow each other in time)
+            own = [c for c in storage.connections if (c.topic, c.msgtype) in wanted]
+            if own:
+                for conn, timestamp, raw in storage.messages(own, None, None):
+                    yield conn.topic, conn.msgtype, timestamp, raw
 
     def prepare(self, msgtype: str) -> None:
         """Generate the deserialiser of ``msgtype`` now (:func:`prepare_types`)."""

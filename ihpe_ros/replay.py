@@ -52,6 +52,7 @@ class ReplaySummary:
     depth_topic: str
     info_topic: str | None
     frames: int = 0
+    frames_indexed: int = 0     # depth messages in the bag's index (0: no index)
     processed: int = 0
     hands: int = 0
     rejected: Counter = field(default_factory=Counter)
@@ -258,6 +259,11 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
         finally:
             _close_overlays(overlays, summary)
         summary.problems += source.problems
+        summary.frames_indexed = total
+        if total and summary.frames < total and not summary.interrupted:
+            # (Records the reader skipped without an error, e.g. zeroed or mislabelled ones.)
+            summary.problems.append(f'{bag}: its index lists {total} messages on {depth}; '
+                                    f'{summary.frames} of them could be read')
     return _finish_summary(summary, core, writer, start)
 
 

@@ -183,6 +183,24 @@ def test_sqlite_bag_with_a_deleted_topic(tmp_path):
     assert_valid_output(tmp_path / 'out', 5)
 
 
+def test_image_rows_pointing_to_no_topic_are_reported_against_the_index(tmp_path):
+    # The reader skips a row whose topic is unknown without an error; the summary compares the
+    # frames read with the bag's index so that the loss is not silent.
+    bag = write_bag(tmp_path / 'in', n=6, storage='sqlite3')
+    db = next(bag.glob('*.db3'))
+    con = sqlite3.connect(db)
+    ids = [r[0] for r in con.execute(
+        'SELECT m.id FROM messages m JOIN topics t ON m.topic_id = t.id WHERE t.name = ? '
+        'ORDER BY m.timestamp', (DEPTH_TOPIC,))]
+    con.execute('UPDATE messages SET topic_id = 999 WHERE id = ?', (ids[2],))
+    con.commit()
+    con.close()
+    summary = replay_bag(bag, tmp_path / 'out', tracker=BlobTracker(), progress=False)
+    assert (summary.frames, summary.processed, summary.frames_indexed) == (5, 5, 6)
+    assert any('index lists 6 messages' in p and '5 of them' in p for p in summary.problems)
+    assert_valid_output(tmp_path / 'out', 5)
+
+
 class InterruptingBar:
     """A progress bar whose n-th update raises KeyboardInterrupt (Ctrl-C during replay)."""
 
@@ -338,6 +356,29 @@ def test_messages_compressed_one_by_one_without_metadata(tmp_path, cut):
     assert any('zstd-compressed one by one' in p for p in summary.problems)
     assert len(summary.problems) == len(set(summary.problems))    # each problem said once
     assert_valid_output(tmp_path / 'out', summary.processed)
+
+
+@pytest.mark.parametrize('which', [0, 3, 7])
+def test_one_corrupt_message_of_a_per_message_compressed_bag_is_one_rejected_frame(tmp_path,
+                                                                                   which):
+    """A bag recorded with per-message compression (metadata.yaml says so) with one image's
+    compressed bytes damaged: that frame is rejected, every other one is processed."""
+    bag = _write_raw_bag(tmp_path / 'in', _frames(8), compression_mode='message')
+    mcap = next(bag.glob('*.mcap'))
+    with Reader(mcap) as reader:   # the bare file: its (still compressed) bytes as stored
+        conns = [c for c in reader.connections if c.topic == DEPTH_TOPIC]
+        stored = [raw for _, _, raw in reader.messages(connections=conns)]
+    data = bytearray(mcap.read_bytes())
+    at = data.find(stored[which])
+    assert at > 0 and data.find(stored[which], at + 1) < 0
+    data[at + len(stored[which]) // 2] ^= 0x55
+    mcap.write_bytes(bytes(data))
+    summary = replay_bag(bag, tmp_path / 'out', tracker=BlobTracker(), progress=False)
+    assert (summary.frames, summary.processed) == (8, 7)
+    assert dict(summary.rejected) == {'deserialize': 1}
+    assert any('does not decompress' in p for p in summary.problems)
+    assert not any('read error' in p or 'without the metadata' in p for p in summary.problems)
+    assert_valid_output(tmp_path / 'out', 7)
 
 
 def test_camera_info_counted_once_and_the_first_usable_one_primes(tmp_path):
