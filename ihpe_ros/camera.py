@@ -82,6 +82,21 @@ class Intrinsics:
         return cls(fx=float(k[0]), fy=float(k[4]), cx=float(k[2]), cy=float(k[5]),
                    width=int(width), height=int(height))
 
+    def principal_point_problem(self) -> str:
+        """Why the principal point cannot be this image's, or '' when it can.
+
+        A camera's principal point lies near its image's centre; one outside the image grown by
+        its own size on every side (``-width <= cx <= 2 width``, the same for ``cy``) is a wrong
+        calibration or a unit mistake, and would put the joints far off the image. (A crop's
+        camera, such as a hand box cut out of a frame, may have it farther out: this is for
+        whole images.)
+        """
+        w, h = self.width, self.height
+        if -w <= self.cx <= 2 * w and -h <= self.cy <= 2 * h:
+            return ''
+        return (f'principal point ({self.cx:g}, {self.cy:g}) lies far outside the {w}x{h} image '
+                f'(expected within -{w}..{2 * w}, -{h}..{2 * h})')
+
     def k_matrix(self) -> np.ndarray:
         """Return the (3, 3) float64 camera matrix."""
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])

@@ -20,6 +20,7 @@ Conventions
 from __future__ import annotations
 
 import math
+import numbers
 import operator
 import time
 from collections.abc import Callable, Iterable
@@ -898,8 +899,12 @@ class CascadedHandRegressor:
         path = Path(directory)
         with inconsistent_model('cascade model', path):
             model = cls(**manifest['params'])
+            _check_loaded_params(model, arrays)
             model._set_layout(layout_by_name(manifest['layout']))
             model.mean_palm_length_ = float(manifest['mean_palm_length_mm'])
+            if not (math.isfinite(model.mean_palm_length_) and model.mean_palm_length_ > 0):
+                raise ValueError(f'mean_palm_length_mm must be a positive number, got '
+                                 f'{manifest["mean_palm_length_mm"]!r}')
             model.mean_palm_ = arrays['mean_palm'].astype(np.float64)
             model.mean_fingers_ = arrays['mean_fingers'].astype(np.float64)
             n_palm = len(model.layout_.palm_joints)
@@ -939,3 +944,26 @@ class CascadedHandRegressor:
         self._check_fitted()
         return int(sum(s['forest'].nbytes + s['offsets'].nbytes
                        for s in self.palm_stages_ + self.finger_stages_))
+
+
+def _check_loaded_params(model: CascadedHandRegressor, arrays: dict[str, np.ndarray]) -> None:
+    """Raise ValueError when a loaded cascade's manifest parameters do not fit its arrays.
+
+    The stage counts must be positive integers and name exactly the stages stored (``palm0_``
+    ... and ``finger0_`` ...); the start perturbations must be finite and non-negative (a
+    manifest edited by hand would otherwise load and give other poses, or fail on every frame).
+    """
+    for name, prefix in (('n_palm_stages', 'palm'), ('n_finger_stages', 'finger')):
+        count = getattr(model, name)
+        if not isinstance(count, numbers.Integral) or isinstance(count, bool) or count < 1:
+            raise ValueError(f'{name} must be a positive integer, got {count!r}')
+        stored = {key[len(prefix):].split('_', 1)[0] for key in arrays
+                  if key.startswith(prefix) and key[len(prefix):len(prefix) + 1].isdigit()}
+        if stored != {str(t) for t in range(count)}:
+            raise ValueError(f'{name} is {count}, but the file holds {prefix} stages '
+                             f'{sorted(stored, key=int)}')
+    for name in ('init_rotation_deg', 'init_translation_mm', 'init_scale'):
+        value = getattr(model, name)
+        if (not isinstance(value, numbers.Real) or isinstance(value, bool)
+                or not math.isfinite(value) or value < 0):
+            raise ValueError(f'{name} must be a finite number >= 0, got {value!r}')

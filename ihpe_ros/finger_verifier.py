@@ -20,6 +20,7 @@ manifest like every other model. The paper has no such step; it is measured in t
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any, Callable, Iterable
@@ -227,11 +228,16 @@ class FingerVerifier:
             known = {f.name for f in fields(FingerParams)}
             params = {k: (tuple(v) if isinstance(v, list) else v)
                       for k, v in manifest['candidate_params'].items() if k in known}
-            verifier = cls(forest=forest, columns=columns,
-                           threshold=float(manifest['threshold']),
-                           candidate_params=FingerParams(**params),
-                           match_mm=float(manifest['match_mm']), manifest=manifest)
-            return verifier
+            threshold, match_mm = float(manifest['threshold']), float(manifest['match_mm'])
+            if not 0.0 <= threshold <= 1.0:
+                raise ValueError(f'threshold must be a probability in [0, 1], got '
+                                 f'{manifest["threshold"]!r}')
+            if not (math.isfinite(match_mm) and match_mm > 0):
+                raise ValueError(f'match_mm must be a positive number, got '
+                                 f'{manifest["match_mm"]!r}')
+            return cls(forest=forest, columns=columns, threshold=threshold,
+                       candidate_params=FingerParams(**params), match_mm=match_mm,
+                       manifest=manifest)
 
 
 def verifier_samples(frames: Iterable[Any], pipeline: Callable[[Any], tuple | None],

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import numbers
 from dataclasses import dataclass
 
 import cv2
@@ -104,6 +105,46 @@ class FingerParams:
     max_fingers: int = 5
     bridge_gap_px: int = 2
     bridge_min_piece_mm2: float = 50.0
+
+    def __post_init__(self) -> None:
+        for name in ('tip_min_dist_r', 'tip_min_dist_mm', 'curvature_step_mm', 'nms_arc_mm',
+                     'max_finger_arc_mm', 'min_finger_length_mm', 'min_finger_width_mm',
+                     'max_finger_width_mm', 'root_extension', 'root_radius_r',
+                     'bridge_min_piece_mm2'):
+            value = getattr(self, name)
+            if not _is_real(value) or not 0 <= value < _MAX_PARAM:
+                raise ValueError(f'FingerParams.{name} must be a finite number >= 0, got '
+                                 f'{value!r}')
+        if not self.curvature_step_mm > 0 or not self.max_finger_width_mm > 0:
+            raise ValueError('FingerParams.curvature_step_mm and max_finger_width_mm must be '
+                             'positive')
+        if not _is_real(self.max_tip_angle_deg) or not 0 < self.max_tip_angle_deg <= 180:
+            raise ValueError(f'FingerParams.max_tip_angle_deg must be in (0, 180], got '
+                             f'{self.max_tip_angle_deg!r}')
+        if not _is_real(self.forearm_max_cos) or not -1 <= self.forearm_max_cos <= 1:
+            raise ValueError(f'FingerParams.forearm_max_cos must be in [-1, 1], got '
+                             f'{self.forearm_max_cos!r}')
+        for name, top in (('depth_window_px', 64), ('max_fingers', 32), ('bridge_gap_px', 16)):
+            value = getattr(self, name)
+            if not isinstance(value, numbers.Integral) or isinstance(value, bool) or not (
+                    0 <= value <= top):
+                raise ValueError(f'FingerParams.{name} must be an integer from 0 to {top}, got '
+                                 f'{value!r}')
+        fractions = tuple(self.segment_fractions)
+        if (len(fractions) != 3 or not all(_is_real(f) and f > 0 for f in fractions)
+                or abs(sum(fractions) - 1.0) > 1e-3):
+            raise ValueError(f'FingerParams.segment_fractions must be 3 positive fractions '
+                             f'summing to 1, got {self.segment_fractions!r}')
+
+
+#: Upper bound of FingerParams' lengths and ratios (far above any sensible value).
+_MAX_PARAM = 1e4
+
+
+def _is_real(value: object) -> bool:
+    """Whether ``value`` is a finite real number (not a bool)."""
+    return (isinstance(value, numbers.Real) and not isinstance(value, bool)
+            and math.isfinite(value))
 
 
 def bridge_dropout_gaps(mask: np.ndarray, depth_mm: np.ndarray, gap_px: int,

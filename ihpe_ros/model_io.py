@@ -247,7 +247,8 @@ def _read_npz(npz_path: Path) -> dict[str, np.ndarray]:
     Raises
     ------
     ModelFileError
-        Not a zip archive, truncated, a member fails its CRC, or an array would need pickle.
+        Not a zip archive, truncated, a member fails its CRC or is not a ``.npy`` array, an
+        array would need pickle, or one declares a shape too large for memory.
     """
     arrays: dict[str, np.ndarray] = {}
     try:
@@ -258,10 +259,18 @@ def _read_npz(npz_path: Path) -> dict[str, np.ndarray]:
                                  '.npz archive')
         with loaded as archive:
             for key in archive.files:
-                arrays[key] = archive[key]
+                value = archive[key]
+                if not isinstance(value, np.ndarray):
+                    # (NpzFile returns the raw bytes of a member that is not a .npy file.)
+                    raise ModelFileError(f'model file {str(npz_path)!r}: member {key!r} is not '
+                                         'a .npy array')
+                arrays[key] = value
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as err:
         raise ModelFileError(f'model file {str(npz_path)!r} cannot be read as an .npz archive: '
                              f'{err}') from err
+    except MemoryError as err:
+        raise ModelFileError(f'model file {str(npz_path)!r} declares an array too large to '
+                             f'load: {err}') from err
     return arrays
 
 
@@ -385,10 +394,11 @@ def load_model(path: str | Path, kind: str | None = None, name: str = 'model',
 
 @contextmanager
 def inconsistent_model(what: str, directory: str | Path) -> Iterator[None]:
-    """Turn a ``KeyError``, ``TypeError`` or ``ValueError`` raised while building a model from
+    """Turn a ``KeyError``, ``TypeError``, ``ValueError``, ``AttributeError`` or ``IndexError``
+    raised while building a model from
     what :func:`load_model` read into a :class:`~ihpe_ros.errors.ModelFileError` naming ``what``
     (e.g. ``'voting model'``) and the folder."""
     try:
         yield
-    except (KeyError, TypeError, ValueError) as err:
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError) as err:
         raise ModelFileError(f'{what} in {str(directory)!r} is inconsistent: {err}') from err

@@ -25,7 +25,7 @@ from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
 from ihpe_ros.bagio import BagMessage, BagSource, SafeWriter, check_new_bag, find_topic
-from ihpe_ros.errors import BagError
+from ihpe_ros.errors import BagError, IhpeError
 
 if TYPE_CHECKING:
     from ihpe_ros.ros.node_core import TrackerCore
@@ -104,7 +104,10 @@ class ReplaySummary:
 
 class _Overlays:
     def __init__(self, folder: Path, fps: float = 30.0) -> None:
-        folder.mkdir(parents=True, exist_ok=True)
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as err:      # (a file of that name, no permission)
+            raise IhpeError(f'cannot make the overlay folder {str(folder)!r}: {err}') from err
         self.folder, self.fps = folder, fps
         self.count = 0
         self._video: Any = None
@@ -230,6 +233,8 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
     bag, output = Path(bag), Path(output)
     # Before any work: the models are not loaded nor the overlay folder made for nothing.
     check_new_bag(output, storage)
+    if overlay_dir is not None and Path(overlay_dir).exists() and not Path(overlay_dir).is_dir():
+        raise IhpeError(f'--overlay {str(overlay_dir)!r} exists and is not a folder')
     if not diagnostics_period_s > 0:
         raise ValueError(f'diagnostics_period_s must be positive, got {diagnostics_period_s!r}')
     start = time.perf_counter()

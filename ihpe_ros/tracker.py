@@ -373,6 +373,9 @@ class HandTracker:
         if depth_mm.shape != (intrinsics.height, intrinsics.width):
             return None, (f'image is {depth_mm.shape[1]}x{depth_mm.shape[0]} but the camera '
                           f'info says {intrinsics.width}x{intrinsics.height}')
+        problem = intrinsics.principal_point_problem()
+        if problem:
+            return None, problem
         factor = config.decimation_for(intrinsics)
         if factor > 1:
             depth_mm, intrinsics = decimate(depth_mm, intrinsics, factor)

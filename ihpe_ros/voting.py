@@ -545,9 +545,9 @@ class VotingForest:
             if model.forest_.n_outputs != 3:
                 raise ValueError(f'the forest has {model.forest_.n_outputs} outputs, expected 3')
             model._node_table()     # build the traversal table now, not on the first frame
-        training = manifest.get('training', {})
-        model.n_training_samples_ = training.get('samples', 0)
-        model.n_training_frames_ = training.get('frames', 0)
+            training = manifest.get('training', {})
+            model.n_training_samples_ = training.get('samples', 0)
+            model.n_training_frames_ = training.get('frames', 0)
         model.manifest_ = manifest
         return model
 

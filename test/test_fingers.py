@@ -604,3 +604,18 @@ def test_hand_crop_is_the_mask_box_grown_by_one_pixel_within_the_image(rows, col
     np.testing.assert_array_equal(m, mask[v0:v1, u0:u1])
     np.testing.assert_array_equal(d, depth[v0:v1, u0:u1])
     assert m.flags.c_contiguous and d.dtype == np.float32
+
+
+@pytest.mark.parametrize('change', [
+    {'curvature_step_mm': float('nan')}, {'curvature_step_mm': 0.0}, {'tip_min_dist_mm': -1.0},
+    {'max_tip_angle_deg': 0.0}, {'max_tip_angle_deg': 200.0}, {'forearm_max_cos': 1.5},
+    {'bridge_gap_px': 2.5}, {'bridge_gap_px': True}, {'depth_window_px': 10**9},
+    {'max_fingers': -1}, {'segment_fractions': (1.0,)}, {'segment_fractions': (0.5, 0.5, 0.5)},
+    {'min_finger_length_mm': float('inf')}, {'nms_arc_mm': '20'},
+])
+def test_finger_params_refuse_values_the_detector_cannot_use(change):
+    # (They would raise on every frame, or allocate without bound, inside the detector.)
+    with pytest.raises(ValueError, match='FingerParams'):
+        FingerParams(**change)
+    assert FingerParams(bridge_gap_px=0, max_fingers=8, segment_fractions=(0.4, 0.35, 0.25))
+

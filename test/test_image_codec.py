@@ -148,6 +148,16 @@ def test_camera_info_bad_k(k):
         intrinsics_from_camera_info(_info(k))
 
 
+@pytest.mark.parametrize('cx, cy', [(1e39, 240), (-700, 240), (320, 1e12), (2000, 240)])
+def test_camera_info_with_a_principal_point_far_off_the_image(cx, cy):
+    # (1e39 overflows float32: the tracker would index with NaN; 1e12 puts the joints far off
+    # the image.) A wrong calibration is an IntrinsicsError, counted as a camera_info rejection.
+    with pytest.raises(IntrinsicsError, match='principal point'):
+        intrinsics_from_camera_info(_info([380, 0, cx, 0, 381, cy, 0, 0, 1]))
+    intr = intrinsics_from_camera_info(_info([380, 0, -600, 0, 381, 900, 0, 0, 1]))
+    assert (intr.cx, intr.cy) == (-600, 900)          # within the image grown by its size
+
+
 @pytest.mark.parametrize('change', [{'fx': '380'}, {'fy': None}, {'cx': True},
                                     {'width': '640'}, {'width': None}, {'height': float('nan')},
                                     {'width': float('inf')}, {'width': 640.5}, {'height': True}])
@@ -240,7 +250,9 @@ def test_a_stream_scaled_by_up_to_16_either_way_gets_the_calibrated_camera():
     model = camera_model_from_camera_info(_window_info())                 # 640x480
     assert model.for_image(40, 30) == model.calibrated.scaled(1 / 16)
     assert model.for_image(32, 24) is None                                # 1/20
-    small = camera_model_from_camera_info(_window_info(width=40, height=30))
+    info = _window_info(width=40, height=30)
+    info.k = np.array([23.75, 0, 19.5, 0, 23.8, 14.5, 0, 0, 1])      # the 640x480 camera / 16
+    small = camera_model_from_camera_info(info)
     assert small.for_image(640, 480) == small.calibrated.scaled(16)
     assert small.for_image(680, 510) is None                              # 17 times
 

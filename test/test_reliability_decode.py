@@ -227,27 +227,34 @@ def camera_windows(draw):
                              st.sampled_from([True, 2.0, -1]))) for _ in range(2))
     roi = SimpleNamespace(x_offset=kind(x0), y_offset=kind(y0), width=kind(w), height=kind(h),
                           do_rectify=draw(st.booleans()))
-    k = [50.0, 0, draw(st.floats(-10, 70)), 0, 52.0, draw(st.floats(-10, 50)), 0, 0, 1]
+    # (A principal point within the image grown by its size: others are refused outright.)
+    k = [50.0, 0, draw(st.floats(-width, 2 * width)), 0, 52.0,
+         draw(st.floats(-height, 2 * height)), 0, 0, 1]
     return SimpleNamespace(k=k, p=[0.0] * 12, width=width, height=height, binning_x=bx,
                            binning_y=by, roi=roi)
 
 
-def _usable(values, size):
+def _camera(values, size):
+    """(fx, fy, cx, cy) of a K (size 9) or P (12), or None when not usable."""
     try:
         m = np.asarray(values, dtype=np.float64).reshape(-1)
     except (TypeError, ValueError):
-        return False
+        return None
     if m.size != size:
-        return False
+        return None
     s = 3 if size == 9 else 4
     fx, cx, fy, cy = m[0], m[2], m[s + 1], m[s + 2]
-    return all(math.isfinite(v) for v in (fx, fy, cx, cy)) and fx > 0 and fy > 0
+    ok = all(math.isfinite(v) for v in (fx, fy, cx, cy)) and fx > 0 and fy > 0
+    return (fx, fy, cx, cy) if ok else None
 
 
 @SETTINGS
 @given(info=camera_infos())
 def test_camera_info_with_zeros_or_nan_in_k(info):
-    usable = (_usable(info.k, 9) or _usable(info.p, 12)) and info.width > 0 and info.height > 0
+    camera = _camera(info.p, 12) or _camera(info.k, 9)        # P first, as the node reads it
+    w, h = info.width, info.height
+    usable = (camera is not None and w > 0 and h > 0
+              and -w <= camera[2] <= 2 * w and -h <= camera[3] <= 2 * h)
     INFO_SEEN['usable' if usable else 'rejected'] += 1
     event('camera_info usable' if usable else 'camera_info rejected')
     if usable:

@@ -215,3 +215,86 @@ def test_model_dir_is_a_file_or_missing(tmp_path):
     (tmp_path / 'file').write_text('x')
     with pytest.raises(ModelFileError, match='is not a folder'):
         HandTracker(tmp_path / 'file')
+
+
+def _edit_manifest(path, edit):
+    manifest = json.loads(path.read_text())
+    edit(manifest)
+    path.write_text(json.dumps(manifest))
+
+
+def _set(keys, value):
+    def edit(manifest):
+        node = manifest
+        for key in keys[:-1]:
+            node = node[key]
+        node[keys[-1]] = value
+    return edit
+
+
+@pytest.mark.parametrize('keys, value', [
+    (('mean_palm_length_mm',), float('nan')),      # (json writes NaN; Python reads it back)
+    (('mean_palm_length_mm',), 0.0),
+    (('params', 'n_palm_stages'), 1),              # the file holds 3 palm stages
+    (('params', 'n_palm_stages'), 0),
+    (('params', 'n_finger_stages'), 0),
+    (('params', 'n_finger_stages'), 7),
+    (('params', 'n_palm_stages'), 2.5),
+    (('params', 'init_scale'), -1.0),
+    (('params',), None),
+])
+def test_cascade_manifest_values_that_do_not_fit_its_arrays(models, keys, value):
+    """A hand-edited manifest (its sha256 covers the archive only) is refused at load, not
+    loaded to give other poses or to fail on every frame."""
+    _edit_manifest(models / 'cascade.json', _set(keys, value))
+    with pytest.raises(ModelFileError, match='cascade'):
+        CascadedHandRegressor.load(models)
+
+
+@pytest.mark.parametrize('keys, value', [(('params',), None), (('training',), None),
+                                         (('training',), [1, 2])])
+def test_voting_manifest_with_null_sections(models, keys, value):
+    _edit_manifest(models / 'voting.json', _set(keys, value))
+    with pytest.raises(ModelFileError, match='voting'):
+        VotingForest.load(models)
+
+
+@pytest.mark.parametrize('name', NAMES)
+def test_an_archive_member_that_is_not_a_npy_array(models, name):
+    import zipfile
+
+    npz, path = models / f'{name}.npz', models / f'{name}.json'
+    with zipfile.ZipFile(npz, 'a') as archive:
+        archive.writestr('notes.txt', b'not an array')
+    _edit_manifest(path, lambda m: m['arrays'].update(notes={'shape': [], 'dtype': '<f4'}))
+    _reseal(path, npz)
+    with pytest.raises(ModelFileError, match=r"member 'notes.txt' is not a \.npy array"):
+        load_all(models)
+
+
+@pytest.fixture
+def shipped_verifier(tmp_path):
+    from ihpe_ros.resources import models_dir
+
+    folder = tmp_path / 'verifier'
+    folder.mkdir()
+    for suffix in ('npz', 'json'):
+        shutil.copy(models_dir() / f'finger_verifier.{suffix}', folder)
+    return folder
+
+
+@pytest.mark.parametrize('keys, value', [
+    (('threshold',), -1.0), (('threshold',), 2.0), (('threshold',), float('nan')),
+    (('match_mm',), 0.0), (('candidate_params',), None),
+    (('candidate_params', 'curvature_step_mm'), float('nan')),
+    (('candidate_params', 'bridge_gap_px'), 2.5),
+    (('candidate_params', 'segment_fractions'), [1.0]),
+    (('candidate_params', 'depth_window_px'), 10**9),
+])
+def test_finger_verifier_manifest_values(shipped_verifier, keys, value):
+    from ihpe_ros.finger_verifier import FingerVerifier
+
+    FingerVerifier.load(shipped_verifier)           # intact: loads
+    _edit_manifest(shipped_verifier / 'finger_verifier.json', _set(keys, value))
+    with pytest.raises(ModelFileError, match='finger verifier'):
+        FingerVerifier.load(shipped_verifier)

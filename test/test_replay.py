@@ -17,7 +17,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer  # noqa: E402
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore  # noqa: E402
 
 from ihpe_ros.bagio import BagSource, SafeWriter, find_topic  # noqa: E402
-from ihpe_ros.errors import BagError  # noqa: E402
+from ihpe_ros.errors import BagError, IhpeError  # noqa: E402
 from ihpe_ros.replay import replay_bag  # noqa: E402
 from ihpe_ros.ros.image_codec import encode_depth  # noqa: E402
 from ihpe_ros.ros.messages import RosbagsFactory  # noqa: E402
@@ -174,6 +174,10 @@ def test_output_must_not_exist_and_topics_by_type(tmp_path):
         assert not (tmp_path / 'ov').exists()
     with pytest.raises(ValueError, match='diagnostics_period_s must be positive'):
         replay_bag(bag, tmp_path / 'o6', tracker=BlobTracker(), diagnostics_period_s=0)
+    (tmp_path / 'a_file').write_text('x')
+    with pytest.raises(IhpeError, match='exists and is not a folder'):
+        replay_bag(bag, tmp_path / 'o7', tracker=BlobTracker(), overlay_dir=tmp_path / 'a_file')
+    assert not (tmp_path / 'o7').exists()
 
 
 def test_safe_writer_finalises_on_interrupt(tmp_path):

@@ -89,6 +89,12 @@ def test_track_msra_bin_uses_the_msra_camera(tmp_path, test_frames, capsys):
     ('png_as_bin', 'is a PNG, not an MSRA15 .bin file'),
     ('eight_bit', 'single-channel 16-bit PNG'),
     ('no_camera', 'give --fx --fy --cx --cy'),
+    ('far_principal_point', 'principal point'),
+    ('scale_of_a_bin', '--depth-scale applies to png16 images only'),
+    ('infinite_scale', '--depth-scale must be a positive number'),
+    ('json_in_no_folder', 'does not exist'),
+    ('overlay_of_no_image_kind', 'give a .png file'),
+    ('overlay_in_no_folder', 'does not exist'),
 ])
 def test_track_mistakes_give_a_clear_error(tmp_path, capsys, mistake, message):
     png = tmp_path / 'd.png'
@@ -96,8 +102,18 @@ def test_track_mistakes_give_a_clear_error(tmp_path, capsys, mistake, message):
     args = {'missing': [str(tmp_path / 'nope.png')],
             'png_as_bin': [str(png), '--format', 'msra-bin'],
             'eight_bit': [str(tmp_path / 'e.png')],
-            'no_camera': [str(png)]}[mistake]
+            'no_camera': [str(png)],
+            'far_principal_point': [str(png), '--fx', '385', '--fy', '385', '--cx', '1e39',
+                                    '--cy', '240'],
+            'scale_of_a_bin': [str(tmp_path / 'd.bin'), '--depth-scale', '10'],
+            'infinite_scale': [str(png), '--depth-scale', 'inf'],
+            'json_in_no_folder': [str(png), '--json', str(tmp_path / 'no' / 'o.json')],
+            'overlay_of_no_image_kind': [str(png), '--overlay', str(tmp_path / 'o.txt')],
+            'overlay_in_no_folder': [str(png), '--overlay', str(tmp_path / 'no' / 'o.png')],
+            }[mistake]
+    write_msra_bin(tmp_path / 'd.bin', np.full((240, 320), 500, np.float32))
     cv2.imwrite(str(tmp_path / 'e.png'), np.zeros((240, 320), np.uint8))
     code = main(['track', *args])
     assert code != 0
     assert message in capsys.readouterr().err
+    assert not list(tmp_path.glob('o.*'))

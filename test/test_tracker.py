@@ -222,3 +222,12 @@ def test_640x480_frames_are_tracked_at_half_resolution_with_a_full_mask(tracker)
     assert result.hand, result.reason
     assert result.mask.shape == frame.depth_mm.shape
     assert (result.mask & frame.mask).sum() > 0.5 * frame.mask.sum()
+
+
+@pytest.mark.parametrize('cx', [1e39, 1e12, -1000.0])
+def test_a_principal_point_far_off_the_image_is_no_hand_with_the_reason(cx):
+    tracker = HandTracker()
+    depth = np.full((240, 320), 600.0, np.float32)
+    result = tracker.track_mm(depth, Intrinsics(241.42, 241.42, cx, 120.0, 320, 240))
+    assert not result.hand and 'principal point' in result.reason
+

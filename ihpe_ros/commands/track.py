@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 
 HELP = 'track the hand in one depth image file and print (or save) the joints'
@@ -49,6 +50,9 @@ def load_depth_image(path: str, image_format: str | None, depth_scale: float):
         raise ImageDecodeError(f'{path!r} does not exist or is not a file')
     if image_format is None:
         image_format = 'msra-bin' if path.lower().endswith('.bin') else 'png16'
+    if image_format != 'png16' and depth_scale != 1.0:
+        raise ImageDecodeError(f'--depth-scale applies to png16 images only; {image_format} '
+                               f'files hold depth in mm')
     if image_format == 'msra-bin':
         with open(path, 'rb') as stream:
             magic = stream.read(8)
@@ -77,7 +81,11 @@ def intrinsics_for(args: argparse.Namespace, image_format: str, width: int, heig
 
     given = [args.fx, args.fy, args.cx, args.cy]
     if all(v is not None for v in given):
-        return Intrinsics(args.fx, args.fy, args.cx, args.cy, width, height)
+        camera = Intrinsics(args.fx, args.fy, args.cx, args.cy, width, height)
+        problem = camera.principal_point_problem()
+        if problem:
+            raise IntrinsicsError(f'--cx/--cy: {problem}')
+        return camera
     if any(v is not None for v in given):
         raise IntrinsicsError('give all of --fx --fy --cx --cy, or none')
     if image_format == 'nyu' and (width, height) == (640, 480):
@@ -109,10 +117,12 @@ def run(args: argparse.Namespace) -> int:
     import cv2
     import numpy as np
 
+    from ihpe_ros.errors import IhpeError
     from ihpe_ros.joints import FINGER_NAMES, FINGERTIPS
     from ihpe_ros.overlay import render_overlay
     from ihpe_ros.tracker import HandTracker
 
+    check_outputs(args)
     depth_mm, image_format = load_depth_image(args.image, args.format, args.depth_scale)
     intrinsics = intrinsics_for(args, image_format, depth_mm.shape[1], depth_mm.shape[0])
     tracker = HandTracker(args.models)
@@ -135,8 +145,32 @@ def run(args: argparse.Namespace) -> int:
                   f'after --depth-scale {args.depth_scale:g}; the tracker looks for a hand at '
                   f'{near:.0f} to {far:.0f} mm' + (' (is the scale right?)' if outside else ''))
     if args.json:
-        with open(args.json, 'w', encoding='utf-8') as stream:
-            json.dump(result_to_json(result), stream, indent=1)
-    if args.overlay:
-        cv2.imwrite(args.overlay, render_overlay(depth_mm, result, intrinsics))
+        try:
+            with open(args.json, 'w', encoding='utf-8') as stream:
+                json.dump(result_to_json(result), stream, indent=1)
+        except OSError as err:
+            raise IhpeError(f'cannot write --json {args.json!r}: {err}') from err
+    if args.overlay and not cv2.imwrite(args.overlay, render_overlay(depth_mm, result,
+                                                                     intrinsics)):
+        raise IhpeError(f'cannot write --overlay {args.overlay!r}')
     return 0
+
+
+def check_outputs(args: argparse.Namespace) -> None:
+    """Refuse output paths that cannot be written, before any work (IhpeError)."""
+    import cv2
+
+    from ihpe_ros.errors import IhpeError
+
+    for flag, path in (('--json', args.json), ('--overlay', args.overlay)):
+        if path is None:
+            continue
+        folder = os.path.dirname(os.path.abspath(path))
+        if not os.path.isdir(folder) or os.path.isdir(path):
+            raise IhpeError(f'{flag} {path!r}: ' + ('is a folder' if os.path.isdir(path) else
+                                                    f'its folder {folder!r} does not exist'))
+    if args.overlay is not None and not cv2.haveImageWriter(args.overlay):
+        raise IhpeError(f'--overlay {args.overlay!r}: OpenCV writes no image of that kind; '
+                        'give a .png file')
+    if not (math.isfinite(args.depth_scale) and args.depth_scale > 0):
+        raise IhpeError(f'--depth-scale must be a positive number, got {args.depth_scale!r}')

@@ -85,7 +85,7 @@ def read_msra_bin(path: str | Path) -> tuple[np.ndarray, tuple[int, int, int, in
     if len(data) < 24:
         raise DatasetFormatError(f'{path}: expected a 24-byte header, file has {len(data)} bytes')
     width, height, left, top, right, bottom = (int(v) for v in np.frombuffer(data, _HEADER, 6))
-    if not (0 < width <= 10000 and 0 < height <= 10000 and 0 <= left <= right <= width
+    if not (0 < width <= 4096 and 0 < height <= 4096 and 0 <= left <= right <= width
             and 0 <= top <= bottom <= height):
         raise DatasetFormatError(
             f'{path}: bad header width, height, left, top, right, bottom = '

@@ -387,7 +387,9 @@ def camera_model_from_camera_info(info: object, image_size: tuple[int, int] | No
     ------
     IntrinsicsError
         When neither ``P`` nor ``K`` holds positive finite focal lengths and a finite principal
-        point, or the image size is unknown.
+        point, the principal point lies far outside the image
+        (:meth:`~ihpe_ros.camera.Intrinsics.principal_point_problem`), or the image size is
+        unknown.
     """
     params = _camera_matrix(getattr(info, 'p', None), 12)
     if params is None:
@@ -403,6 +405,9 @@ def camera_model_from_camera_info(info: object, image_size: tuple[int, int] | No
         raise IntrinsicsError(f'CameraInfo has no image size: {width}x{height}')
     fx, fy, cx, cy = params
     calibrated = Intrinsics(fx, fy, cx, cy, width, height)
+    problem = calibrated.principal_point_problem()
+    if problem:
+        raise IntrinsicsError(f'CameraInfo: {problem}')
     try:
         window = _window(info, calibrated)
     except IntrinsicsError as err:
