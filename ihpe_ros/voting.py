@@ -429,87 +429,34 @@ class VotingForest:
         their order as :meth:`CompactForest.leaf_mean` does, so the outputs are the same.
         With ``feature_image`` None, the crop is made from ``source = (depth_mm, mask)`` by
         :func:`~ihpe_ros.features.prepare_feature_image` (the same values, only where read).
+
+        Parameters
+        ----------
+        feature_image, source, focal_px : see :meth:`predict_offsets`.
+        pixels_uv : ndarray of shape (N, 2), int
+            The voters' pixels, N > 0.
+        depth_at_pixels : ndarray of shape (N,), float32, mm
+
+        Returns
+        -------
+        ndarray of shape (N, 3), float32, mm
         """
         forest = self.forest_
         steps, probes, values, roots, old_ids, reach_mm = self._node_table()
-        n, n_trees = len(pixels_uv), forest.n_trees
-        h, w = (feature_image if feature_image is not None else source[0]).shape
-        scale = (np.float32(focal_px) / np.maximum(depth_at_pixels, 1.0)).astype(np.float32)
-        u0 = pixels_uv[:, 0].astype(np.float32)
-        v0 = pixels_uv[:, 1].astype(np.float32)
-        # Crop [ulo, uhi] x [vlo, vhi] (inclusive): every probe lands inside it.
-        margin = int(np.ceil(reach_mm * float(scale.max()))) + 2
-        ulo, uhi = int(np.floor(u0.min())) - margin, int(np.ceil(u0.max())) + margin
-        vlo, vhi = int(np.floor(v0.min())) - margin, int(np.ceil(v0.max())) + margin
-        clip = (uhi - ulo + 1) * (vhi - vlo + 1) > 4 * (h + 2) * (w + 2)
-        if clip:
-            # Very near voters (huge probe reach): clip reads into a one-pixel border instead.
-            ulo, vlo, uhi, vhi = -1, -1, w, h
-        wc, hc = uhi - ulo + 1, vhi - vlo + 1
-        crop = np.full((hc, wc), np.float32(BACKGROUND_MM), dtype=np.float32)
-        iu0, iu1, iv0, iv1 = max(ulo, 0), min(uhi + 1, w), max(vlo, 0), min(vhi + 1, h)
-        if iu1 > iu0 and iv1 > iv0:
-            if feature_image is not None:
-                inner = feature_image[iv0:iv1, iu0:iu1]
-            else:
-                inner = prepare_feature_image(source[0][iv0:iv1, iu0:iu1],
-                                              source[1][iv0:iv1, iu0:iu1])
-            crop[iv0 - vlo:iv1 - vlo, iu0 - ulo:iu1 - ulo] = inner
-        flat = crop.reshape(-1)
-        # (u, v) -> u + v * wc - origin, exact in float32 (integers below 2**24).
-        to_index = np.array([1.0, wc], dtype=np.float32)
-        origin = np.float32(vlo * wc + ulo)
-
-        # Lanes tree-major: lane t * n + i is voter i in tree t.
-        k = n * n_trees
-        per_voter = np.empty((n, 4), dtype=np.float32)
-        per_voter[:] = scale[:, None]
-        s = np.tile(per_voter, (n_trees, 1))                               # (K, 4)
-        per_voter[:, 0::2] = u0[:, None]
-        per_voter[:, 1::2] = v0[:, None]
-        base = np.tile(per_voter, (n_trees, 1))                            # (K, 4)
-        high = np.array([w, h, w, h], np.float32)
-        node = np.repeat(roots, n)
-        step = np.empty((k, 4), dtype=np.int32)
-        threshold = step[:, 0].view(np.float32)
-        left = step[:, 1]
-        pair = step[:, 2]
-        probe = np.empty((k, 4), dtype=np.float32)
-        pairs = probe.reshape(2 * k, 2)
-        index = np.empty(2 * k, dtype=np.float32)
-        flat_index = np.empty(2 * k, dtype=np.intp)
-        reads = np.empty(2 * k, dtype=np.float32)
-        feature = np.empty(k, dtype=np.float32)
-        go_right = np.empty(k, dtype=bool)
-        for _ in range(forest.max_depth):
-            steps.take(node, axis=0, out=step, mode='clip')                # (K, 4)
-            probes.take(pair, axis=0, out=probe, mode='clip')
-            probe *= s
-            probe += base
-            probe += np.float32(0.5)
-            np.floor(probe, out=probe)
-            if clip:
-                np.maximum(probe, np.float32(-1.0), out=probe)
-                np.minimum(probe, high, out=probe)
-            np.matmul(pairs, to_index, out=index)                          # (2K,)
-            index -= origin
-            flat_index[:] = index
-            flat.take(flat_index, out=reads, mode='clip')
-            np.subtract(reads[0::2], reads[1::2], out=feature)
-            np.greater(feature, threshold, out=go_right)
-            np.add(left, go_right, out=node)
-        steps.take(node, axis=0, out=step, mode='clip')
-        if k and int(step[:, 3].min()) == 0:
-            raise ValueError(f'a traversal of {forest.max_depth} levels ended on an inner node: '
-                             'the forest is deeper than its recorded max_depth')
+        shape = (feature_image if feature_image is not None else source[0]).shape
+        u = pixels_uv[:, 0].astype(np.float32)
+        v = pixels_uv[:, 1].astype(np.float32)
+        px_per_mm = (np.float32(focal_px) / np.maximum(depth_at_pixels, 1.0)).astype(np.float32)
+        box, clip = _probe_box(u, v, px_per_mm, reach_mm, shape)
+        crop = _bordered_crop(feature_image, source, box)
+        lane_px_per_mm, lane_pixels = _lanes(u, v, px_per_mm, forest.n_trees)
+        leaf = _walk_to_leaves(steps, probes, roots, lane_px_per_mm, lane_pixels, crop, box,
+                               clip, forest.max_depth)
         if values is None:
-            return forest.leaf_mean(old_ids.take(node.reshape(n_trees, n).T.reshape(-1)), n)
-        # The mean of the trees in their order, as CompactForest.leaf_mean computes it.
-        leaf = values.take(node, axis=0).reshape(n_trees, n, values.shape[1])
-        total = leaf[0].copy()
-        for tree in range(1, n_trees):
-            total += leaf[tree]
-        return total / np.float32(n_trees)
+            n = len(pixels_uv)
+            sample_major = leaf.reshape(forest.n_trees, n).T.reshape(-1)       # leaf_mean's order
+            return forest.leaf_mean(old_ids.take(sample_major), n)
+        return _mean_over_trees(values, leaf, forest.n_trees)
 
     def save(self, directory: str | Path, extra_manifest: dict | None = None) -> tuple[Path, Path]:
         """Write ``voting.npz`` and ``voting.json`` into ``directory``."""
@@ -574,6 +521,213 @@ def _level_order_table(forest: CompactForest, offsets: np.ndarray) -> tuple:
     # The forest's node ids are needed only to average through CompactForest.leaf_mean.
     old_ids = old_ids.astype(np.int32) if values is None else None
     return steps, probes, values, new_roots, old_ids, reach
+
+
+def _probe_box(u: np.ndarray, v: np.ndarray, px_per_mm: np.ndarray, reach_mm: float,
+               shape: tuple[int, int]) -> tuple[tuple[int, int, int, int], bool]:
+    """The box of pixels the voters' probes can land on.
+
+    A probe lies at most ``reach_mm * px_per_mm`` pixels from its voter along u and v, so the
+    voters' bounding box widened by that (plus 2 for the rounding) holds every probe. When that
+    box would cover more than four times the image, the voters are very near (huge probe reach):
+    the box is then the image with a one-pixel border, and the probes are clipped into it.
+
+    Parameters
+    ----------
+    u, v : ndarray of shape (N,), float32
+        The voters' pixel columns and rows, N > 0.
+    px_per_mm : ndarray of shape (N,), float32
+        Pixels per mm at each voter's depth (focal length / depth).
+    reach_mm : float
+        Largest absolute offset component, mm.
+    shape : (H, W)
+        The image's size, pixels.
+
+    Returns
+    -------
+    box : (ulo, vlo, uhi, vhi), int
+        First and last column and row of the box (inclusive), in image pixels; may reach past
+        the image. ``(-1, -1, W, H)`` when ``clip``.
+    clip : bool
+        Whether the probes must be clipped into the box.
+    """
+    h, w = shape
+    margin = int(np.ceil(reach_mm * float(px_per_mm.max()))) + 2
+    ulo, uhi = int(np.floor(u.min())) - margin, int(np.ceil(u.max())) + margin
+    vlo, vhi = int(np.floor(v.min())) - margin, int(np.ceil(v.max())) + margin
+    if (uhi - ulo + 1) * (vhi - vlo + 1) > 4 * (h + 2) * (w + 2):
+        return (-1, -1, w, h), True
+    return (ulo, vlo, uhi, vhi), False
+
+
+def _bordered_crop(feature_image: np.ndarray | None,
+                   source: tuple[np.ndarray, np.ndarray] | None,
+                   box: tuple[int, int, int, int]) -> np.ndarray:
+    """The feature image over a box, :data:`BACKGROUND_MM` where the box leaves the image.
+
+    Parameters
+    ----------
+    feature_image : ndarray of shape (H, W), float32, or None
+        From :func:`prepare_feature_image`; None to make the part inside the box from
+        ``source``.
+    source : (depth_mm, mask), optional
+        The depth image (mm) and hand mask, (H, W) each; used without ``feature_image``.
+    box : (ulo, vlo, uhi, vhi), int
+        From :func:`_probe_box`.
+
+    Returns
+    -------
+    ndarray of shape (vhi - vlo + 1, uhi - ulo + 1), float32, mm
+        Row ``r``, column ``c`` is the feature image at pixel ``(ulo + c, vlo + r)``.
+    """
+    ulo, vlo, uhi, vhi = box
+    h, w = (feature_image if feature_image is not None else source[0]).shape
+    crop = np.full((vhi - vlo + 1, uhi - ulo + 1), np.float32(BACKGROUND_MM), dtype=np.float32)
+    iu0, iu1, iv0, iv1 = max(ulo, 0), min(uhi + 1, w), max(vlo, 0), min(vhi + 1, h)
+    if iu1 > iu0 and iv1 > iv0:
+        if feature_image is not None:
+            inner = feature_image[iv0:iv1, iu0:iu1]
+        else:
+            inner = prepare_feature_image(source[0][iv0:iv1, iu0:iu1],
+                                          source[1][iv0:iv1, iu0:iu1])
+        crop[iv0 - vlo:iv1 - vlo, iu0 - ulo:iu1 - ulo] = inner
+    return crop
+
+
+def _lanes(u: np.ndarray, v: np.ndarray, px_per_mm: np.ndarray,
+           n_trees: int) -> tuple[np.ndarray, np.ndarray]:
+    """What places the probes of each (tree, voter) lane: its scale and its pixel, per column.
+
+    Lanes are tree-major: lane ``t * N + i`` is voter ``i`` in tree ``t`` (K = n_trees * N).
+    The four columns match a probe record ``(du1, dv1, du2, dv2)``, so a lane's probe pixels
+    are ``lane_pixels + offsets * lane_px_per_mm``.
+
+    Parameters
+    ----------
+    u, v : ndarray of shape (N,), float32
+        The voters' pixel columns and rows.
+    px_per_mm : ndarray of shape (N,), float32
+        Pixels per mm at each voter's depth.
+    n_trees : int
+
+    Returns
+    -------
+    lane_px_per_mm : ndarray of shape (K, 4), float32
+        The voter's ``px_per_mm`` in every column.
+    lane_pixels : ndarray of shape (K, 4), float32
+        The voter's ``(u, v, u, v)``.
+    """
+    per_voter = np.empty((u.size, 4), dtype=np.float32)
+    per_voter[:] = px_per_mm[:, None]
+    lane_px_per_mm = np.tile(per_voter, (n_trees, 1))
+    per_voter[:, 0::2] = u[:, None]
+    per_voter[:, 1::2] = v[:, None]
+    return lane_px_per_mm, np.tile(per_voter, (n_trees, 1))
+
+
+def _walk_to_leaves(steps: np.ndarray, probes: np.ndarray, roots: np.ndarray,
+                    lane_px_per_mm: np.ndarray, lane_pixels: np.ndarray, crop: np.ndarray,
+                    box: tuple[int, int, int, int], clip: bool, max_depth: int) -> np.ndarray:
+    """The leaf each (tree, voter) lane reaches, all lanes one level per step.
+
+    At each level a lane places its node's two probes at ``lane_pixels + offsets *
+    lane_px_per_mm``, rounds them to the nearest pixel (``x.5`` up, as
+    :func:`~ihpe_ros.features.read_feature_image` does, in float32), reads the crop there and
+    goes to ``left + (first - second > threshold)``; a leaf's threshold is above any feature and
+    its left child is itself, so finished lanes stay put.
+
+    Parameters
+    ----------
+    steps, probes, roots :
+        From :meth:`VotingForest._node_table`: ``(threshold, left, feature, leaf)`` per node,
+        ``(du1, dv1, du2, dv2)`` per offset pair (mm), the root of each tree.
+    lane_px_per_mm, lane_pixels : ndarray of shape (K, 4), float32
+        From :func:`_lanes` (K = n_trees * N, tree-major).
+    crop : ndarray of shape (Hc, Wc), float32, mm
+        From :func:`_bordered_crop` over ``box``; read in place of the feature image.
+    box : (ulo, vlo, uhi, vhi), int
+        The crop's first and last column and row, image pixels.
+    clip : bool
+        Clip the probes into ``box`` (every probe lands in it otherwise).
+    max_depth : int
+        Levels to walk: the forest's depth.
+
+    Returns
+    -------
+    ndarray of shape (K,), int32
+        New id of each lane's leaf.
+
+    Raises
+    ------
+    ValueError
+        If a lane is still on an inner node after ``max_depth`` levels.
+    """
+    ulo, vlo, uhi, vhi = box
+    wc = uhi - ulo + 1
+    flat = crop.reshape(-1)
+    # (u, v) -> u + v * wc - origin, exact in float32 (integers below 2**24).
+    to_index = np.array([1.0, wc], dtype=np.float32)
+    origin = np.float32(vlo * wc + ulo)
+    high = np.array([uhi, vhi, uhi, vhi], np.float32)          # with clip: (W, H, W, H)
+    k = lane_pixels.shape[0]
+    node = np.repeat(roots, k // roots.size)
+    # Scratch arrays, filled in place at every level: each lane's node record (and views of
+    # its fields), probe pixels, flat crop indices, reads and decisions.
+    step = np.empty((k, 4), dtype=np.int32)
+    threshold = step[:, 0].view(np.float32)
+    left = step[:, 1]
+    pair = step[:, 2]
+    probe = np.empty((k, 4), dtype=np.float32)
+    pairs = probe.reshape(2 * k, 2)
+    index = np.empty(2 * k, dtype=np.float32)
+    flat_index = np.empty(2 * k, dtype=np.intp)
+    reads = np.empty(2 * k, dtype=np.float32)
+    feature = np.empty(k, dtype=np.float32)
+    go_right = np.empty(k, dtype=bool)
+    for _ in range(max_depth):
+        steps.take(node, axis=0, out=step, mode='clip')                # (K, 4)
+        probes.take(pair, axis=0, out=probe, mode='clip')
+        probe *= lane_px_per_mm
+        probe += lane_pixels
+        probe += np.float32(0.5)
+        np.floor(probe, out=probe)
+        if clip:
+            np.maximum(probe, np.float32(-1.0), out=probe)              # the box's (-1, -1)
+            np.minimum(probe, high, out=probe)
+        np.matmul(pairs, to_index, out=index)                          # (2K,)
+        index -= origin
+        flat_index[:] = index
+        flat.take(flat_index, out=reads, mode='clip')
+        np.subtract(reads[0::2], reads[1::2], out=feature)
+        np.greater(feature, threshold, out=go_right)
+        np.add(left, go_right, out=node)
+    steps.take(node, axis=0, out=step, mode='clip')
+    if k and int(step[:, 3].min()) == 0:
+        raise ValueError(f'a traversal of {max_depth} levels ended on an inner node: '
+                         'the forest is deeper than its recorded max_depth')
+    return node
+
+
+def _mean_over_trees(values: np.ndarray, leaf: np.ndarray, n_trees: int) -> np.ndarray:
+    """The mean of the trees' leaf values, in tree order, as CompactForest.leaf_mean computes it.
+
+    Parameters
+    ----------
+    values : ndarray of shape (n_nodes, O), float32
+        Leaf values by new node id (:meth:`VotingForest._node_table`).
+    leaf : ndarray of shape (n_trees * N,), int
+        Leaf of each lane, tree-major (:func:`_walk_to_leaves`).
+    n_trees : int
+
+    Returns
+    -------
+    ndarray of shape (N, O), float32
+    """
+    per_tree = values.take(leaf, axis=0).reshape(n_trees, -1, values.shape[1])
+    total = per_tree[0].copy()
+    for tree in range(1, n_trees):
+        total += per_tree[tree]
+    return total / np.float32(n_trees)
 
 
 def _search_box(intrinsics: Intrinsics, joints_mm: np.ndarray, reach_mm: float,
