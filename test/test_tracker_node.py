@@ -127,6 +127,11 @@ def test_bad_frames_logged_once_per_reason_and_counted():
     assert node.core.stats.rejected == {'encoding': 5, 'empty': 1, 'header': 1}
 
 
+def test_a_depth_window_the_wrong_way_round_fails_at_start():
+    with pytest.raises(ValueError, match='min_depth_m .* must be below max_depth_m'):
+        make(min_depth_m=2.0, max_depth_m=0.5)
+
+
 def test_parameter_changes_apply():
     node = make()
     res = node.set_parameters([Parameter('publish_debug_image', value=True)])

@@ -86,6 +86,12 @@ class NodeConfig:
     max_width: int = 400
     min_focal_px: float = 120.0
 
+    def __post_init__(self) -> None:
+        if not self.min_depth_m < self.max_depth_m:
+            # (Each has its range; a window the wrong way round would find no hand, silently.)
+            raise ValueError(f'min_depth_m ({self.min_depth_m!r}) must be below max_depth_m '
+                             f'({self.max_depth_m!r})')
+
 
 @dataclass
 class CoreStats:
