@@ -665,9 +665,11 @@ def _walk_to_leaves(steps: np.ndarray, probes: np.ndarray, roots: np.ndarray,
     ulo, vlo, uhi, vhi = box
     wc = uhi - ulo + 1
     flat = crop.reshape(-1)
-    # (u, v) -> u + v * wc - origin, exact in float32 (integers below 2**24).
-    to_index = np.array([1.0, wc], dtype=np.float32)
-    origin = np.float32(vlo * wc + ulo)
+    # (u, v) -> u + v * wc - origin, exact in float32 while |u + v * wc| < 2**24 (every image
+    # of the default max_width); float64 beyond, for the huge boxes of undecimated 4K images.
+    exact = np.float32 if (abs(vlo) + vhi + 2) * wc + abs(ulo) + uhi < 2**24 else np.float64
+    to_index = np.array([1.0, wc], dtype=exact)
+    origin = exact(vlo * wc + ulo)
     high = np.array([uhi, vhi, uhi, vhi], np.float32)          # with clip: (W, H, W, H)
     k = lane_pixels.shape[0]
     node = np.repeat(roots, k // roots.size)
@@ -679,7 +681,7 @@ def _walk_to_leaves(steps: np.ndarray, probes: np.ndarray, roots: np.ndarray,
     pair = step[:, 2]
     probe = np.empty((k, 4), dtype=np.float32)
     pairs = probe.reshape(2 * k, 2)
-    index = np.empty(2 * k, dtype=np.float32)
+    index = np.empty(2 * k, dtype=exact)
     flat_index = np.empty(2 * k, dtype=np.intp)
     reads = np.empty(2 * k, dtype=np.float32)
     feature = np.empty(k, dtype=np.float32)

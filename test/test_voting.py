@@ -422,3 +422,22 @@ def test_hand_pixels_are_the_masked_pixels_with_depth_inside_the_box():
     np.testing.assert_array_equal(v, want_v)
     np.testing.assert_array_equal(d, depth[want_v, want_u])
     assert d.dtype == np.float32
+
+
+def test_the_vote_walk_reads_the_right_pixel_of_a_box_beyond_float32_integers():
+    # A box of 5000 x 4000 pixels (an undecimated 4K image, max_width 0): flat indices pass
+    # 2**24, where float32 holds only even integers. One split: right when the voter's pixel
+    # reads more than its left neighbour; only the voter's pixel (index 19,999,997) is raised.
+    from ihpe_ros.voting import _LEAF_THRESHOLD, _walk_to_leaves
+
+    steps = np.zeros((3, 4), np.int32)
+    steps[:, 0] = np.array([0.0, _LEAF_THRESHOLD, _LEAF_THRESHOLD], np.float32).view(np.int32)
+    steps[:, 1] = [1, 1, 2]                  # root's children 1 (left) and 2; leaves loop
+    steps[:, 3] = [0, 1, 1]
+    probes = np.array([[0.0, 0.0, -1.0, 0.0]], np.float32)
+    crop = np.zeros((4000, 5000), np.float32)
+    crop[3999, 4997] = 10.0
+    lanes = np.array([[4997.0, 3999.0, 4997.0, 3999.0]], np.float32)
+    leaf = _walk_to_leaves(steps, probes, np.array([0]), np.ones((1, 4), np.float32), lanes,
+                           crop, (0, 0, 4999, 3999), False, 1)
+    assert leaf.tolist() == [2]
