@@ -240,7 +240,7 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
     start = time.perf_counter()
     with BagSource(bag) as source:
         depth, info = _pick_topics(source, depth_topic, info_topic)
-        summary = _new_summary(bag, output, depth, info, depth_topic, gestures)
+        summary = _new_summary(bag, output, depth, info, depth_topic, gestures, info_topic)
         factory = RosbagsFactory()
         core = TrackerCore(factory, tracker=tracker, config=config)
         core.ensure_tracker()
@@ -306,8 +306,9 @@ def _pick_topics(source: BagSource, depth_topic: str | None,
 
 
 def _new_summary(bag: Path, output: Path, depth: str, info: str | None,
-                 depth_topic: str | None, gestures: bool) -> ReplaySummary:
-    """The summary before the replay, with a note when the depth topic was guessed badly.
+                 depth_topic: str | None, gestures: bool,
+                 info_topic: str | None = None) -> ReplaySummary:
+    """The summary before the replay, with a note when a topic was guessed badly.
 
     Parameters
     ----------
@@ -319,6 +320,8 @@ def _new_summary(bag: Path, output: Path, depth: str, info: str | None,
         The depth topic the user named; None: ``depth`` was found by type.
     gestures : bool
         Whether the gesture detector runs.
+    info_topic : str or None
+        The CameraInfo topic the user named; None: ``info`` was found by type.
 
     Returns
     -------
@@ -328,6 +331,10 @@ def _new_summary(bag: Path, output: Path, depth: str, info: str | None,
     if depth_topic is None and 'depth' not in depth.lower():
         summary.problems.append(f'no Image topic with "depth" in its name; replaying '
                                 f'{depth} (choose another with --depth-topic)')
+    beside = _namespaces(depth)[0]
+    if info is not None and info_topic is None and not info.startswith(beside):
+        summary.problems.append(f'no CameraInfo topic in {beside}; using {info}, which may '
+                                'belong to another camera (choose another with --info-topic)')
     return summary
 
 

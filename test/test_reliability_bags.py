@@ -381,6 +381,22 @@ def test_one_corrupt_message_of_a_per_message_compressed_bag_is_one_rejected_fra
     assert_valid_output(tmp_path / 'out', 7)
 
 
+def test_a_camera_info_of_another_namespace_is_used_with_a_note(tmp_path):
+    # Only the colour camera's CameraInfo in the bag: it is used (often the same camera), and the
+    # summary says it is not the depth image's sibling.
+    colour_info = '/camera/camera/color/camera_info'
+    frames = [(colour_info if topic == INFO_TOPIC else topic, msgtype, t, msg)
+              for topic, msgtype, t, msg in _frames(3)]
+    bag = _write_raw_bag(tmp_path / 'in', frames)
+    summary = replay_bag(bag, tmp_path / 'out', tracker=BlobTracker(), progress=False)
+    assert summary.info_topic == colour_info and summary.processed == 3
+    assert any('no CameraInfo topic in /camera/camera/depth/' in p and colour_info in p
+               for p in summary.problems)
+    beside = replay_bag(_write_raw_bag(tmp_path / 'in2', _frames(3)), tmp_path / 'out2',
+                        tracker=BlobTracker(), progress=False)
+    assert not any('CameraInfo topic' in p for p in beside.problems)
+
+
 def test_camera_info_counted_once_and_the_first_usable_one_primes(tmp_path):
     # The first CameraInfo is unusable (K and P zero): the frame before the next one is still
     # tracked with the first usable CameraInfo, and each CameraInfo is counted once.
