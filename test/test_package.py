@@ -165,3 +165,49 @@ def test_ros_node_without_rclpy_prints_one_clear_line(module):
         [sys.executable, '-c', code], cwd=ROOT, capture_output=True, text=True, timeout=60,
         stdin=subprocess.DEVNULL)
     assert_clear_rclpy_message(done)
+
+
+def _readme_train_commands():
+    """The ``ihpe-ros train KIND ...`` commands of the first two code blocks of the README's
+    Train section (the one command, then its four steps), as argv lists."""
+    import shlex
+
+    text = (ROOT / 'README.md').read_text(encoding='utf-8')
+    section = text.split('\n## Train\n', 1)[1].split('\n## ', 1)[0]
+    blocks = section.split('```bash\n')[1:3]
+    joined = ' '.join(b.split('```', 1)[0] for b in blocks).replace('\\\n', ' ')
+    return [shlex.split(command) for command in joined.split('ihpe-ros train ')[1:]]
+
+
+def _without_jobs(argv):
+    i = argv.index('--jobs') if '--jobs' in argv else None
+    return argv if i is None else argv[:i] + argv[i + 2:]
+
+
+def test_train_shipped_runs_the_readme_steps_in_order(monkeypatch, tmp_path):
+    from ihpe_ros.cli import main
+    from ihpe_ros.commands import train
+
+    commands = _readme_train_commands()
+    assert commands[0] == ['shipped', '--out', 'my_models/', '--jobs', '2']
+    steps = commands[1:]
+    assert [sorted(_without_jobs(a)) for a in steps] == [
+        sorted(_without_jobs(a)) for a in train.shipped_steps('models/')]
+    ran = []
+
+    def fake(kind, code=0):
+        def trainer(args):
+            ran.append((kind, args.out, getattr(args, 'models', None), args.seed, args.jobs))
+            return code
+        return trainer
+
+    for kind in ('baseline', 'voting', 'fingers', 'names'):
+        monkeypatch.setattr(train, f'_train_{kind}', fake(kind))
+    out = str(tmp_path / 'set')
+    assert main(['train', 'shipped', '--out', out, '--jobs', '2']) == 0
+    assert ran == [('baseline', out, None, 0, 2), ('voting', out, None, 1, 2),
+                   ('fingers', out, out, 2, 2), ('names', out, out, 3, 2)]
+    ran.clear()
+    monkeypatch.setattr(train, '_train_voting', fake('voting', code=1))
+    assert main(['train', 'shipped', '--out', out]) == 1
+    assert [r[0] for r in ran] == ['baseline', 'voting']        # stops at the failed step

@@ -13,7 +13,8 @@ from ihpe_ros.commands import add_synthetic_view_arguments
 
 HELP = ('Train a model: "baseline" (cascaded hierarchical regression), "voting" '
         '(neighbour-pixel voting forest), "fingers" (stretched-finger verifier) or "names" '
-        '(stretched-finger namer), on synthetic, MSRA15 or ICVL data.')
+        '(stretched-finger namer), on synthetic, MSRA15 or ICVL data; "shipped" trains the '
+        'whole shipped set.')
 
 _EPILOG = """\
 examples:
@@ -28,6 +29,7 @@ examples:
       --models models/ --out models/      # needs the baseline in --models
   ihpe-ros train names --format synthetic --subjects 0-7 --frames-per-gesture 40 \\
       --models models/ --out models/      # needs the baseline (and verifier) in --models
+  ihpe-ros train shipped --out models/   # the four models of the shipped set, in order
 """
 
 
@@ -162,6 +164,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     names.add_argument('--c', type=float, default=1.0,
                        help="inverse L2 regularisation strength, scikit-learn's C (default 1)")
     names.set_defaults(train=_train_names)
+    shipped = kinds.add_parser('shipped', help='the whole shipped model set, in one command',
+                               description='Train the four models of the shipped set into --out '
+                                           '(cascade, voting forest, finger verifier, finger '
+                                           'namer), one after the other, with the settings the '
+                                           'shipped models were trained with (each step is '
+                                           'printed as the single command it runs).')
+    shipped.add_argument('--out', metavar='DIR', required=True, help='output model directory')
+    shipped.add_argument('--jobs', type=int, default=1,
+                         help='worker processes for rendering and threads for forests; the '
+                              'models are the same for any value (default 1)')
+    shipped.set_defaults(train=_train_shipped)
 
 
 def _gestures_trained(args) -> list[str] | None:
@@ -495,6 +508,48 @@ def _train_names(args) -> int:
     print(f'wrote {npz} ({npz.stat().st_size / 1e3:.1f} kB) from {len(y)} detected fingers of '
           f'{n_frames} frames (index, middle, ring, little, thumb: {counts}) after '
           f'{train_s:.0f} s')
+    return 0
+
+
+#: The shipped model set: (kind, arguments) of each step, in order (the later ones run the
+#: earlier ones' models from ``--out``). ``shipped_steps`` adds ``--out``, ``--models`` and
+#: ``--jobs``.
+SHIPPED_RECIPE = (
+    ('baseline', '--format synthetic --subjects 0-7 --test-subject 8 --frames-per-gesture 160 '
+                 '--test-frames-per-gesture 4 --scene --cameras both --seed 0'),
+    ('voting', '--format synthetic --subjects 0-7 --frames-per-gesture 24 --scene --cameras both '
+               '--seed 1'),
+    ('fingers', '--format synthetic --subjects 0-7 --test-subject 8 --frames-per-gesture 14 '
+                '--test-frames-per-gesture 4 --scene --cameras both --seed 2'),
+    ('names', '--format synthetic --subjects 0-7 --test-subject 8 --frames-per-gesture 40 '
+              '--test-frames-per-gesture 4 --scene --cameras both --seed 3'),
+)
+
+
+def shipped_steps(out: str, jobs: int = 1) -> list[list[str]]:
+    """The ``ihpe-ros train`` argument lists of the shipped set's steps, writing into ``out``."""
+    steps = []
+    for kind, arguments in SHIPPED_RECIPE:
+        argv = [kind, *arguments.split(), '--jobs', str(jobs)]
+        if kind in ('fingers', 'names'):
+            argv += ['--models', out]
+        steps.append(argv + ['--out', out])
+    return steps
+
+
+def _train_shipped(args) -> int:
+    import shlex
+
+    parser = argparse.ArgumentParser(prog='ihpe-ros train')
+    add_arguments(parser)
+    steps = shipped_steps(args.out, args.jobs)
+    t0 = time.perf_counter()
+    for number, argv in enumerate(steps, 1):
+        print(f'[{number}/{len(steps)}] ihpe-ros train {shlex.join(argv)}', flush=True)
+        code = int(run(parser.parse_args(argv)))
+        if code:
+            return code
+    print(f'trained the shipped set into {args.out} in {time.perf_counter() - t0:.0f} s')
     return 0
 
 
