@@ -83,6 +83,25 @@ def test_zoom_index_middle_and_not_for_open_hand():
     assert run([tips(33 * k, spread_mm=40 + k) for k in range(6)]) == []
 
 
+def test_a_tip_that_is_not_finite_ends_the_zoom_and_gives_no_event():
+    two = np.array([True, False, False, False, True])
+    frames = [tips(33 * k, stretched=two, spread_mm=60 + 10 * k) for k in range(8)]
+    for f in frames[4:]:
+        f.tips_mm[4, 0] = np.nan
+    events = run(frames)
+    assert events and all(t < 33 * 4 for t, _ in events)
+    assert all(np.isfinite(e.scale) for _, e in events)
+
+
+def test_decode_fingertips_refuses_positions_that_are_not_finite():
+    joints = np.tile(np.float32([10, 20, 400]), (21, 1))
+    msg = fingertip_markers(F, Stamp(4, 5, 'cam'), TrackResult(hand=True, joints_mm=joints,
+                                                                stretched=np.ones(5, bool)))
+    assert decode_fingertips(msg) is not None
+    msg.markers[2].pose.position.y = float('inf')
+    assert decode_fingertips(msg) is None
+
+
 def test_config_validation():
     with pytest.raises(ValueError, match='press_mm < release_mm'):
         GestureConfig(press_mm=50, release_mm=40)

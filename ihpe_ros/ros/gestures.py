@@ -116,8 +116,8 @@ class GestureConfig:
 def decode_fingertips(marker_array: Any) -> Fingertips | None:
     """Read a ``hand/fingertips`` MarkerArray (rclpy or rosbags) as the tracker encodes it.
 
-    Returns None when there is no hand (markers with action DELETE or ``':none'`` text) or the
-    array is not a fingertips array.
+    Returns None when there is no hand (markers with action DELETE or ``':none'`` text), the
+    array is not a fingertips array, or a tip's position is not finite.
     """
     tips = np.zeros((5, 3))
     stretched = np.zeros(5, bool)
@@ -139,7 +139,7 @@ def decode_fingertips(marker_array: Any) -> Fingertips | None:
         stamp = marker.header.stamp
         stamp_ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
         frame_id = marker.header.frame_id
-    if not seen.all():
+    if not seen.all() or not np.isfinite(tips).all():
         return None
     return Fingertips(stamp_ns, frame_id, tips, stretched)
 
@@ -170,8 +170,11 @@ class GestureDetector:
         return None
 
     def update(self, tips: Fingertips | None) -> list[ClickEvent | ZoomEvent]:
-        """Advance by one frame; return the events it produces (often none)."""
-        if tips is None:
+        """Advance by one frame; return the events it produces (often none).
+
+        A frame without a hand (None), or with a tip that is not finite, ends any gesture.
+        """
+        if tips is None or not np.isfinite(tips.tips_mm).all():
             self.reset()
             return []
         cfg = self.config
