@@ -141,9 +141,11 @@ def run(args: argparse.Namespace) -> int:
         if valid.size:
             lo, hi = np.percentile(valid, [1, 99])
             outside = hi < near or lo > far
-            print(f'  the image holds depths of {lo:.0f} to {hi:.0f} mm (1st to 99th percentile) '
-                  f'after --depth-scale {args.depth_scale:g}; the tracker looks for a hand at '
-                  f'{near:.0f} to {far:.0f} mm' + (' (is the scale right?)' if outside else ''))
+            scaled = image_format == 'png16'
+            print(f'  the image holds depths of {lo:.0f} to {hi:.0f} mm (1st to 99th percentile)'
+                  + (f' after --depth-scale {args.depth_scale:g}' if scaled else '')
+                  + f'; the tracker looks for a hand at {near:.0f} to {far:.0f} mm'
+                  + (' (is the scale right?)' if outside and scaled else ''))
     if args.json:
         try:
             with open(args.json, 'w', encoding='utf-8') as stream:
