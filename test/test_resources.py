@@ -203,8 +203,13 @@ def test_pip_install_ships_models_and_samples(tmp_path):
                    check=True, env=env, cwd=tmp_path, timeout=300, stdin=subprocess.DEVNULL)
     (wheel,) = (tmp_path / 'wheel').glob('ihpe_ros-*.whl')
     prefix = tmp_path / 'prefix'
-    subprocess.run(pip + ['install', '--no-deps', '--prefix', str(prefix), str(wheel)],
+    installed = _installed_here()
+    # --ignore-installed: into the prefix only; without it pip first uninstalls the package from
+    # the environment running the tests (the README's .venv loses its ihpe-ros).
+    subprocess.run(pip + ['install', '--no-deps', '--ignore-installed', '--prefix', str(prefix),
+                          str(wheel)],
                    check=True, env=env, cwd=tmp_path, timeout=300, stdin=subprocess.DEVNULL)
+    assert _installed_here() == installed, 'the test changed the environment running it'
     purelib = Path(sysconfig.get_path('purelib', vars={'base': str(prefix)}))
     result = _check([sys.executable, '-c', CHECK], tmp_path,
                     _clean_env(PYTHONPATH=str(purelib)))
@@ -219,6 +224,16 @@ def test_pip_install_ships_models_and_samples(tmp_path):
     scripts = Path(sysconfig.get_path('scripts', vars={'base': str(prefix)}))
     assert (scripts / 'ihpe-ros').is_file()
     assert not (prefix / 'lib' / 'ihpe_ros').exists()
+
+
+def _installed_here() -> str | None:
+    """Where this interpreter's environment has ihpe_ros installed, or None."""
+    import importlib.metadata
+
+    try:
+        return str(importlib.metadata.distribution('ihpe_ros').locate_file(''))
+    except importlib.metadata.PackageNotFoundError:
+        return None
 
 
 def _setuptools_has_bdist_wheel() -> bool:
