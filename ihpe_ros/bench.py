@@ -506,7 +506,7 @@ def bench_replay(model_dir: Path, seed: int, seconds: float, workdir: Path,
 
 
 # ---------------------------------------------------------------------------------- driver
-def run_bench(model_dir: str | Path | None = None, frames: int = 100, seed: int = 0,
+def run_bench(model_dir: str | Path | None = None, frames: int = 150, seed: int = 0,
               threads: int = 1, replay_seconds: float = 3.5, sklearn: bool = True,
               progress: Callable[[str], None] | None = None, repeats: int = 3,
               cascade_starts: int = 1) -> dict:

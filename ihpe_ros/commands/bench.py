@@ -11,8 +11,8 @@ HELP = ('benchmark the tracker per stage at 320x240 and 640x480 (single-threaded
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument('--frames', type=int, default=100, metavar='N',
-                        help='synthetic frames per resolution (default: 100)')
+    parser.add_argument('--frames', type=int, default=150, metavar='N',
+                        help='synthetic frames per resolution (default: 150, as in the README)')
     parser.add_argument('--json', default=None, metavar='OUT',
                         help='also write the report as JSON')
     parser.add_argument('--models', default=None, metavar='DIR',
