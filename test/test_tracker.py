@@ -224,10 +224,20 @@ def test_640x480_frames_are_tracked_at_half_resolution_with_a_full_mask(tracker)
     assert (result.mask & frame.mask).sum() > 0.5 * frame.mask.sum()
 
 
-@pytest.mark.parametrize('cx', [1e39, 1e12, -1000.0])
-def test_a_principal_point_far_off_the_image_is_no_hand_with_the_reason(cx):
+@pytest.mark.parametrize('cx', [1e39, 1e12, -2.0**21])
+def test_a_principal_point_beyond_float32_precision_is_no_hand_with_the_reason(cx):
     tracker = HandTracker()
     depth = np.full((240, 320), 600.0, np.float32)
     result = tracker.track_mm(depth, Intrinsics(241.42, 241.42, cx, 120.0, 320, 240))
     assert not result.hand and 'principal point' in result.reason
 
+
+@pytest.mark.parametrize('cx', [-1000.0, 3000.0])
+def test_a_window_camera_with_its_principal_point_off_the_window_is_not_refused(test_frames, cx):
+    # An roi window's or a crop's camera may have its principal point far outside the image.
+    frame = next(f for f in test_frames if f.stretched is not None)
+    k = frame.intrinsics
+    window = Intrinsics(k.fx, k.fy, cx, k.cy, k.width, k.height)
+    assert window.principal_point_problem() != ''        # no whole image's camera ...
+    result = HandTracker().track_mm(frame.depth_mm, window)
+    assert result.hand and 'principal point' not in result.reason   # ... but tracked
