@@ -83,19 +83,19 @@ class Intrinsics:
                    width=int(width), height=int(height))
 
     def principal_point_problem(self) -> str:
-        """Why the principal point cannot be this image's, or '' when it can.
+        """Why the principal point cannot be this camera's, or '' when it can.
 
-        A camera's principal point lies near its image's centre; one outside the image grown by
-        its own size on every side (``-width <= cx <= 2 width``, the same for ``cy``) is a wrong
-        calibration or a unit mistake, and would put the joints far off the image. (A crop's
-        camera, such as a hand box cut out of a frame, may have it farther out: this is for
-        whole images.)
+        A camera's principal point lies near its image's centre, and a window cut from the
+        image (a driver's roi) keeps it within a few window sizes; one outside the image grown by
+        four times its size on every side (``-4 width <= cx <= 5 width``, the same for ``cy``)
+        is a wrong calibration or a unit mistake. (A hand box cut out of a frame, a crop far
+        smaller than the image, may have it farther out: this is for camera streams.)
         """
         w, h = self.width, self.height
-        if -w <= self.cx <= 2 * w and -h <= self.cy <= 2 * h:
+        if -4 * w <= self.cx <= 5 * w and -4 * h <= self.cy <= 5 * h:
             return ''
         return (f'principal point ({self.cx:g}, {self.cy:g}) lies far outside the {w}x{h} image '
-                f'(expected within -{w}..{2 * w}, -{h}..{2 * h})')
+                f'(expected within {-4 * w}..{5 * w}, {-4 * h}..{5 * h})')
 
     def k_matrix(self) -> np.ndarray:
         """Return the (3, 3) float64 camera matrix."""

@@ -148,14 +148,15 @@ def test_camera_info_bad_k(k):
         intrinsics_from_camera_info(_info(k))
 
 
-@pytest.mark.parametrize('cx, cy', [(1e39, 240), (-700, 240), (320, 1e12), (2000, 240)])
+@pytest.mark.parametrize('cx, cy', [(1e39, 240), (-2700, 240), (320, 1e12), (3300, 240),
+                                    (320, -2000)])
 def test_camera_info_with_a_principal_point_far_off_the_image(cx, cy):
     # (1e39 overflows float32: the tracker would index with NaN; 1e12 puts the joints far off
     # the image.) A wrong calibration is an IntrinsicsError, counted as a camera_info rejection.
     with pytest.raises(IntrinsicsError, match='principal point'):
         intrinsics_from_camera_info(_info([380, 0, cx, 0, 381, cy, 0, 0, 1]))
-    intr = intrinsics_from_camera_info(_info([380, 0, -600, 0, 381, 900, 0, 0, 1]))
-    assert (intr.cx, intr.cy) == (-600, 900)          # within the image grown by its size
+    intr = intrinsics_from_camera_info(_info([380, 0, -2500, 0, 381, 2300, 0, 0, 1]))
+    assert (intr.cx, intr.cy) == (-2500, 2300)    # an roi window's, far off its corner: kept
 
 
 @pytest.mark.parametrize('change', [{'fx': '380'}, {'fy': None}, {'cx': True},

@@ -232,7 +232,7 @@ def test_a_principal_point_beyond_float32_precision_is_no_hand_with_the_reason(c
     assert not result.hand and 'principal point' in result.reason
 
 
-@pytest.mark.parametrize('cx', [-1000.0, 3000.0])
+@pytest.mark.parametrize('cx', [-2000.0, 3000.0])
 def test_a_window_camera_with_its_principal_point_off_the_window_is_not_refused(test_frames, cx):
     # An roi window's or a crop's camera may have its principal point far outside the image.
     frame = next(f for f in test_frames if f.stretched is not None)
