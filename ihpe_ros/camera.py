@@ -16,7 +16,12 @@ import numpy as np
 
 from ihpe_ros.errors import IntrinsicsError
 
-__all__ = ['Intrinsics', 'MSRA_INTRINSICS', 'ICVL_INTRINSICS', 'NYU_INTRINSICS']
+__all__ = ['Intrinsics', 'MAX_PRINCIPAL_POINT_PX', 'MSRA_INTRINSICS', 'ICVL_INTRINSICS',
+           'NYU_INTRINSICS']
+
+
+#: Largest principal point coordinate taken, pixels (float32 keeps 1/16 pixel below 2**20).
+MAX_PRINCIPAL_POINT_PX = 2**20
 
 
 @dataclass(frozen=True)
@@ -83,19 +88,17 @@ class Intrinsics:
                    width=int(width), height=int(height))
 
     def principal_point_problem(self) -> str:
-        """Why the principal point cannot be this camera's, or '' when it can.
+        """Why the principal point is unusable, or '' when it is not.
 
-        A camera's principal point lies near its image's centre, and a window cut from the
-        image (a driver's roi) keeps it within a few window sizes; one outside the image grown by
-        four times its size on every side (``-4 width <= cx <= 5 width``, the same for ``cy``)
-        is a wrong calibration or a unit mistake. (A hand box cut out of a frame, a crop far
-        smaller than the image, may have it farther out: this is for camera streams.)
+        Beyond :data:`MAX_PRINCIPAL_POINT_PX` from the image's corner, float32 pixel coordinates
+        lose their sub-pixel precision (and past 3.4e38 are not numbers at all): such a value is
+        a wrong calibration or garbage. Any nearer value is kept: the principal point of an roi
+        window's or a crop's camera may lie well off its image.
         """
-        w, h = self.width, self.height
-        if -4 * w <= self.cx <= 5 * w and -4 * h <= self.cy <= 5 * h:
+        if abs(self.cx) <= MAX_PRINCIPAL_POINT_PX and abs(self.cy) <= MAX_PRINCIPAL_POINT_PX:
             return ''
-        return (f'principal point ({self.cx:g}, {self.cy:g}) lies far outside the {w}x{h} image '
-                f'(expected within {-4 * w}..{5 * w}, {-4 * h}..{5 * h})')
+        return (f'principal point ({self.cx:g}, {self.cy:g}) lies more than '
+                f'{MAX_PRINCIPAL_POINT_PX} pixels from the image')
 
     def k_matrix(self) -> np.ndarray:
         """Return the (3, 3) float64 camera matrix."""

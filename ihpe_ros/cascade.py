@@ -949,14 +949,15 @@ class CascadedHandRegressor:
 def _check_loaded_params(model: CascadedHandRegressor, arrays: dict[str, np.ndarray]) -> None:
     """Raise ValueError when a loaded cascade's manifest parameters do not fit its arrays.
 
-    The stage counts must be positive integers and name exactly the stages stored (``palm0_``
-    ... and ``finger0_`` ...); the start perturbations must be finite and non-negative (a
-    manifest edited by hand would otherwise load and give other poses, or fail on every frame).
+    The stage counts must be integers >= 0 (0: the initial pose, as :meth:`fit` allows) and
+    name exactly the stages stored (``palm0_`` ... and ``finger0_`` ...); the start
+    perturbations must be finite and non-negative (a manifest edited by hand would otherwise
+    load and give other poses, or fail on every frame).
     """
     for name, prefix in (('n_palm_stages', 'palm'), ('n_finger_stages', 'finger')):
         count = getattr(model, name)
-        if not isinstance(count, numbers.Integral) or isinstance(count, bool) or count < 1:
-            raise ValueError(f'{name} must be a positive integer, got {count!r}')
+        if not isinstance(count, numbers.Integral) or isinstance(count, bool) or count < 0:
+            raise ValueError(f'{name} must be an integer >= 0, got {count!r}')
         stored = {key[len(prefix):].split('_', 1)[0] for key in arrays
                   if key.startswith(prefix) and key[len(prefix):len(prefix) + 1].isdigit()}
         if stored != {str(t) for t in range(count)}:

@@ -229,8 +229,8 @@ class FingerVerifier:
             params = {k: (tuple(v) if isinstance(v, list) else v)
                       for k, v in manifest['candidate_params'].items() if k in known}
             threshold, match_mm = float(manifest['threshold']), float(manifest['match_mm'])
-            if not 0.0 <= threshold <= 1.0:
-                raise ValueError(f'threshold must be a probability in [0, 1], got '
+            if not (math.isfinite(threshold) and threshold >= 0.0):
+                raise ValueError(f'threshold must be a finite number >= 0, got '
                                  f'{manifest["threshold"]!r}')
             if not (math.isfinite(match_mm) and match_mm > 0):
                 raise ValueError(f'match_mm must be a positive number, got '
@@ -304,6 +304,9 @@ def train_finger_verifier(x: np.ndarray, y: np.ndarray, threshold: float = 0.5,
 
     x = np.asarray(x, np.float32)
     y = np.asarray(y, np.float32)
+    if not (math.isfinite(threshold) and threshold >= 0.0):
+        raise ValueError(f'threshold must be a finite number >= 0 (above 1: no candidate is '
+                         f'added by its score), got {threshold!r}')
     if x.ndim != 2 or x.shape[1] != len(FEATURE_NAMES) or len(x) != len(y):
         raise ValueError(f'need x of shape (N, {len(FEATURE_NAMES)}) and y of shape (N,), got '
                          f'{x.shape} and {y.shape}')

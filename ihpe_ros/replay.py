@@ -331,7 +331,7 @@ def _new_summary(bag: Path, output: Path, depth: str, info: str | None,
     if depth_topic is None and 'depth' not in depth.lower():
         summary.problems.append(f'no Image topic with "depth" in its name; replaying '
                                 f'{depth} (choose another with --depth-topic)')
-    beside = _namespaces(depth)[0]
+    beside = depth.rsplit('/', 1)[0] + '/'          # the depth topic's namespace ('/' at root)
     if info is not None and info_topic is None and not info.startswith(beside):
         summary.problems.append(f'no CameraInfo topic in {beside}; using {info}, which may '
                                 'belong to another camera (choose another with --info-topic)')

@@ -100,14 +100,6 @@ class TrackerConfig:
                              f'{starts!r}')
 
 
-#: Largest principal point coordinate the tracker takes, pixels. A crop's or an roi window's
-#: camera may have its principal point well off its image (so this is no test of a whole image's
-#: camera, which :meth:`~ihpe_ros.camera.Intrinsics.principal_point_problem` is), but beyond
-#: this float32 pixel coordinates lose their sub-pixel precision and, past 3.4e38, are not
-#: numbers at all.
-MAX_PRINCIPAL_POINT_PX = 2**20
-
-
 def _takes_n_starts(cascade) -> bool:
     """Whether ``cascade.predict`` accepts ``n_starts`` (a cascade given to HandTracker may be
     another object with a ``predict``)."""
@@ -381,10 +373,9 @@ class HandTracker:
         if depth_mm.shape != (intrinsics.height, intrinsics.width):
             return None, (f'image is {depth_mm.shape[1]}x{depth_mm.shape[0]} but the camera '
                           f'info says {intrinsics.width}x{intrinsics.height}')
-        if not (abs(intrinsics.cx) <= MAX_PRINCIPAL_POINT_PX
-                and abs(intrinsics.cy) <= MAX_PRINCIPAL_POINT_PX):
-            return None, (f'principal point ({intrinsics.cx:g}, {intrinsics.cy:g}) lies more '
-                          f'than {MAX_PRINCIPAL_POINT_PX} pixels from the image')
+        problem = intrinsics.principal_point_problem()
+        if problem:
+            return None, problem
         factor = config.decimation_for(intrinsics)
         if factor > 1:
             depth_mm, intrinsics = decimate(depth_mm, intrinsics, factor)

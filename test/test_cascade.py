@@ -53,6 +53,18 @@ def test_fit_predict_improves_on_initial_pose(trained):
     assert len(model.palm_stages_) == 3 and len(model.finger_stages_) == 3
 
 
+@pytest.mark.parametrize('palm, fingers', [(0, 0), (1, 0), (0, 1), (2, 1)])
+def test_any_stage_counts_fit_allows_save_and_load(trained, tmp_path, palm, fingers):
+    # (The load checks that the manifest's counts name exactly the stages stored.)
+    _, frames = trained
+    model = CascadedHandRegressor(**dict(SMALL, n_palm_stages=palm, n_finger_stages=fingers))
+    model.fit(frames[:6]).save(tmp_path)
+    loaded = CascadedHandRegressor.load(tmp_path)
+    assert (len(loaded.palm_stages_), len(loaded.finger_stages_)) == (palm, fingers)
+    assert_allclose(loaded.predict_frames(frames[:2], use_mask=True),
+                    model.predict_frames(frames[:2], use_mask=True), atol=1e-4)
+
+
 def test_fit_is_reproducible(trained):
     model, frames = trained
     again = CascadedHandRegressor(**SMALL).fit(frames)

@@ -374,3 +374,16 @@ def test_msra_with_no_labelled_frame_found_is_a_clear_error(tmp_path):
     (tmp_path / 'P0' / '5' / '000000_depth.bin').unlink()
     with pytest.raises(DatasetFormatError, match='none of the 1 frames'):
         list(msra.iter_msra(tmp_path))
+
+
+def test_msra_bin_writer_refuses_what_the_reader_would_refuse(tmp_path):
+    from ihpe_ros.datasets.msra import MAX_SIDE, read_msra_bin, write_msra_bin
+
+    depth = np.zeros((4, MAX_SIDE), np.float32)
+    depth[1, 2] = 500.0
+    write_msra_bin(tmp_path / 'ok.bin', depth)
+    assert read_msra_bin(tmp_path / 'ok.bin')[0].shape == (4, MAX_SIDE)
+    with pytest.raises(ValueError, match='sides from 1 to 4096'):
+        write_msra_bin(tmp_path / 'wide.bin', np.zeros((4, MAX_SIDE + 1), np.float32))
+    assert not (tmp_path / 'wide.bin').exists()
+

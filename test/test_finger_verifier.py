@@ -282,3 +282,16 @@ def test_fast_scoring_and_keeping_equal_the_plain_forest_and_thresholds():
         expected = [candidates[i] for i in order if passes[i] or want[i] >= 0.4][:5]
         got = verifier.keep(candidates, hand, strict)
         assert [id(f) for f in got] == [id(f) for f in expected]
+
+
+@pytest.mark.parametrize('threshold', [-0.1, float('nan'), float('inf')])
+def test_a_threshold_the_loader_would_refuse_is_refused_before_training(threshold, capsys):
+    from ihpe_ros.cli import main
+
+    x, y = _separable(40, 5)
+    with pytest.raises(ValueError, match='threshold'):
+        train_finger_verifier(x, y, n_trees=2, max_depth=3, threshold=threshold)
+    with pytest.raises(SystemExit):
+        main(['train', 'fingers', '--out', 'x', '--threshold', str(threshold)])
+    assert 'expected a finite number >= 0' in capsys.readouterr().err
+

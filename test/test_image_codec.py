@@ -148,15 +148,16 @@ def test_camera_info_bad_k(k):
         intrinsics_from_camera_info(_info(k))
 
 
-@pytest.mark.parametrize('cx, cy', [(1e39, 240), (-2700, 240), (320, 1e12), (3300, 240),
-                                    (320, -2000)])
-def test_camera_info_with_a_principal_point_far_off_the_image(cx, cy):
+@pytest.mark.parametrize('cx, cy', [(1e39, 240), (-2e6, 240), (320, 1e12), (320, -2.0**21)])
+def test_camera_info_with_a_principal_point_beyond_float32_precision(cx, cy):
     # (1e39 overflows float32: the tracker would index with NaN; 1e12 puts the joints far off
     # the image.) A wrong calibration is an IntrinsicsError, counted as a camera_info rejection.
     with pytest.raises(IntrinsicsError, match='principal point'):
         intrinsics_from_camera_info(_info([380, 0, cx, 0, 381, cy, 0, 0, 1]))
-    intr = intrinsics_from_camera_info(_info([380, 0, -2500, 0, 381, 2300, 0, 0, 1]))
-    assert (intr.cx, intr.cy) == (-2500, 2300)    # an roi window's, far off its corner: kept
+    # A small roi window far from the sensor's centre, written into K: kept.
+    intr = intrinsics_from_camera_info(_info([380, 0, -560, 0, 381, 2300, 0, 0, 1], width=64,
+                                             height=64))
+    assert (intr.cx, intr.cy) == (-560, 2300)
 
 
 @pytest.mark.parametrize('change', [{'fx': '380'}, {'fy': None}, {'cx': True},

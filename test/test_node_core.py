@@ -231,12 +231,9 @@ def test_prime_camera_info_counts_nothing():
 @pytest.mark.parametrize('width, height', [(4_294_967_295, 4_294_967_295), (2000, 1500),
                                            (8, 7), (160, 121)])
 def test_camera_info_of_no_plausible_scale_is_a_mismatch(width, height):
-    # 80x60 images: 160x120 (half) and 40x30 (twice) are scaled versions; these are not. (The
-    # camera matrix is scaled with the width, so that only the size is implausible.)
+    # 80x60 images: 160x120 (half) and 40x30 (twice) are scaled versions; these are not.
     c = core()
-    s = width / 80.0
-    c.on_camera_info(info(k=[60 * s, 0, 40.5 * s - 0.5, 0, 60 * s, 30.5 * s - 0.5, 0, 0, 1],
-                          width=width, height=height))
+    c.on_camera_info(info(width=width, height=height))
     assert c.process(image(disk())) is None
     assert c.stats.rejected['camera_info_mismatch'] == 1
 

@@ -198,8 +198,11 @@ def test_train_shipped_runs_the_readme_steps_in_order(monkeypatch, tmp_path):
     def fake(kind, code=0):
         def trainer(args):
             ran.append((kind, args.out, getattr(args, 'models', None), args.seed, args.jobs))
+            commands.append(train._command_of(args))     # what the manifest will record
             return code
         return trainer
+
+    commands = []
 
     for kind in ('baseline', 'voting', 'fingers', 'names'):
         monkeypatch.setattr(train, f'_train_{kind}', fake(kind))
@@ -207,6 +210,9 @@ def test_train_shipped_runs_the_readme_steps_in_order(monkeypatch, tmp_path):
     assert main(['train', 'shipped', '--out', out, '--jobs', '2']) == 0
     assert ran == [('baseline', out, None, 0, 2), ('voting', out, None, 1, 2),
                    ('fingers', out, out, 2, 2), ('names', out, out, 3, 2)]
+    import shlex
+    assert commands == ['ihpe-ros train ' + shlex.join(step)
+                        for step in train.shipped_steps(out, 2)]
     ran.clear()
     monkeypatch.setattr(train, '_train_voting', fake('voting', code=1))
     assert main(['train', 'shipped', '--out', out]) == 1

@@ -227,9 +227,7 @@ def camera_windows(draw):
                              st.sampled_from([True, 2.0, -1]))) for _ in range(2))
     roi = SimpleNamespace(x_offset=kind(x0), y_offset=kind(y0), width=kind(w), height=kind(h),
                           do_rectify=draw(st.booleans()))
-    # (A principal point within the image grown by 4 sizes: others are refused outright.)
-    k = [50.0, 0, draw(st.floats(-4 * width, 5 * width)), 0, 52.0,
-         draw(st.floats(-4 * height, 5 * height)), 0, 0, 1]
+    k = [50.0, 0, draw(st.floats(-10, 70)), 0, 52.0, draw(st.floats(-10, 50)), 0, 0, 1]
     return SimpleNamespace(k=k, p=[0.0] * 12, width=width, height=height, binning_x=bx,
                            binning_y=by, roi=roi)
 
@@ -254,7 +252,7 @@ def test_camera_info_with_zeros_or_nan_in_k(info):
     camera = _camera(info.p, 12) or _camera(info.k, 9)        # P first, as the node reads it
     w, h = info.width, info.height
     usable = (camera is not None and w > 0 and h > 0
-              and -4 * w <= camera[2] <= 5 * w and -4 * h <= camera[3] <= 5 * h)
+              and abs(camera[2]) <= 2**20 and abs(camera[3]) <= 2**20)
     INFO_SEEN['usable' if usable else 'rejected'] += 1
     event('camera_info usable' if usable else 'camera_info rejected')
     if usable:

@@ -284,7 +284,7 @@ def shipped_verifier(tmp_path):
 
 
 @pytest.mark.parametrize('keys, value', [
-    (('threshold',), -1.0), (('threshold',), 2.0), (('threshold',), float('nan')),
+    (('threshold',), -1.0), (('threshold',), float('inf')), (('threshold',), float('nan')),
     (('match_mm',), 0.0), (('candidate_params',), None),
     (('candidate_params', 'curvature_step_mm'), float('nan')),
     (('candidate_params', 'bridge_gap_px'), 2.5),

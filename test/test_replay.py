@@ -367,3 +367,19 @@ def test_summary_says_gestures_were_on_even_without_events(tmp_path):
     assert f'gestures: {on.clicks} clicks, {on.zooms} zoom messages' in on.text()
     off = replay_bag(bag, tmp_path / 'out2', tracker=BlobTracker(), progress=False)
     assert 'gestures:' not in off.text()
+
+
+@pytest.mark.parametrize('depth, info, noted', [
+    ('/image_depth', '/camera_info', False),                       # both at the root
+    ('/cam/depth/image_rect_raw', '/cam/depth/camera_info', False),
+    ('/cam/depth/image_rect_raw', '/cam/color/camera_info', True),
+    ('/image_depth', '/cam/camera_info', False),                   # root: every topic is beside
+])
+def test_the_camera_info_note_compares_namespaces(depth, info, noted):
+    from ihpe_ros.replay import _new_summary
+
+    problems = _new_summary(Path('in'), Path('out'), depth, info, None, False).problems
+    assert any('may belong to another camera' in p for p in problems) == noted
+    named = _new_summary(Path('in'), Path('out'), depth, info, None, False, info_topic=info)
+    assert not any('another camera' in p for p in named.problems)   # the user chose it
+

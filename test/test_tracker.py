@@ -238,6 +238,6 @@ def test_a_window_camera_with_its_principal_point_off_the_window_is_not_refused(
     frame = next(f for f in test_frames if f.stretched is not None)
     k = frame.intrinsics
     window = Intrinsics(k.fx, k.fy, cx, k.cy, k.width, k.height)
-    assert window.principal_point_problem() != ''        # no whole image's camera ...
+    assert window.principal_point_problem() == ''
     result = HandTracker().track_mm(frame.depth_mm, window)
-    assert result.hand and 'principal point' not in result.reason   # ... but tracked
+    assert result.hand and 'principal point' not in result.reason

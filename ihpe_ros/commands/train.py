@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import math
 import sys
 import time
 from typing import Any
@@ -46,6 +47,14 @@ def parse_subjects(text: str) -> list[str]:
         else:
             out.append(part)
     return out
+
+
+def _score_threshold(text: str) -> float:
+    """A verifier threshold: a finite number >= 0 (above 1: nothing is added by its score)."""
+    value = float(text)
+    if not (math.isfinite(value) and value >= 0.0):
+        raise argparse.ArgumentTypeError(f'expected a finite number >= 0, got {text!r}')
+    return value
 
 
 def parse_gestures(text: str) -> tuple[str, ...]:
@@ -148,7 +157,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              'shipped models)')
     verify.add_argument('--trees', type=int, default=32, help='trees (default 32)')
     verify.add_argument('--max-depth', type=int, default=14, help='tree depth (default 14)')
-    verify.add_argument('--threshold', type=float, default=0.5,
+    verify.add_argument('--threshold', type=_score_threshold, default=0.5,
                         help='lowest score that adds a candidate the thresholds reject '
                              '(default 0.5)')
     verify.set_defaults(train=_train_fingers)
@@ -175,6 +184,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                          help='worker processes for rendering and threads for forests; the '
                               'models are the same for any value (default 1)')
     shipped.set_defaults(train=_train_shipped)
+
+
+def _command_of(args) -> str:
+    """The manifest's ``command``: the step's own when ``train shipped`` runs it, else the
+    command line ('' when not run from one)."""
+    given = getattr(args, 'command_line', None)
+    if given:
+        return given
+    return 'ihpe-ros train ' + ' '.join(sys.argv[2:]) if len(sys.argv) > 2 else ''
 
 
 def _gestures_trained(args) -> list[str] | None:
@@ -271,7 +289,7 @@ def _train_baseline(args) -> int:
                       f'{metrics[key]["fingertips_mm"]:.2f} mm, found '
                       f'{100 * metrics[key]["found_fraction"]:.0f} %')
     manifest = {
-        'command': 'ihpe-ros train ' + ' '.join(sys.argv[2:]) if len(sys.argv) > 2 else '',
+        'command': _command_of(args),
         'training_data': {'format': args.format, 'data': args.data, 'subjects': subjects,
                           'frames_per_gesture': args.frames_per_gesture
                           if args.format == 'synthetic' else None,
@@ -308,7 +326,7 @@ def _train_voting(args) -> int:
         raise IhpeError(f'cannot train the voting forest: {err}') from err
     train_s = time.perf_counter() - t0
     manifest = {
-        'command': 'ihpe-ros train ' + ' '.join(sys.argv[2:]) if len(sys.argv) > 2 else '',
+        'command': _command_of(args),
         'training_data': {'format': args.format, 'data': args.data, 'subjects': subjects,
                           'frames_per_gesture': args.frames_per_gesture
                           if args.format == 'synthetic' else None,
@@ -410,7 +428,7 @@ def _train_fingers(args) -> int:
             print(f'held-out subject {args.test_subject}, {key}: stretched-finger precision '
                   f'{held_out[key]["precision"]:.3f}, recall {held_out[key]["recall"]:.3f}')
     manifest = {
-        'command': 'ihpe-ros train ' + ' '.join(sys.argv[2:]) if len(sys.argv) > 2 else '',
+        'command': _command_of(args),
         'held_out': held_out,
         'training_data': dict(_data_description(args, subjects, n_frames, tracker),
                               n_candidates=int(len(y)),
@@ -495,7 +513,7 @@ def _train_names(args) -> int:
                   f'{held_out[key]["precision"]:.3f}, recall {held_out[key]["recall"]:.3f}')
     counts = [int((y == k).sum()) for k in range(5)]
     manifest = {
-        'command': 'ihpe-ros train ' + ' '.join(sys.argv[2:]) if len(sys.argv) > 2 else '',
+        'command': _command_of(args),
         'held_out': held_out,
         'training_data': dict(_data_description(args, subjects, n_frames, tracker),
                               n_samples=int(len(y)), samples_per_finger=counts),
@@ -545,8 +563,10 @@ def _train_shipped(args) -> int:
     steps = shipped_steps(args.out, args.jobs)
     t0 = time.perf_counter()
     for number, argv in enumerate(steps, 1):
-        print(f'[{number}/{len(steps)}] ihpe-ros train {shlex.join(argv)}', flush=True)
-        code = int(run(parser.parse_args(argv)))
+        step = parser.parse_args(argv)
+        step.command_line = f'ihpe-ros train {shlex.join(argv)}'
+        print(f'[{number}/{len(steps)}] {step.command_line}', flush=True)
+        code = int(run(step))
         if code:
             return code
     print(f'trained the shipped set into {args.out} in {time.perf_counter() - t0:.0f} s')

@@ -55,6 +55,11 @@ _DEPTH = np.dtype('<f4')
 _FLIP = np.array([1.0, -1.0, -1.0], dtype=np.float32)
 
 
+
+#: Largest image side the reader accepts and the writer writes, pixels (the node's limit too: a
+#: 24-byte header cannot make the reader allocate more).
+MAX_SIDE = 4096
+
 def msra_subject(subject: str | int) -> str:
     """Folder name of a subject: ``'3'``, ``3`` and ``'P3'`` all give ``'P3'``."""
     text = str(subject).strip()
@@ -85,7 +90,7 @@ def read_msra_bin(path: str | Path) -> tuple[np.ndarray, tuple[int, int, int, in
     if len(data) < 24:
         raise DatasetFormatError(f'{path}: expected a 24-byte header, file has {len(data)} bytes')
     width, height, left, top, right, bottom = (int(v) for v in np.frombuffer(data, _HEADER, 6))
-    if not (0 < width <= 4096 and 0 < height <= 4096 and 0 <= left <= right <= width
+    if not (0 < width <= MAX_SIDE and 0 < height <= MAX_SIDE and 0 <= left <= right <= width
             and 0 <= top <= bottom <= height):
         raise DatasetFormatError(
             f'{path}: bad header width, height, left, top, right, bottom = '
@@ -118,8 +123,9 @@ def write_msra_bin(path: str | Path, depth_mm: np.ndarray, mask: np.ndarray | No
         The stored box ``(left, top, right, bottom)``.
     """
     depth = np.asarray(depth_mm, dtype=np.float32)
-    if depth.ndim != 2:
-        raise ValueError(f'depth_mm must be 2-D, got shape {depth.shape}')
+    if depth.ndim != 2 or not (0 < depth.shape[0] <= MAX_SIDE and 0 < depth.shape[1] <= MAX_SIDE):
+        raise ValueError(f'depth_mm must be 2-D with sides from 1 to {MAX_SIDE} pixels (what '
+                         f'read_msra_bin reads back), got shape {depth.shape}')
     keep = depth != 0 if mask is None else np.asarray(mask, dtype=bool)
     if keep.shape != depth.shape:
         raise ValueError(f'mask shape {keep.shape} differs from depth shape {depth.shape}')
