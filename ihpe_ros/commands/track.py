@@ -50,6 +50,8 @@ def load_depth_image(path: str, image_format: str | None, depth_scale: float):
         raise ImageDecodeError(f'{path!r} does not exist or is not a file')
     if image_format is None:
         image_format = 'msra-bin' if path.lower().endswith('.bin') else 'png16'
+    if not (math.isfinite(depth_scale) and depth_scale > 0):
+        raise ImageDecodeError(f'--depth-scale must be a positive number, got {depth_scale!r}')
     if image_format != 'png16' and depth_scale != 1.0:
         raise ImageDecodeError(f'--depth-scale applies to png16 images only; {image_format} '
                                f'files hold depth in mm')
@@ -69,8 +71,6 @@ def load_depth_image(path: str, image_format: str | None, depth_scale: float):
     if raw.ndim != 2 or raw.dtype != np.uint16:
         raise ImageDecodeError(f'{path!r}: expected a single-channel 16-bit PNG, got '
                                f'{raw.dtype} with shape {raw.shape}')
-    if not (depth_scale > 0):
-        raise ImageDecodeError(f'--depth-scale must be positive, got {depth_scale!r}')
     return raw.astype(np.float32) * np.float32(depth_scale), image_format
 
 
@@ -174,5 +174,3 @@ def check_outputs(args: argparse.Namespace) -> None:
     if args.overlay is not None and not cv2.haveImageWriter(args.overlay):
         raise IhpeError(f'--overlay {args.overlay!r}: OpenCV writes no image of that kind; '
                         'give a .png file')
-    if not (math.isfinite(args.depth_scale) and args.depth_scale > 0):
-        raise IhpeError(f'--depth-scale must be a positive number, got {args.depth_scale!r}')
