@@ -2,7 +2,7 @@
 """The tracker's accuracy on live-like frames rendered by cameras of other resolutions.
 
     python tools/resolution_check.py --camera 640x480:385.2 --camera 848x480:421 \\
-        --seed 8008 --seed 9009 [--frames-per-gesture 8] [--max-width 320]
+        --seed 8008 --seed 9009 [--frames-per-gesture 8] [--max-width 320] [--no-noise]
 
 Each ``--camera WxH:F`` renders the held-out subject 8 with a body, table and objects behind the
 hand (``generate_frames(..., scene=True)``) through a camera of that size and focal length
@@ -42,6 +42,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--seed', type=int, action='append', default=None)
     parser.add_argument('--frames-per-gesture', type=int, default=8)
     parser.add_argument('--max-width', type=int, default=None)
+    parser.add_argument('--no-noise', action='store_true',
+                        help='render without the sensor model (no noise, dropout or quantisation)')
     args = parser.parse_args(argv)
     with limit_threads(1):
         tracker = HandTracker()
@@ -50,7 +52,8 @@ def main(argv: list[str] | None = None) -> int:
         for seed in args.seed or [8008]:
             for text in args.camera:
                 frames = list(generate_frames(['8'], args.frames_per_gesture, seed, scene=True,
-                                              intrinsics=parse_camera(text)))
+                                              intrinsics=parse_camera(text),
+                                              noise=not args.no_noise))
                 result = run_experiment(frames, tracker)
                 report = result.report()
                 truth = np.stack([f.joints_mm for f in frames])
