@@ -134,56 +134,111 @@ def soak(frames: int = 20000, models: str | Path | None = None, pool: int = 120,
     SoakResult
     """
     from ihpe_ros.ros.messages import RosbagsFactory
-    from ihpe_ros.ros.node_core import NodeConfig, TrackerCore
 
     if frames < 10:
         raise ValueError(f'a soak needs at least 10 frames, got {frames}')
     factory = RosbagsFactory()
+    core = _soak_core(factory, tracker, models)
+    pool_msgs, info = _frame_pool(pool, seed)
+    warmup = _warmup_frames(warmup, len(pool_msgs), frames)
+    stream = _FrameStream(core, factory, pool_msgs, info)
+    measured = _Measurements(frames, progress)
+    start = time.perf_counter()
+    for n in range(warmup + frames):
+        if n == warmup:
+            rss_warm, hands0 = _end_warmup(core)
+        elapsed_ms = stream.feed(n)
+        if n >= warmup:
+            measured.add(n - warmup, elapsed_ms)
+    return _soak_result(core, measured, rss_warm, hands0, warmup, len(pool_msgs), start)
+
+
+def _soak_core(factory: Any, tracker: Any, models: str | Path | None) -> Any:
+    """A default-settings TrackerCore around ``tracker`` (default: ``HandTracker(models)``)."""
+    from ihpe_ros.ros.node_core import NodeConfig, TrackerCore
+
     if tracker is None:
         from ihpe_ros.tracker import HandTracker
         tracker = HandTracker(models)
-    core = TrackerCore(factory, tracker=tracker, config=NodeConfig())
-    pool_msgs, info = _frame_pool(pool, seed)
-    warmup = max(len(pool_msgs), min(500, frames // 10)) if warmup is None else int(warmup)
-    period = 33_333_333
-    t_ns = 1_767_225_600_000_000_000
-    core.start_window(t_ns)
-    last_diag = t_ns
-    times = np.zeros(frames, np.float64)
-    rss_samples = []
-    start = time.perf_counter()
-    total = warmup + frames
-    rss_warm = None
-    for n in range(total):
-        if n == warmup:
-            rss_warm = rss_mb()
-            core.stats.rejected.clear()
-            hands0 = core.stats.hands
-        t_ns += period
+    return TrackerCore(factory, tracker=tracker, config=NodeConfig())
+
+
+def _warmup_frames(warmup: int | None, pool: int, frames: int) -> int:
+    """The warm-up frame count: as given, else ``min(500, frames // 10)`` but at least ``pool``."""
+    return max(pool, min(500, frames // 10)) if warmup is None else int(warmup)
+
+
+def _end_warmup(core: Any) -> tuple[float, int]:
+    """End the warm-up: the RSS now (MB) and the hands found so far; rejections restart at 0."""
+    rss_warm = rss_mb()
+    core.stats.rejected.clear()
+    return rss_warm, core.stats.hands
+
+
+class _FrameStream:
+    """The pool's messages fed, cycling, to a core as a 30 Hz stream.
+
+    A CameraInfo comes before frames 0, 30, 60 ... and diagnostics follow a frame when a stream
+    second has passed since the last. Stream time (``t_ns``) starts at 2026-01-01 00:00 UTC, ns.
+    """
+
+    period_ns = 33_333_333
+    start_ns = 1_767_225_600_000_000_000
+
+    def __init__(self, core: Any, factory: Any, pool_msgs: list[dict], info: Any) -> None:
+        self.core, self.factory, self.pool_msgs, self.info = core, factory, pool_msgs, info
+        self.t_ns = self.start_ns
+        self.last_diag_ns = self.start_ns
+        core.start_window(self.t_ns)
+
+    def feed(self, n: int) -> float:
+        """Feed frame ``n`` (with its CameraInfo and diagnostics, if due); its wall time, ms."""
+        self.t_ns += self.period_ns
         t0 = time.perf_counter()
         if n % 30 == 0:
-            core.on_camera_info(info)
-        core.process(_image(factory, pool_msgs[n % len(pool_msgs)], t_ns))
-        if t_ns - last_diag >= 10**9:
-            core.diagnostics(t_ns, 'soak')
-            last_diag = t_ns
-        if n >= warmup:
-            times[n - warmup] = (time.perf_counter() - t0) * 1e3
-            if (n - warmup) % max(1, frames // 50) == 0:
-                rss_samples.append(rss_mb())
-        if progress and n >= warmup and (n - warmup) % max(1, frames // 10) == 0:
-            print(f'soak: {n - warmup}/{frames} frames, RSS {rss_mb():.1f} MB', file=sys.stderr)
+            self.core.on_camera_info(self.info)
+        self.core.process(_image(self.factory, self.pool_msgs[n % len(self.pool_msgs)], self.t_ns))
+        if self.t_ns - self.last_diag_ns >= 10**9:
+            self.core.diagnostics(self.t_ns, 'soak')
+            self.last_diag_ns = self.t_ns
+        return (time.perf_counter() - t0) * 1e3
+
+
+class _Measurements:
+    """Per-frame times after warm-up, RSS samples (50 over the run) and the progress lines."""
+
+    def __init__(self, frames: int, progress: bool) -> None:
+        self.frames, self.progress = frames, progress
+        self.times_ms = np.zeros(frames, np.float64)
+        self.rss_samples_mb: list[float] = []
+
+    def add(self, i: int, elapsed_ms: float) -> None:
+        """Record measured frame ``i``'s time; sample the RSS and print progress when due."""
+        self.times_ms[i] = elapsed_ms
+        if i % max(1, self.frames // 50) == 0:
+            self.rss_samples_mb.append(rss_mb())
+        if self.progress and i % max(1, self.frames // 10) == 0:
+            print(f'soak: {i}/{self.frames} frames, RSS {rss_mb():.1f} MB', file=sys.stderr)
+
+
+def _soak_result(core: Any, measured: _Measurements, rss_warm: float, hands0: int,
+                 warmup: int, pool: int, start: float) -> SoakResult:
+    """The run's figures: RSS now and its growth, first and last 10 % median times, counts.
+
+    ``start`` is the run's ``time.perf_counter()`` start, s.
+    """
+    times = measured.times_ms
     rss_end = rss_mb()
-    rss_samples.append(rss_end)
-    decile = max(1, frames // 10)
+    measured.rss_samples_mb.append(rss_end)
+    decile = max(1, measured.frames // 10)
     first = float(np.median(times[:decile]))
     last = float(np.median(times[-decile:]))
     return SoakResult(
-        frames=frames, warmup_frames=warmup, pool=len(pool_msgs),
+        frames=measured.frames, warmup_frames=warmup, pool=pool,
         wall_s=time.perf_counter() - start,
         hands=core.stats.hands - hands0, rejected=dict(core.stats.rejected),
         rss_after_warmup_mb=rss_warm, rss_end_mb=rss_end, rss_growth_mb=rss_end - rss_warm,
-        rss_max_mb=max(rss_samples),
+        rss_max_mb=max(measured.rss_samples_mb),
         first_decile_median_ms=first, last_decile_median_ms=last,
         time_ratio_last_first=last / first if first > 0 else float('nan'),
         mean_ms=float(times.mean()), p99_ms=float(np.percentile(times, 99)))

@@ -160,6 +160,77 @@ class _Window:
         self.dropped = 0
 
 
+@dataclass
+class _Period:
+    """One closed diagnostics period: its window, its figures, and the totals at its end."""
+
+    window: _Window
+    rate_hz: float                # frames processed per second of the window
+    latency_ms: np.ndarray        # (n,) float64, one per processed frame; (1,) 0.0 if none
+    processing_ms: np.ndarray     # (n,) float64, as latency_ms
+    totals: dict[str, int]        # counters since start: frames_received ... camera_infos
+    rejected: dict[str, int]      # rejections since start, reason -> count
+    have_info: bool               # a valid CameraInfo has been received
+
+
+def _rate_hz(window: _Window, now_ns: int) -> float:
+    """Frames processed per second between the window's start and ``now_ns`` (0 if no span)."""
+    span_s = (int(now_ns) - window.start_ns) / 1e9 if window.start_ns is not None else 0.0
+    return window.processed / span_s if span_s > 0 else 0.0
+
+
+def _samples_or_zero(samples: list[float]) -> np.ndarray:
+    """The samples as an (n,) float64 array, or a single 0.0 when there are none."""
+    return np.asarray(samples) if samples else np.zeros(1)
+
+
+def _key_values(period: _Period) -> dict[str, str]:
+    """The status's key -> value strings: the window's figures, the totals, the reasons."""
+    window, lat, proc = period.window, period.latency_ms, period.processing_ms
+    values = {
+        'rate_hz': f'{period.rate_hz:.2f}', 'latency_ms_mean': f'{lat.mean():.2f}',
+        'latency_ms_max': f'{lat.max():.2f}', 'processing_ms_mean': f'{proc.mean():.2f}',
+        'processing_ms_max': f'{proc.max():.2f}',
+        'window_frames_processed': str(window.processed),
+        'window_frames_dropped': str(window.dropped),
+        'window_frames_rejected': str(_frames_rejected(window.rejected)),
+        'window_camera_infos_rejected': str(window.rejected['camera_info']),
+    }
+    values.update({k: str(v) for k, v in period.totals.items()})
+    for reason in REJECT_REASONS:
+        values[f'rejected.{reason}'] = str(period.rejected.get(reason, 0))
+    return values
+
+
+def _status_level(period: _Period) -> int:
+    """The status level of the period: ERROR, WARN or OK.
+
+    ERROR after a tracker or output error in the window; WARN without a valid CameraInfo, after
+    any other rejection or when no frame was processed; OK otherwise.
+    """
+    rejected = period.window.rejected
+    if rejected['tracker_error'] + rejected['output_error']:
+        return ERROR
+    if not period.have_info or sum(rejected.values()) or not period.window.processed:
+        return WARN
+    return OK
+
+
+def _status_message(period: _Period) -> str:
+    """The status's one-line summary: rate, latency, drops, rejections and what is missing."""
+    window = period.window
+    message = (f'{period.rate_hz:.1f} Hz, latency {period.latency_ms.mean():.1f} ms, '
+               f'{window.dropped} dropped, {_frames_rejected(window.rejected)} rejected')
+    if not period.have_info:
+        message += ', waiting for camera_info'
+    if not window.processed and not window.rejected:
+        message += ', no depth frames in this period'
+    if window.rejected:
+        message += ' (' + ', '.join(f'{k}: {v}' for k, v in sorted(window.rejected.items())) \
+            + ')'
+    return message
+
+
 class TrackerCore:
     """Node logic shared by the live node and replay.
 
@@ -433,53 +504,32 @@ class TrackerCore:
             The header's stamp instead of ``now_ns`` (replay: a bag time a ROS time can hold).
         """
         f = self.factory
+        period = self._close_period(now_ns)
+        status = f.new(
+            'diagnostic_msgs/msg/DiagnosticStatus', level=f.byte(_status_level(period)),
+            name=self.diagnostic_name, message=_status_message(period), hardware_id=hardware_id,
+            values=[f.new('diagnostic_msgs/msg/KeyValue', key=k, value=v)
+                    for k, v in _key_values(period).items()])
+        stamp = Stamp.from_ns(int(now_ns if stamp_ns is None else stamp_ns))
+        return f.new('diagnostic_msgs/msg/DiagnosticArray', header=msgs.header(f, stamp),
+                     status=[status])
+
+    def _close_period(self, now_ns: int) -> _Period:
+        """End the current diagnostics window at ``now_ns`` (ns), start the next, and sum it up.
+
+        The window and the totals are read under the lock; the figures are computed after.
+        """
         with self._lock:
             window, self._window = self._window, _Window(int(now_ns))
             stats = self.stats
-            counts = {
+            totals = {
                 'frames_received': stats.received, 'frames_processed': stats.processed,
                 'frames_dropped': stats.dropped, 'frames_rejected': stats.rejected_total,
                 'hands_found': stats.hands, 'camera_infos': stats.camera_infos}
-            rejected_all = dict(stats.rejected)
+            rejected = dict(stats.rejected)
             have_info = self.camera_info is not None
-        span_s = (int(now_ns) - window.start_ns) / 1e9 if window.start_ns is not None else 0.0
-        rate = window.processed / span_s if span_s > 0 else 0.0
-        lat = np.asarray(window.latency_ms) if window.latency_ms else np.zeros(1)
-        proc = np.asarray(window.processing_ms) if window.processing_ms else np.zeros(1)
-        values = {
-            'rate_hz': f'{rate:.2f}', 'latency_ms_mean': f'{lat.mean():.2f}',
-            'latency_ms_max': f'{lat.max():.2f}', 'processing_ms_mean': f'{proc.mean():.2f}',
-            'processing_ms_max': f'{proc.max():.2f}',
-            'window_frames_processed': str(window.processed),
-            'window_frames_dropped': str(window.dropped),
-            'window_frames_rejected': str(_frames_rejected(window.rejected)),
-            'window_camera_infos_rejected': str(window.rejected['camera_info']),
-        }
-        values.update({k: str(v) for k, v in counts.items()})
-        for reason in REJECT_REASONS:
-            values[f'rejected.{reason}'] = str(rejected_all.get(reason, 0))
-        errors = window.rejected['tracker_error'] + window.rejected['output_error']
-        if errors:
-            level = ERROR
-        elif not have_info or sum(window.rejected.values()) or not window.processed:
-            level = WARN
-        else:
-            level = OK
-        message = (f'{rate:.1f} Hz, latency {lat.mean():.1f} ms, {window.dropped} dropped, '
-                   f'{_frames_rejected(window.rejected)} rejected')
-        if not have_info:
-            message += ', waiting for camera_info'
-        if not window.processed and not window.rejected:
-            message += ', no depth frames in this period'
-        if window.rejected:
-            message += ' (' + ', '.join(f'{k}: {v}' for k, v in sorted(window.rejected.items())) \
-                + ')'
-        status = f.new(
-            'diagnostic_msgs/msg/DiagnosticStatus', level=f.byte(level), name=self.diagnostic_name,
-            message=message, hardware_id=hardware_id,
-            values=[f.new('diagnostic_msgs/msg/KeyValue', key=k, value=v)
-                    for k, v in values.items()])
-        return f.new('diagnostic_msgs/msg/DiagnosticArray',
-                     header=msgs.header(f, Stamp.from_ns(int(now_ns if stamp_ns is None
-                                                             else stamp_ns))),
-                     status=[status])
+        return _Period(window=window, rate_hz=_rate_hz(window, now_ns),
+                       latency_ms=_samples_or_zero(window.latency_ms),
+                       processing_ms=_samples_or_zero(window.processing_ms),
+                       totals=totals, rejected=rejected, have_info=have_info)
+

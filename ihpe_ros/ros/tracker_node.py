@@ -104,43 +104,89 @@ def _descriptor(name: str) -> Any:
     return d
 
 
+def _rclpy_factory() -> Any:
+    """The message factory of rclpy's own message classes (imported only when needed)."""
+    from ihpe_ros.ros.messages import ImportlibFactory
+    return ImportlibFactory()
+
+
 class TrackerNode(Node):
-    """The tracker node. ``tracker`` / ``factory`` are for tests (defaults: HandTracker, rclpy
-    message classes)."""
+    """The tracker node.
+
+    Parameters
+    ----------
+    tracker : object with ``track_mm(depth_mm, intrinsics) -> TrackResult``, optional
+        For tests; default: the HandTracker of the node's parameters.
+    factory : MessageFactory, optional
+        For tests; default: rclpy's message classes.
+    **node_kwargs
+        Passed to :class:`rclpy.node.Node` (e.g. ``parameter_overrides``).
+    """
 
     def __init__(self, *, tracker: Any = None, factory: Any = None, **node_kwargs: Any) -> None:
         super().__init__('hand_tracker', **node_kwargs)
-        for name, (default, *_rest) in PARAMETERS.items():
-            self.declare_parameter(name, default, _descriptor(name))
-        if factory is None:
-            from ihpe_ros.ros.messages import ImportlibFactory
-            factory = ImportlibFactory()
-        self.factory = factory
+        self._declare_parameters()
+        self.factory = factory if factory is not None else _rclpy_factory()
         self._last_log: dict[str, float] = {}
         self._suppressed: dict[str, int] = {}
-        self.core = TrackerCore(factory, tracker=tracker, config=self._config(),
-                                log=self._log_rejection,
-                                diagnostic_name=f'{self._full_name()}: hand tracker')
-        self.core.ensure_tracker()  # model problems fail here, with the file named
-
-        depth = int(self.get_parameter('queue_depth').value)
-        if self.get_parameter('reliable_qos').value:
-            qos = QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
-                             reliability=ReliabilityPolicy.RELIABLE)
-        else:
-            qos = QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
-                             reliability=qos_profile_sensor_data.reliability)
-        self.input_qos = qos
-        out_qos = QoSProfile(depth=5)
-        cls = factory.cls
+        self.core = self._make_core(tracker)
+        self.input_qos = self._input_qos()
         self.io_group = MutuallyExclusiveCallbackGroup()
         self.work_group = MutuallyExclusiveCallbackGroup()
+        self._subscribe()
+        self._make_publishers()
+        self._make_worker_and_timer()
+        self.add_on_set_parameters_callback(self.parameters_callback)
+        self.core.start_window(self.get_clock().now().nanoseconds)
+        self._hardware_id = ''
+        kind = 'reliable' if self.get_parameter('reliable_qos').value else 'best-effort'
+        self.get_logger().info(f'hand tracker ready: {DEPTH_TOPIC} + {INFO_TOPIC}, {kind} QoS')
+
+    # -- set-up steps of __init__, in this order ------------------------------------------
+    def _declare_parameters(self) -> None:
+        """Declare every parameter of :data:`PARAMETERS` with its default and descriptor."""
+        for name, (default, *_rest) in PARAMETERS.items():
+            self.declare_parameter(name, default, _descriptor(name))
+
+    def _make_core(self, tracker: Any) -> TrackerCore:
+        """The node's :class:`TrackerCore`, its tracker made now: model errors stop start-up."""
+        core = TrackerCore(self.factory, tracker=tracker, config=self._config(),
+                           log=self._log_rejection,
+                           diagnostic_name=f'{self._full_name()}: hand tracker')
+        core.ensure_tracker()
+        return core
+
+    def _input_qos(self) -> Any:
+        """The subscriptions' QoS: keep last ``queue_depth``, reliable or sensor-data reliability.
+
+        Returns
+        -------
+        rclpy.qos.QoSProfile
+        """
+        depth = int(self.get_parameter('queue_depth').value)
+        if self.get_parameter('reliable_qos').value:
+            return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
+                              reliability=ReliabilityPolicy.RELIABLE)
+        return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
+                          reliability=qos_profile_sensor_data.reliability)
+
+    def _subscribe(self) -> None:
+        """Subscribe to the depth images (``image_sub``) and CameraInfo (``info_sub``).
+
+        Both with ``input_qos``, in the io callback group.
+        """
+        cls = self.factory.cls
         self.image_sub = self.create_subscription(
-            cls('sensor_msgs/msg/Image'), DEPTH_TOPIC, self.image_callback, qos,
+            cls('sensor_msgs/msg/Image'), DEPTH_TOPIC, self.image_callback, self.input_qos,
             callback_group=self.io_group)
         self.info_sub = self.create_subscription(
-            cls('sensor_msgs/msg/CameraInfo'), INFO_TOPIC, self.info_callback, qos,
+            cls('sensor_msgs/msg/CameraInfo'), INFO_TOPIC, self.info_callback, self.input_qos,
             callback_group=self.io_group)
+
+    def _make_publishers(self) -> None:
+        """Create the four hand publishers (depth 5) and the ``/diagnostics`` one (depth 10)."""
+        cls = self.factory.cls
+        out_qos = QoSProfile(depth=5)
         self.joints_pub = self.create_publisher(cls('geometry_msgs/msg/PoseArray'),
                                                 'hand/joints', out_qos)
         self.fingertips_pub = self.create_publisher(cls('visualization_msgs/msg/MarkerArray'),
@@ -151,16 +197,18 @@ class TrackerNode(Node):
                                                out_qos)
         self.diag_pub = self.create_publisher(cls('diagnostic_msgs/msg/DiagnosticArray'),
                                               '/diagnostics', QoSProfile(depth=10))
+
+    def _make_worker_and_timer(self) -> None:
+        """Create the frame worker (``work``) and the diagnostics timer (``diag_timer``).
+
+        ``work`` is the guard condition the image callback triggers, in the work callback group;
+        ``diag_timer`` fires every ``diagnostics_period`` s, in the io group.
+        """
         self.work = self.create_guard_condition(self.work_callback,
                                                 callback_group=self.work_group)
         self.diag_timer = self.create_timer(float(self.get_parameter('diagnostics_period').value),
                                             self.diagnostics_callback,
                                             callback_group=self.io_group)
-        self.add_on_set_parameters_callback(self.parameters_callback)
-        self.core.start_window(self.get_clock().now().nanoseconds)
-        self._hardware_id = ''
-        kind = 'reliable' if self.get_parameter('reliable_qos').value else 'best-effort'
-        self.get_logger().info(f'hand tracker ready: {DEPTH_TOPIC} + {INFO_TOPIC}, {kind} QoS')
 
     def _full_name(self) -> str:
         """The node's name with its namespace, e.g. ``/left/hand_tracker``."""
