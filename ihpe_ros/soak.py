@@ -124,7 +124,7 @@ def soak(frames: int = 20000, models: str | Path | None = None, pool: int = 120,
         Frames processed before the first RSS reading (default ``min(500, frames // 10)``,
         at least one pass over the pool).
     seed : int
-    tracker : object with ``track(depth_mm, intrinsics)``, optional
+    tracker : object with ``track_mm(depth_mm, intrinsics)``, optional
         Instead of ``HandTracker(models)``.
     progress : bool
         A line on stderr every 10 %.
@@ -137,6 +137,8 @@ def soak(frames: int = 20000, models: str | Path | None = None, pool: int = 120,
 
     if frames < 10:
         raise ValueError(f'a soak needs at least 10 frames, got {frames}')
+    if warmup is not None and warmup < 0:
+        raise ValueError(f'warmup must be at least 0 frames, got {warmup}')
     factory = RosbagsFactory()
     core = _soak_core(factory, tracker, models)
     pool_msgs, info = _frame_pool(pool, seed)

@@ -146,7 +146,10 @@ def test_newest_frame_wins_under_a_fast_camera():
     diag = c.diagnostics(1_000_000_000)
     values = {kv.key: kv.value for kv in diag.status[0].values}
     assert values['frames_dropped'] == '60'
-    assert float(values['latency_ms_max']) < 1000.0 / 90 * 1 + 50  # ~ one frame + processing
+    # Each processed frame is the newest, taken the moment it came (its stamp is now_ns): its
+    # latency is its own processing time, never a wait behind stale frames. (Compared with the
+    # processing time itself, not a wall-clock bound, which a loaded machine can exceed.)
+    assert float(values['latency_ms_max']) <= float(values['processing_ms_max']) + 0.01
 
 
 def test_diagnostics_rate_and_stamp():

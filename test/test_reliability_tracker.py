@@ -328,6 +328,8 @@ def test_soak_smoke():
     assert result['first_decile_median_ms'] > 0 and 'RSS after warm-up' in result.text()
     with pytest.raises(ValueError, match='at least 10'):
         soak(frames=3, tracker=BlobTracker())
+    with pytest.raises(ValueError, match='warmup must be at least 0'):
+        soak(frames=40, pool=10, warmup=-1, tracker=BlobTracker())
 
 
 @pytest.mark.parametrize('dtype', [np.complex64, np.bool_, object])

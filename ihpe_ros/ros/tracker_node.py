@@ -21,6 +21,7 @@ call site, which would hide all reasons but the first), with the count of the su
 from __future__ import annotations
 
 import sys
+import threading
 import time
 from typing import Any
 
@@ -129,6 +130,7 @@ class TrackerNode(Node):
         self.factory = factory if factory is not None else _rclpy_factory()
         self._last_log: dict[str, float] = {}
         self._suppressed: dict[str, int] = {}
+        self._log_lock = threading.Lock()   # (the image and work callbacks may log at once)
         self.core = self._make_core(tracker)
         self.input_qos = self._input_qos()
         self.io_group = MutuallyExclusiveCallbackGroup()
@@ -232,13 +234,16 @@ class TrackerNode(Node):
             max_width=int(values['max_width']), min_focal_px=float(values['min_focal_px']))
 
     def _log_rejection(self, reason: str, text: str) -> None:
-        now = time.monotonic()
+        """Log a rejection at most once per ``log_throttle`` seconds per reason, with the count
+        of those held back since."""
         period = float(self.get_parameter('log_throttle').value)
-        if now - self._last_log.get(reason, -1e18) < period:
-            self._suppressed[reason] = self._suppressed.get(reason, 0) + 1
-            return
-        more = self._suppressed.pop(reason, 0)
-        self._last_log[reason] = now
+        with self._log_lock:
+            now = time.monotonic()
+            if now - self._last_log.get(reason, -1e18) < period:
+                self._suppressed[reason] = self._suppressed.get(reason, 0) + 1
+                return
+            more = self._suppressed.pop(reason, 0)
+            self._last_log[reason] = now
         suffix = f' ({more} more "{reason}" since the last report)' if more else ''
         self.get_logger().warning(f'[{reason}] {text}{suffix}')
 
