@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -1287,8 +1288,31 @@ def working_step(width: int, focal_px: float, work_width: int, min_work_focal_px
     return max(1, min(by_width, by_focal))
 
 
-def _working_image(d_full: np.ndarray, intrinsics: Intrinsics, params: SegmentationParams
-                   ) -> tuple[np.ndarray, int, float, float, float, float]:
+class _WorkingImage(NamedTuple):
+    """The image of the blob search and its camera (:func:`_working_image`).
+
+    Attributes
+    ----------
+    depth : ndarray of shape (h, w), float32, mm
+        Every ``step``-th pixel of every ``step``-th row of the full-resolution depth,
+        C-contiguous: working-image pixel ``(u, v)`` is full-resolution pixel
+        ``(step u, step v)``.
+    step : int
+        The subsampling step (:func:`working_step`).
+    fx, fy, cx, cy : float
+        The full-resolution intrinsics divided by ``step``: working-image pixels.
+    """
+
+    depth: np.ndarray
+    step: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+
+
+def _working_image(d_full: np.ndarray, intrinsics: Intrinsics,
+                   params: SegmentationParams) -> _WorkingImage:
     """The image of the blob search: the depth subsampled by :func:`working_step`.
 
     Parameters
@@ -1302,18 +1326,15 @@ def _working_image(d_full: np.ndarray, intrinsics: Intrinsics, params: Segmentat
 
     Returns
     -------
-    d : ndarray of shape (h, w), float32, mm
-        Every ``step``-th pixel of every ``step``-th row of ``d_full``, C-contiguous (a copy):
-        working-image pixel ``(u, v)`` is full-resolution pixel ``(step u, step v)``.
-    step : int
-    fx, fy, cx, cy : float
-        The intrinsics divided by ``step``: working-image pixels.
+    _WorkingImage
+        ``(depth, step, fx, fy, cx, cy)``; ``depth`` is ``d_full[::step, ::step]``, a copy
+        (``d_full`` itself when ``step`` is 1; it is only read).
     """
     focal = 0.5 * (float(intrinsics.fx) + float(intrinsics.fy))
     step = working_step(d_full.shape[1], focal, params.work_width, params.min_work_focal_px)
     d = np.ascontiguousarray(d_full[::step, ::step])
-    return (d, step, float(intrinsics.fx) / step, float(intrinsics.fy) / step,
-            float(intrinsics.cx) / step, float(intrinsics.cy) / step)
+    return _WorkingImage(d, step, float(intrinsics.fx) / step, float(intrinsics.fy) / step,
+                         float(intrinsics.cx) / step, float(intrinsics.cy) / step)
 
 
 def _foreground(d: np.ndarray, params: SegmentationParams
@@ -1720,24 +1741,242 @@ def _one_piece(full8: np.ndarray, yy: np.ndarray, xx: np.ndarray, palm_g: np.nda
     return full, yy, xx
 
 
-def _found_segment(full: np.ndarray, yy: np.ndarray, xx: np.ndarray, zf32: np.ndarray,
-                   zf: np.ndarray, box: tuple[int, int, int, int], wrist_g: np.ndarray | None,
-                   fdir: np.ndarray | None, d_full: np.ndarray, intrinsics: Intrinsics,
-                   params: SegmentationParams) -> HandSegment:
-    """The found segment of a full-resolution hand mask, its fingers regrown.
+class _Candidates(NamedTuple):
+    """The candidate blobs of the working image (:func:`_hand_candidates`).
+
+    Attributes
+    ----------
+    dbig : ndarray of shape (h, w), float32, mm
+        Depth of the working image, one-pixel dropouts filled, ``_BIG_DEPTH`` where invalid.
+    big : ndarray of shape (h, w), bool, or None
+        The removed structures wider than a palm (:func:`_drop_big_structures`); None when
+        there were none.
+    labels : ndarray of shape (h, w), int32
+        The 8-connected blobs of the foreground, 0 the background.
+    on : ndarray of shape (N,), intp
+        Flat (row-major) indices of the foreground pixels.
+    crops : list
+        ``(near_mm, sel, label)`` per candidate blob (:func:`_candidate_blobs`); not empty.
+    """
+
+    dbig: np.ndarray
+    big: np.ndarray | None
+    labels: np.ndarray
+    on: np.ndarray
+    crops: list
+
+
+def _hand_candidates(work: _WorkingImage, params: SegmentationParams
+                     ) -> tuple[_Candidates | None, str]:
+    """Steps 1-3 of the module doc and step 4's candidate blobs, on the working image.
 
     Parameters
     ----------
+    work : _WorkingImage
+    params : SegmentationParams
+
+    Returns
+    -------
+    (_Candidates, '') or (None, reason)
+        The reason says why no blob can be the hand (no depth in range, only wide structures,
+        none large enough).
+    """
+    foreground = _foreground(work.depth, params)
+    if foreground is None:
+        return None, 'no valid depth in range'
+    dbig, fg = foreground
+    hi32 = float(np.float32(params.max_depth_mm))
+    # (The depths of ``fg`` are at most ``hi32``.)
+    fg, big = _drop_big_structures(fg, dbig, 0.5 * (work.fx + work.fy), params, hi32)
+    blobs = _candidate_blobs(fg, dbig, work.fx, work.fy, hi32, params)
+    if blobs is None:
+        return None, ('only structures wider than a palm in range (a wall, a torso, a table)'
+                      if big is not None else 'no valid depth in range')
+    labels, on, area_mm2, crops = blobs
+    if not crops:
+        return None, (f'no blob of at least {params.min_hand_area_mm2:.0f} mm^2 and '
+                      f'{params.min_hand_pixels} pixels (largest {area_mm2.max():.0f} mm^2)')
+    return _Candidates(dbig, big, labels, on, crops), ''
+
+
+class _HandRegion(NamedTuple):
+    """Step 4's hand region, in crop coordinates of its blob's box (:func:`_chosen_hand_region`).
+
+    Attributes
+    ----------
+    sl : tuple of slice
+        The blob's box (rows, columns), working-image pixels.
+    comp, band, hand : ndarray of shape (bh, bw), bool
+        The blob, its depth band (may be ``comp`` itself) and the hand region in the band.
+    touch : ndarray of shape (bh, bw), bool, or None
+        The removed large structures grown by a pixel, on the same box.
+    near, far_mm : float
+        The band's near and far limits, mm.
+    zz : ndarray of shape (n,), float32, mm
+        Depths of the hand region's pixels, row-major.
+    z_ref : float
+        Their median, mm.
+    """
+
+    sl: tuple[slice, slice]
+    comp: np.ndarray
+    band: np.ndarray
+    hand: np.ndarray
+    touch: np.ndarray | None
+    near: float
+    far_mm: float
+    zz: np.ndarray
+    z_ref: float
+
+
+def _chosen_hand_region(candidates: _Candidates, work: _WorkingImage,
+                        params: SegmentationParams) -> tuple[_HandRegion | None, str]:
+    """Step 4's hand region among the candidate blobs, moved onto fingers farther along its blob.
+
+    Parameters
+    ----------
+    candidates : _Candidates
+    work : _WorkingImage
+    params : SegmentationParams
+
+    Returns
+    -------
+    (_HandRegion, '') or (None, reason)
+        None when no candidate holds a hand-sized region.
+    """
+    dbig = candidates.dbig
+    best = _best_hand_region(candidates.crops, candidates.on, candidates.labels, dbig,
+                             candidates.big, work.fx, work.fy, work.cx, work.cy, params)
+    if best is None:
+        return None, (f'no hand-sized blob ({params.min_hand_area_mm2:.0f} to '
+                      f'{params.max_hand_area_mm2:.0f} mm^2 within '
+                      f'{params.hand_depth_band_mm:.0f} mm of its near end)')
+    near, sl, comp, band, hand, band_mm, touch = best
+    band, hand, near, far_mm, zz, z_ref = _reanchored_hand(
+        comp, dbig[sl], band, hand, near, near + band_mm, sl, work.fx, work.fy, work.cx,
+        work.cy, params)
+    return _HandRegion(sl, comp, band, hand, touch, near, far_mm, zz, z_ref), ''
+
+
+class _WristCut(NamedTuple):
+    """Step 5's wrist cut on the working image (:func:`_working_wrist_cut`).
+
+    Attributes
+    ----------
+    palm_uv : ndarray of shape (2,), float32
+        Palm centre ``(u, v)``, crop coordinates of the blob's box (working-image pixels).
+    fdir : ndarray of shape (2,), float64, or None
+        Unit forearm direction; None without a forearm (no cut).
+    t_cut : float or None
+        The cut's distance from the palm centre along ``fdir``, working-image pixels.
+    """
+
+    palm_uv: np.ndarray
+    fdir: np.ndarray | None
+    t_cut: float | None
+
+
+def _working_wrist_cut(region: _HandRegion, work: _WorkingImage,
+                       params: SegmentationParams) -> _WristCut:
+    """Step 5 on the working image: the forearm exit of the hand region and the wrist cut.
+
+    Parameters
+    ----------
+    region : _HandRegion
+    work : _WorkingImage
+    params : SegmentationParams
+
+    Returns
+    -------
+    _WristCut
+    """
+    px_per_mm = 0.5 * (work.fx + work.fy) / region.z_ref
+    pixels = _nonzero(region.hand)
+    exit_uv = _forearm_exit(region.hand, region.comp, region.band, region.touch, region.sl,
+                            work.depth.shape, pixels, region.zz, region.z_ref, px_per_mm,
+                            work.fx, work.fy, params)
+    palm_uv, _, fdir, t_cut = _wrist_cut(region.hand, exit_uv, px_per_mm, params, pixels)
+    return _WristCut(palm_uv, fdir, t_cut)
+
+
+class _FullResHand(NamedTuple):
+    """The hand mask refined at full resolution (:func:`_full_res_hand`).
+
+    Attributes
+    ----------
     full : ndarray of shape (bh, bw), bool
-        The hand mask on the box ``box`` (box coordinates).
+        The hand mask on the box ``box`` (box coordinates): one connected piece, cut at the
+        wrist.
     yy, xx : ndarray of shape (m,), int32
         Its pixels, row-major, box coordinates.
     zf32, zf : ndarray of shape (m,), float32 and float64
         Their depths, mm.
     box : tuple of int
-        ``(gx0, gy0, gx1, gy1)`` of ``full``, full-resolution pixels.
+        ``(gx0, gy0, gx1, gy1)`` of ``full``, full-resolution pixels, x1 and y1 exclusive.
     wrist_g : ndarray of shape (2,), float64, or None
         Centre of the wrist cut, box coordinates; None without a forearm.
+    """
+
+    full: np.ndarray
+    yy: np.ndarray
+    xx: np.ndarray
+    zf32: np.ndarray
+    zf: np.ndarray
+    box: tuple[int, int, int, int]
+    wrist_g: np.ndarray | None
+
+
+def _full_res_hand(region: _HandRegion, wrist: _WristCut, step: int, d_full: np.ndarray,
+                   intrinsics: Intrinsics, params: SegmentationParams
+                   ) -> tuple[_FullResHand | None, str]:
+    """The hand region at full resolution: the band test, the depth steps, the cut, one piece.
+
+    Parameters
+    ----------
+    region : _HandRegion
+    wrist : _WristCut
+    step : int
+        Subsampling step of the working image.
+    d_full : ndarray of shape (H, W), float32, mm
+        The full-resolution depth.
+    intrinsics : Intrinsics
+        Its camera (full-resolution pixels).
+    params : SegmentationParams
+
+    Returns
+    -------
+    (_FullResHand, '') or (None, reason)
+        None when the mask is empty, or smaller than ``min_cut_hand_area_mm2`` or
+        ``min_hand_pixels`` after the cut.
+    """
+    box, pad = _full_res_region(region.hand, region.sl, step, d_full.shape)
+    gx0, gy0, gx1, gy1 = box
+    dcf = d_full[gy0:gy1, gx0:gx1]
+    full8 = _full_res_band(dcf, pad, region.near, region.far_mm, step, params)
+    yy, xx, palm_g, wrist_g = _cut_at_wrist(full8, wrist.palm_uv, wrist.fdir, wrist.t_cut,
+                                            region.sl, step, box)
+    if yy.size == 0:
+        return None, 'the hand region is empty at full resolution'
+    full, yy, xx = _one_piece(full8, yy, xx, palm_g, wrist.fdir is not None)
+    # (``full`` holds exactly the pixels ``yy, xx``, in the same row-major order.)
+    zf32 = dcf[full]
+    zf = zf32.astype(np.float64)
+    hand_area = float(np.add.reduce(zf * zf)) / (float(intrinsics.fx) * float(intrinsics.fy))
+    if hand_area < params.min_cut_hand_area_mm2 or zf.size < params.min_hand_pixels:
+        return None, (f'hand after the wrist cut is too small ({hand_area:.0f} mm^2, '
+                      f'{zf.size} pixels)')
+    return _FullResHand(full, yy, xx, zf32, zf, box, wrist_g), ''
+
+
+def _found_segment(hand: _FullResHand, fdir: np.ndarray | None, d_full: np.ndarray,
+                   intrinsics: Intrinsics, params: SegmentationParams) -> HandSegment:
+    """The found segment of a full-resolution hand mask, its fingers regrown.
+
+    Parameters
+    ----------
+    hand : _FullResHand
+        The hand mask on its box, its pixels and their depths, and the centre of the wrist cut
+        (:func:`_full_res_hand`).
     fdir : ndarray of shape (2,), float64, or None
         Unit forearm direction; None without a forearm.
     d_full : ndarray of shape (H, W), float32, mm
@@ -1751,6 +1990,7 @@ def _found_segment(full: np.ndarray, yy: np.ndarray, xx: np.ndarray, zf32: np.nd
     HandSegment
         Found, every field in full-resolution pixels (the mask (H, W)).
     """
+    full, yy, xx, zf32, zf, box, wrist_g = hand
     gx0, gy0, gx1, gy1 = box
     fxf, fyf = float(intrinsics.fx), float(intrinsics.fy)
     gu, gv = xx + gx0, yy + gy0
@@ -1805,58 +2045,15 @@ def segment_hand(depth_mm: np.ndarray, intrinsics: Intrinsics,
     hf, wf = d_full.shape
     if hf < 3 or wf < 3:
         return HandSegment.not_found(f'depth image too small ({hf}x{wf})')
-    # Steps 1-3 (module doc) on the working image.
-    d, step, fx, fy, cx, cy = _working_image(d_full, intrinsics, params)
-    foreground = _foreground(d, params)
-    if foreground is None:
-        return HandSegment.not_found('no valid depth in range')
-    dbig, fg = foreground
-    hi32 = float(np.float32(params.max_depth_mm))
-    # (The depths of ``fg`` are at most ``hi32``.)
-    fg, big = _drop_big_structures(fg, dbig, 0.5 * (fx + fy), params, hi32)
-    # Step 4: the blobs, the hand region among them (crop coordinates of its blob's box ``sl``
-    # from here to the wrist cut), moved onto fingers farther along the blob.
-    blobs = _candidate_blobs(fg, dbig, fx, fy, hi32, params)
-    if blobs is None:
-        return HandSegment.not_found('only structures wider than a palm in range (a wall, a '
-                                     'torso, a table)' if big is not None else
-                                     'no valid depth in range')
-    labels, on, area_mm2, crops = blobs
-    if not crops:
-        return HandSegment.not_found(f'no blob of at least {params.min_hand_area_mm2:.0f} mm^2 '
-                                     f'and {params.min_hand_pixels} pixels (largest '
-                                     f'{area_mm2.max():.0f} mm^2)')
-    best = _best_hand_region(crops, on, labels, dbig, big, fx, fy, cx, cy, params)
-    if best is None:
-        return HandSegment.not_found(f'no hand-sized blob ({params.min_hand_area_mm2:.0f} to '
-                                     f'{params.max_hand_area_mm2:.0f} mm^2 within '
-                                     f'{params.hand_depth_band_mm:.0f} mm of its near end)')
-    near, sl, comp, band, hand, band_mm, touch = best
-    dc = dbig[sl]
-    band, hand, near, far_mm, zz, z_ref = _reanchored_hand(comp, dc, band, hand, near,
-                                                           near + band_mm, sl, fx, fy, cx, cy,
-                                                           params)
-    # Step 5: the forearm exit and the wrist cut.
-    px_per_mm = 0.5 * (fx + fy) / z_ref
-    pixels = _nonzero(hand)
-    exit_uv = _forearm_exit(hand, comp, band, touch, sl, dbig.shape, pixels, zz, z_ref,
-                            px_per_mm, fx, fy, params)
-    palm_uv, _, fdir, t_cut = _wrist_cut(hand, exit_uv, px_per_mm, params, pixels)
-    # Full resolution (box coordinates from here): the band test, the depth steps, the cut,
-    # one connected piece.
-    box, pad = _full_res_region(hand, sl, step, (hf, wf))
-    gx0, gy0, gx1, gy1 = box
-    dcf = d_full[gy0:gy1, gx0:gx1]
-    full8 = _full_res_band(dcf, pad, near, far_mm, step, params)
-    yy, xx, palm_g, wrist_g = _cut_at_wrist(full8, palm_uv, fdir, t_cut, sl, step, box)
-    if yy.size == 0:
-        return HandSegment.not_found('the hand region is empty at full resolution')
-    full, yy, xx = _one_piece(full8, yy, xx, palm_g, fdir is not None)
-    # (``full`` holds exactly the pixels ``yy, xx``, in the same row-major order.)
-    zf32 = dcf[full]
-    zf = zf32.astype(np.float64)
-    hand_area = float(np.add.reduce(zf * zf)) / (float(intrinsics.fx) * float(intrinsics.fy))
-    if hand_area < params.min_cut_hand_area_mm2 or zf.size < params.min_hand_pixels:
-        return HandSegment.not_found(f'hand after the wrist cut is too small ({hand_area:.0f} '
-                                     f'mm^2, {zf.size} pixels)')
-    return _found_segment(full, yy, xx, zf32, zf, box, wrist_g, fdir, d_full, intrinsics, params)
+    work = _working_image(d_full, intrinsics, params)
+    candidates, reason = _hand_candidates(work, params)
+    if candidates is None:
+        return HandSegment.not_found(reason)
+    region, reason = _chosen_hand_region(candidates, work, params)
+    if region is None:
+        return HandSegment.not_found(reason)
+    wrist = _working_wrist_cut(region, work, params)
+    hand, reason = _full_res_hand(region, wrist, work.step, d_full, intrinsics, params)
+    if hand is None:
+        return HandSegment.not_found(reason)
+    return _found_segment(hand, wrist.fdir, d_full, intrinsics, params)

@@ -222,6 +222,79 @@ def _joint_confidence(joints_mm: np.ndarray, mask: np.ndarray, intrinsics: Intri
     return np.where(refined, voted, confidence).astype(np.float32)
 
 
+def _baseline_answer(baseline: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                       np.ndarray]:
+    """The baseline as the answer: nothing refined, no votes, no finger stretched.
+
+    Parameters
+    ----------
+    baseline : ndarray of shape (21, 3), float32, mm
+        The cascade's joints, camera optical frame.
+
+    Returns
+    -------
+    (joints, refined, spread, stretched)
+        ``joints`` (21, 3) float32 mm: a copy of ``baseline``; ``refined`` (21,) bool and
+        ``spread`` (21,) float32 mm: zeros; ``stretched`` (5,) bool: False.
+    """
+    return (baseline.copy(), np.zeros(NUM_JOINTS, bool), np.zeros(NUM_JOINTS, np.float32),
+            np.zeros(NUM_FINGERS, bool))
+
+
+def _place_named_fingers(assigned: dict, joints: np.ndarray, stretched: np.ndarray) -> list[int]:
+    """Put each named finger's detected joints into ``joints``; mark it stretched (in place).
+
+    Parameters
+    ----------
+    assigned : dict
+        Finger index -> detection (``joints_mm`` (4, 3) float32 mm, root (MCP) to tip).
+    joints : ndarray of shape (21, 3), float32, mm
+        Written in place: a finger's three joints after its root, when all three detected ones
+        are finite.
+    stretched : ndarray of shape (5,), bool
+        Set in place for every named finger.
+
+    Returns
+    -------
+    list of int
+        The joint indices written, finger by finger, root to tip (the joints to vote on).
+    """
+    update = []
+    for finger, detection in assigned.items():
+        stretched[finger] = True
+        chain = FINGER_JOINTS[finger, 1:]
+        candidate = np.asarray(detection.joints_mm[1:], dtype=np.float32)
+        if np.all(np.isfinite(candidate)):
+            joints[chain] = candidate
+            update.extend(int(j) for j in chain)
+    return update
+
+
+def _mask_at_input_size(mask: np.ndarray, factor: int, shape: tuple[int, ...]) -> np.ndarray:
+    """The hand mask of the processed image at the size of the image given to the tracker.
+
+    Parameters
+    ----------
+    mask : ndarray of shape (h, w), bool
+        Hand mask of the processed image (decimated by ``factor``).
+    factor : int
+        The decimation applied (1: none; ``mask`` is returned as it is).
+    shape : tuple of int
+        ``(H, W)`` of the input image.
+
+    Returns
+    -------
+    ndarray of shape (H, W), bool
+        Each mask pixel repeated over the ``factor x factor`` pixels it was sampled from.
+    """
+    if factor > 1:
+        mask = np.repeat(np.repeat(mask, factor, axis=0), factor, axis=1)
+        mask = np.pad(mask, ((0, max(0, shape[0] - mask.shape[0])),
+                             (0, max(0, shape[1] - mask.shape[1]))))
+        mask = mask[:shape[0], :shape[1]]
+    return mask
+
+
 class HandTracker:
     """IHPE hand tracker: cascaded regression refined on the stretched-out fingers.
 
@@ -401,6 +474,79 @@ class HandTracker:
         baseline = clamp_to_frustum(baseline, intrinsics, config.near_mm, config.far_mm)
         return (depth_mm, intrinsics, segment, baseline, factor), ''
 
+    def _voted_joints(self, depth_mm: np.ndarray, mask: np.ndarray, intrinsics: Intrinsics,
+                      joints: np.ndarray, update: list[int]
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Vote the joints ``update`` and shift the voted ones along their fingers.
+
+        Parameters
+        ----------
+        depth_mm : ndarray of shape (H, W), float32, mm
+            The processed image.
+        mask : ndarray of shape (H, W), bool
+            Hand mask of that image.
+        intrinsics : Intrinsics
+            Its camera.
+        joints : ndarray of shape (21, 3), float32, mm
+            The baseline with the detected fingers put in.
+        update : list of int
+            The joints to vote on.
+
+        Returns
+        -------
+        (joints, refined, spread)
+            ``joints`` (21, 3) mm; ``refined`` (21,) bool: the joints that won votes;
+            ``spread`` (21,) float32: how far their votes spread, mm.
+        """
+        voting = self.config.voting
+        votes = vote_joints(self.voting, depth_mm, mask, intrinsics, joints, np.array(update),
+                            voting)
+        joints = shift_along_fingers(votes.joints_mm, votes.refined, voting.axial_shift_mm,
+                                     voting.axial_shift_per_px,
+                                     0.5 * (intrinsics.fx + intrinsics.fy))
+        return joints, votes.refined, votes.spread_mm
+
+    def _refined_answer(self, depth_mm: np.ndarray, intrinsics: Intrinsics, segment,
+                        baseline: np.ndarray, timings: dict[str, float]
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The baseline refined on the stretched fingers: detect, name, place, vote, clamp.
+
+        Parameters
+        ----------
+        depth_mm : ndarray of shape (H, W), float32, mm
+            The processed image.
+        intrinsics : Intrinsics
+            Its camera.
+        segment : HandSegment
+            The hand found in it.
+        baseline : ndarray of shape (21, 3), float32, mm
+            The cascade's joints.
+        timings : dict
+            Gains 'finger_detection' and 'voting' (ms).
+
+        Returns
+        -------
+        (joints, refined, spread, stretched)
+            As :func:`_baseline_answer`; ``joints`` clamped to the frustum, the baseline again
+            (nothing refined) when the refinement gave a non-finite joint.
+        """
+        config = self.config
+        t2 = time.perf_counter()
+        joints, refined, spread, stretched = _baseline_answer(baseline)
+        detected = self._stretched_fingers(depth_mm, intrinsics, segment, baseline)
+        assigned = self._name_fingers(detected, baseline)
+        t3 = time.perf_counter()
+        timings['finger_detection'] = (t3 - t2) * 1e3
+        update = _place_named_fingers(assigned, joints, stretched)
+        if update:
+            joints, refined, spread = self._voted_joints(depth_mm, segment.mask, intrinsics,
+                                                         joints, update)
+        timings['voting'] = (time.perf_counter() - t3) * 1e3
+        if not np.all(np.isfinite(joints)):
+            joints, refined = baseline.copy(), np.zeros(NUM_JOINTS, bool)
+        joints = clamp_to_frustum(joints, intrinsics, config.near_mm, config.far_mm)
+        return joints, refined, spread, stretched
+
     def track_mm(self, depth_mm: np.ndarray, intrinsics: Intrinsics,
                  refine: bool | None = None) -> TrackResult:
         """Track the hand in a depth image in millimetres.
@@ -429,45 +575,13 @@ class HandTracker:
         if prepared is None:
             return TrackResult.no_hand(reason, timings)
         depth_mm, intrinsics, segment, baseline, factor = prepared
-        t2 = time.perf_counter()
-
-        joints = baseline.copy()
-        refined = np.zeros(NUM_JOINTS, bool)
-        spread = np.zeros(NUM_JOINTS, np.float32)
-        stretched = np.zeros(NUM_FINGERS, bool)
         if refine:
-            detected = self._stretched_fingers(depth_mm, intrinsics, segment, baseline)
-            assigned = self._name_fingers(detected, baseline)
-            t3 = time.perf_counter()
-            timings['finger_detection'] = (t3 - t2) * 1e3
-            update = []
-            for finger, detection in assigned.items():
-                stretched[finger] = True
-                chain = FINGER_JOINTS[finger, 1:]
-                candidate = np.asarray(detection.joints_mm[1:], dtype=np.float32)
-                if np.all(np.isfinite(candidate)):
-                    joints[chain] = candidate
-                    update.extend(int(j) for j in chain)
-            if update:
-                votes = vote_joints(self.voting, depth_mm, segment.mask, intrinsics, joints,
-                                    np.array(update), config.voting)
-                refined = votes.refined
-                joints = shift_along_fingers(
-                    votes.joints_mm, refined, config.voting.axial_shift_mm,
-                    config.voting.axial_shift_per_px, 0.5 * (intrinsics.fx + intrinsics.fy))
-                spread = votes.spread_mm
-            timings['voting'] = (time.perf_counter() - t3) * 1e3
-            if not np.all(np.isfinite(joints)):
-                joints, refined = baseline.copy(), np.zeros(NUM_JOINTS, bool)
-            joints = clamp_to_frustum(joints, intrinsics, config.near_mm, config.far_mm)
-
+            joints, refined, spread, stretched = self._refined_answer(
+                depth_mm, intrinsics, segment, baseline, timings)
+        else:
+            joints, refined, spread, stretched = _baseline_answer(baseline)
         confidence = _joint_confidence(joints, segment.mask, intrinsics, refined, spread)
-        mask = segment.mask
-        if factor > 1:
-            mask = np.repeat(np.repeat(mask, factor, axis=0), factor, axis=1)
-            mask = np.pad(mask, ((0, max(0, full_shape[0] - mask.shape[0])),
-                                 (0, max(0, full_shape[1] - mask.shape[1]))))
-            mask = mask[:full_shape[0], :full_shape[1]]
+        mask = _mask_at_input_size(segment.mask, factor, full_shape)
         timings['total'] = (time.perf_counter() - t0) * 1e3
         return TrackResult(hand=True, joints_mm=joints.astype(np.float32), stretched=stretched,
                            confidence=confidence, refined=refined, mask=mask,
