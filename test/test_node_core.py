@@ -332,12 +332,20 @@ def test_diagnostics_window_figures():
     values = {kv.key: kv.value for kv in c.diagnostics(1_000_000_000).status[0].values}
     assert values['window_frames_dropped'] == '2' and values['frames_dropped'] == '2'
     assert values['hands_found'] == '1' and values['frames_processed'] == '2'
-    assert 40.0 <= float(values['latency_ms_max']) < 40.0 + 50.0       # the stamp's age
+    # The stamp's age plus the frame's own processing (not a wall-clock bound: see above).
+    longest_processing = float(values['processing_ms_max'])
+    assert 40.0 <= float(values['latency_ms_max']) <= 40.0 + longest_processing + 0.01
     # A window without any frame: a warning that no depth frames came.
     quiet = c.diagnostics(2_000_000_000).status[0]
     assert quiet.level == 1 and 'no depth frames' in quiet.message       # WARN
     values = {kv.key: kv.value for kv in quiet.values}
     assert values['window_frames_dropped'] == '0' and values['frames_dropped'] == '2'
+    # A window with only an unusable CameraInfo: still no depth frames, and the CameraInfo is
+    # not counted among the rejected frames.
+    c.on_camera_info(info(k=np.zeros(9)))
+    only_info = c.diagnostics(3_000_000_000).status[0]
+    assert only_info.level == 1 and 'no depth frames' in only_info.message
+    assert '0 rejected' in only_info.message and '1 unusable camera_info' in only_info.message
 
 
 def test_markers_expire_so_a_stalled_tracker_leaves_no_stale_hand():

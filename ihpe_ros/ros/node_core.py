@@ -219,15 +219,17 @@ def _status_level(period: _Period) -> int:
 def _status_message(period: _Period) -> str:
     """The status's one-line summary: rate, latency, drops, rejections and what is missing."""
     window = period.window
+    frame_reasons = {k: v for k, v in window.rejected.items() if k != 'camera_info' and v}
     message = (f'{period.rate_hz:.1f} Hz, latency {period.latency_ms.mean():.1f} ms, '
-               f'{window.dropped} dropped, {_frames_rejected(window.rejected)} rejected')
+               f'{window.dropped} dropped, {sum(frame_reasons.values())} rejected')
+    if frame_reasons:
+        message += ' (' + ', '.join(f'{k}: {v}' for k, v in sorted(frame_reasons.items())) + ')'
+    if window.rejected['camera_info']:
+        message += f', {window.rejected["camera_info"]} unusable camera_info'
     if not period.have_info:
         message += ', waiting for camera_info'
-    if not window.processed and not window.rejected:
+    if not (window.processed or window.dropped or frame_reasons):
         message += ', no depth frames in this period'
-    if window.rejected:
-        message += ' (' + ', '.join(f'{k}: {v}' for k, v in sorted(window.rejected.items())) \
-            + ')'
     return message
 
 
