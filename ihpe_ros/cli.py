@@ -41,6 +41,11 @@ def main(argv: list[str] | None = None) -> int:
     except IhpeError as err:
         print(f'ihpe-ros {args.command}: error: {err}', file=sys.stderr)
         return 1
+    except OSError as err:
+        # A file the command reads or writes: a missing folder, a folder where a file should
+        # be, a full disk. (The message names the path.)
+        print(f'ihpe-ros {args.command}: error: {err}', file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f'ihpe-ros {args.command}: interrupted', file=sys.stderr)
         return 130

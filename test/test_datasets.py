@@ -387,3 +387,128 @@ def test_msra_bin_writer_refuses_what_the_reader_would_refuse(tmp_path):
         write_msra_bin(tmp_path / 'wide.bin', np.zeros((4, MAX_SIDE + 1), np.float32))
     assert not (tmp_path / 'wide.bin').exists()
 
+
+
+# -- damaged text inputs: a DatasetFormatError naming the file, never a traceback or a shifted read
+
+def _joint_file(tmp_path, value=None, line=1):
+    from ihpe_ros.datasets.msra import write_msra_joints
+
+    path = tmp_path / 'joint.txt'
+    write_msra_joints(path, np.full((2, 21, 3), 100.0, np.float32))
+    if value is not None:
+        lines = path.read_text().splitlines()
+        tokens = lines[line].split()
+        tokens[4] = value
+        lines[line] = ' '.join(tokens)
+        path.write_text('\n'.join(lines) + '\n')
+    return path
+
+
+@pytest.mark.parametrize('value', ['nan', 'inf', '-inf', '1e39'])
+def test_msra_joints_that_are_not_finite_name_their_line(tmp_path, value):
+    from ihpe_ros.datasets.msra import read_msra_joints
+
+    assert read_msra_joints(_joint_file(tmp_path)).shape == (2, 21, 3)
+    with pytest.raises(DatasetFormatError, match=r'joint\.txt:3: a coordinate is not a finite'):
+        read_msra_joints(_joint_file(tmp_path, value, line=2))
+
+
+@pytest.mark.parametrize('reader', ['msra_joints', 'stretched', 'uvd', 'result'])
+def test_binary_junk_in_a_text_input_is_a_format_error(tmp_path, reader):
+    from ihpe_ros.datasets.msra import read_msra_joints, read_stretched
+
+    path = tmp_path / 'junk.txt'
+    path.write_bytes(b'1\n' + bytes(range(128, 256)) * 8)
+    read = {'msra_joints': read_msra_joints, 'stretched': read_stretched,
+            'uvd': lambda p: results.read_uvd_labels(p, 16),
+            'result': results.read_result_file}[reader]
+    with pytest.raises(DatasetFormatError, match='junk.txt'):
+        read(path)
+
+
+def test_a_stretched_count_in_other_digits_is_a_format_error(tmp_path):
+    from ihpe_ros.datasets.msra import read_stretched
+
+    path = tmp_path / 'stretched.txt'
+    path.write_text('\u00b2\n1 1 1 1 1\n1 0 0 0 0\n', encoding='utf-8')
+    with pytest.raises(DatasetFormatError, match='frame count'):
+        read_stretched(path)
+
+
+def test_uvd_lines_with_one_number_too_many_or_not_finite_are_refused(tmp_path):
+    uvd = np.tile(np.array([[100.0, 80.0, 500.0]]), (16, 1))[None].repeat(2, axis=0)
+    good = tmp_path / 'good.txt'
+    results.write_uvd_labels(good, uvd)
+    assert results.read_uvd_labels(good, 16).shape == (2, 16, 3)
+    named = tmp_path / 'named.txt'
+    results.write_uvd_labels(named, uvd, names=['a/image_0.png', 'a/image_1.png'])
+    assert results.read_uvd_labels_with_names(named, 16)[0] == ['a/image_0.png', 'a/image_1.png']
+    extra = tmp_path / 'extra.txt'           # a name-less file with one column too many
+    extra.write_text(''.join(line + ' 1.0\n' for line in good.read_text().splitlines()))
+    with pytest.raises(DatasetFormatError, match=r'extra\.txt:1: 49 numbers, expected 48'):
+        results.read_uvd_labels(extra, 16)
+    with_nan = tmp_path / 'nan.txt'
+    with_nan.write_text(good.read_text().replace('500.000000', 'nan', 1))
+    with pytest.raises(DatasetFormatError, match=r'nan\.txt:1: a coordinate is not a finite'):
+        results.read_uvd_labels(with_nan, 16)
+
+
+def test_result_file_flags_other_than_0_and_1_are_refused(tmp_path):
+    from ihpe_ros.joints import MSRA21
+
+    path = tmp_path / 'r.csv'
+    results.write_result_file(path, np.zeros((1, 21, 3)), MSRA21, stretched=np.ones((1, 5), bool))
+    assert results.read_result_file(path)[2].all()
+    path.write_text(path.read_text().rstrip('\n')[:-1] + '7\n')
+    with pytest.raises(DatasetFormatError, match='0 or 1'):
+        results.read_result_file(path)
+
+
+def test_a_missing_default_icvl_label_file_is_named_once(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / 'data').mkdir()
+    with pytest.raises(DatasetFormatError) as caught:
+        list(icvl.iter_icvl('data', icvl.default_label_file('data')))
+    assert 'data/labels.txt' in str(caught.value) and 'data/data' not in str(caught.value)
+
+
+@pytest.mark.parametrize('text', ['a-b', '8-99999999999', '5-3', '1-'])
+def test_subject_ranges_that_are_not_ranges_are_refused(text):
+    from ihpe_ros.commands.train import parse_subjects
+    from ihpe_ros.errors import IhpeError
+
+    assert parse_subjects('0-2,1,8,8') == ['0', '1', '2', '8']       # each subject once
+    with pytest.raises(IhpeError, match='--subjects'):
+        parse_subjects(text)
+
+
+@pytest.mark.parametrize('argv, message', [
+    (['train', 'baseline', '--out', 'x', '--trees', '0'], 'expected an integer >= 1'),
+    (['train', 'voting', '--out', 'x', '--pixels-per-image', '-3'], 'expected an integer >= 1'),
+    (['train', 'baseline', '--out', 'x', '--random-poses', '2'], 'from 0 to 1'),
+    (['synth', '--out', 'x', '--width', '5000'], '1 to 4096 pixels'),
+    (['synth', '--out', 'x', '--random-poses', 'nan'], 'from 0 to 1'),
+])
+def test_cli_option_values_out_of_range_are_usage_errors(argv, message, capsys, tmp_path):
+    from ihpe_ros.cli import main
+
+    argv = [str(tmp_path / 'x') if a == 'x' else a for a in argv]
+    with pytest.raises(SystemExit) as caught:
+        main(argv)
+    assert caught.value.code == 2 and message in capsys.readouterr().err
+    assert not (tmp_path / 'x').exists()                   # refused before any work
+
+
+def test_an_output_path_that_cannot_be_written_is_one_error_line(tmp_path, capsys):
+    from ihpe_ros.cli import main
+
+    gt = tmp_path / 'gt.txt'
+    results.write_uvd_labels(gt, np.tile(np.array([[100.0, 80.0, 500.0]]), (16, 1))[None],
+                             names=['a.png'])
+    (tmp_path / 'adir').mkdir()
+    code = main(['evaluate', '--format', 'icvl', '--gt', str(gt), '--pred', str(gt), '--json',
+                 str(tmp_path / 'adir')])
+    err = capsys.readouterr().err
+    assert code == 1 and 'ihpe-ros evaluate: error:' in err and 'adir' in err
+    assert 'Traceback' not in err

@@ -20,3 +20,34 @@ def add_synthetic_view_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--cameras', default='msra', choices=('msra', 'realsense', 'both'),
                         help='synthetic: the 320x240 MSRA camera, random 640x480 RealSense-like '
                              'cameras, or half of the frames each (default msra)')
+
+
+def positive_int(text: str) -> int:
+    """An argparse type: an integer >= 1 (forest sizes, counts)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected an integer >= 1, got {text!r}') from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f'expected an integer >= 1, got {text!r}')
+    return value
+
+
+def fraction(text: str) -> float:
+    """An argparse type: a number from 0 to 1."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected a number from 0 to 1, got {text!r}') from None
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f'expected a number from 0 to 1, got {text!r}')
+    return value
+
+
+def image_side(text: str) -> int:
+    """An argparse type: an image width or height, 1 to 4096 pixels (what the readers take)."""
+    value = positive_int(text)
+    if value > 4096:
+        raise argparse.ArgumentTypeError(f'expected 1 to 4096 pixels, got {text!r}')
+    return value
+

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 
+from ihpe_ros.commands import fraction, image_side
+
 HELP = 'render synthetic depth hands with exact labels (MSRA15, ICVL or rosbag2 output)'
 
 BAG_KINDS = ('click', 'zoom', 'wave')
@@ -22,11 +24,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--gestures', default='',
                         help="comma-separated gesture names: the 17 MSRA15 gestures (the default) "
                              "and the gestures node's click and zoom poses")
-    parser.add_argument('--random-poses', type=float, default=0.0,
+    parser.add_argument('--random-poses', type=fraction, default=0.0,
                         help='fraction of frames replaced by free random poses (default 0)')
     parser.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
-    parser.add_argument('--width', type=int, default=None, help='image width, pixels')
-    parser.add_argument('--height', type=int, default=None, help='image height, pixels')
+    parser.add_argument('--width', type=image_side, default=None,
+                        help='image width, 1 to 4096 pixels')
+    parser.add_argument('--height', type=image_side, default=None,
+                        help='image height, 1 to 4096 pixels')
     parser.add_argument('--fx', type=float, default=None, help='focal length x, pixels')
     parser.add_argument('--fy', type=float, default=None, help='focal length y, pixels')
     parser.add_argument('--cx', type=float, default=None, help='principal point x, pixels')

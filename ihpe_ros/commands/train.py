@@ -10,7 +10,7 @@ import sys
 import time
 from typing import Any
 
-from ihpe_ros.commands import add_synthetic_view_arguments
+from ihpe_ros.commands import add_synthetic_view_arguments, fraction, positive_int
 
 HELP = ('Train a model: "baseline" (cascaded hierarchical regression), "voting" '
         '(neighbour-pixel voting forest), "fingers" (stretched-finger verifier) or "names" '
@@ -34,19 +34,33 @@ examples:
 """
 
 
+#: Most subjects a range of ``--subjects`` may name (MSRA15 has 9, the synthetic engine 9).
+MAX_SUBJECT_RANGE = 1000
+
+
 def parse_subjects(text: str) -> list[str]:
-    """``'0-7'`` -> ``['0', ..., '7']``; ``'0,2,5'`` -> ``['0', '2', '5']``."""
+    """``'0-7'`` -> ``['0', ..., '7']``; ``'0,2,5'`` -> ``['0', '2', '5']``; each subject once.
+
+    Raises IhpeError for a range that is not ``LOW-HIGH`` of integers, LOW <= HIGH, at most
+    :data:`MAX_SUBJECT_RANGE` subjects.
+    """
+    from ihpe_ros.errors import IhpeError
+
     out: list[str] = []
     for part in text.split(','):
         part = part.strip()
         if not part:
             continue
         if '-' in part:
-            lo, hi = part.split('-', 1)
+            lo, _, hi = part.partition('-')
+            if not (lo.strip().isdecimal() and hi.strip().isdecimal()
+                    and 0 <= int(hi) - int(lo) < MAX_SUBJECT_RANGE):
+                raise IhpeError(f'--subjects: {part!r} is not a range LOW-HIGH of at most '
+                                f'{MAX_SUBJECT_RANGE} subjects (e.g. 0-7)')
             out.extend(str(i) for i in range(int(lo), int(hi) + 1))
         else:
             out.append(part)
-    return out
+    return list(dict.fromkeys(out))
 
 
 def _score_threshold(text: str) -> float:
@@ -86,7 +100,7 @@ def add_data_arguments(parser: argparse.ArgumentParser) -> None:
                         help='synthetic frames per subject and gesture (default 10)')
     parser.add_argument('--test-frames-per-gesture', type=int, default=5,
                         help='synthetic held-out frames per gesture (default 5)')
-    parser.add_argument('--random-poses', type=float, default=0.0,
+    parser.add_argument('--random-poses', type=fraction, default=0.0,
                         help='fraction of synthetic frames with free random poses')
     parser.add_argument('--gestures', default='msra', type=parse_gestures, metavar='LIST',
                         help="synthetic training gestures: 'msra' (the 17 MSRA15 gestures, the "
@@ -110,18 +124,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                             description='Train the cascaded hierarchical regressor.',
                             epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_data_arguments(base)
-    base.add_argument('--trees', type=int, default=8, help='trees per forest (default 8)')
-    base.add_argument('--max-depth', type=int, default=20, help='tree depth (default 20)')
-    base.add_argument('--max-features', type=int, default=200,
+    base.add_argument('--trees', type=positive_int, default=8, help='trees per forest (default 8)')
+    base.add_argument('--max-depth', type=positive_int, default=20, help='tree depth (default 20)')
+    base.add_argument('--max-features', type=positive_int, default=200,
                       help='candidate features tried per split (default 200)')
-    base.add_argument('--candidates', type=int, default=600,
+    base.add_argument('--candidates', type=positive_int, default=600,
                       help='random feature bank per forest (default 600)')
-    base.add_argument('--finger-candidates', type=int, default=300,
+    base.add_argument('--finger-candidates', type=positive_int, default=300,
                       help='feature bank per finger forest (default 300)')
     base.add_argument('--update-folds', type=int, default=2,
                       help='out-of-fold training updates between stages (default 2; 0 = off)')
-    base.add_argument('--min-samples-leaf', type=int, default=5, help='(default 5)')
-    base.add_argument('--n-init', type=int, default=3,
+    base.add_argument('--min-samples-leaf', type=positive_int, default=5, help='(default 5)')
+    base.add_argument('--n-init', type=positive_int, default=3,
                       help='initialisations per training image (default 3)')
     base.add_argument('--forest', default='extra', choices=('extra', 'random'),
                       help='ExtraTrees (default) or RandomForest')
@@ -133,15 +147,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                                         'voting (Algorithm 2).',
                             epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_data_arguments(vote)
-    vote.add_argument('--trees', type=int, default=8, help='trees (default 8)')
-    vote.add_argument('--max-depth', type=int, default=20, help='tree depth (default 20)')
-    vote.add_argument('--max-features', type=int, default=200,
+    vote.add_argument('--trees', type=positive_int, default=8, help='trees (default 8)')
+    vote.add_argument('--max-depth', type=positive_int, default=20, help='tree depth (default 20)')
+    vote.add_argument('--max-features', type=positive_int, default=200,
                       help='candidate features tried per split (default 200)')
-    vote.add_argument('--candidates', type=int, default=400,
+    vote.add_argument('--candidates', type=positive_int, default=400,
                       help='random offset-pair bank (default 400)')
-    vote.add_argument('--pixels-per-image', type=int, default=100,
+    vote.add_argument('--pixels-per-image', type=positive_int, default=100,
                       help='training pixels sampled per image (default 100)')
-    vote.add_argument('--min-samples-leaf', type=int, default=10, help='(default 10)')
+    vote.add_argument('--min-samples-leaf', type=positive_int, default=10, help='(default 10)')
     vote.add_argument('--forest', default='extra', choices=('extra', 'random'),
                       help='ExtraTrees (default) or RandomForest')
     vote.set_defaults(train=_train_voting)
@@ -155,8 +169,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     verify.add_argument('--models', metavar='DIR', default=None,
                         help='folder with the baseline cascade and voting forest (default: the '
                              'shipped models)')
-    verify.add_argument('--trees', type=int, default=32, help='trees (default 32)')
-    verify.add_argument('--max-depth', type=int, default=14, help='tree depth (default 14)')
+    verify.add_argument('--trees', type=positive_int, default=32, help='trees (default 32)')
+    verify.add_argument('--max-depth', type=positive_int, default=14,
+                        help='tree depth (default 14)')
     verify.add_argument('--threshold', type=_score_threshold, default=0.5,
                         help='lowest score that adds a candidate the thresholds reject '
                              '(default 0.5)')

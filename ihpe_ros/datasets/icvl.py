@@ -74,15 +74,16 @@ def write_icvl_depth(path: str | Path, depth_mm: np.ndarray) -> None:
 
 def _resolve(root: Path, path: str | Path) -> Path:
     """``path`` itself when absolute or found as given, else in ``root``, else in ``root``'s
-    parent (where the dataset keeps its label files beside the ``Depth`` folder); ``root / path``
-    when it is nowhere (the caller's error then names it)."""
+    parent (where the dataset keeps its label files beside the ``Depth`` folder); when it is
+    nowhere, ``root / path``, or ``path`` itself when it already starts with ``root`` (the
+    caller's error then names it once)."""
     path = Path(path)
     if path.is_absolute() or path.exists():
         return path
     for folder in (root, root.parent):
         if (folder / path).exists():
             return folder / path
-    return root / path
+    return path if path.parts[:len(root.parts)] == root.parts else root / path
 
 
 def default_label_file(root: str | Path) -> Path:
@@ -143,14 +144,19 @@ def iter_labelled_images(root: str | Path, label_file: str | Path, layout: Joint
         except OSError as err:
             raise DatasetFormatError(f'cannot read list file {names_path}: '
                                      f'{err.strerror}') from err
+        except UnicodeDecodeError as err:
+            raise DatasetFormatError(f'{names_path}: not a text file: {err}') from err
         names = [line.strip() for line in lines if line.strip()]
     images: Path | None = None
     missing = MissingFiles(_LOG, f'listed in {label_path} but not found')
     for index, (name, uvd) in enumerate(iter_uvd_labels(label_path, layout.num_joints)):
         if name is None:
             if names is None:
-                raise DatasetFormatError(f'{label_path} has no name column: pass list_file '
-                                         '(one image name per line)')
+                raise DatasetFormatError(f'{label_path} has no name column, so the image of '
+                                         'each line is unknown: use a label file with names '
+                                         '("NAME u1 v1 d1 ..."; the command line reads only '
+                                         'those), or give the reader a list_file of image '
+                                         'names, one per line')
             if index >= len(names):
                 raise DatasetFormatError(f'{label_path} has more lines than the list file '
                                          f'({len(names)} names)')

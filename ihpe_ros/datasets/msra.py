@@ -160,6 +160,8 @@ def read_msra_joints(path: str | Path) -> np.ndarray:
         lines = path.read_text(encoding='utf-8').split('\n')
     except OSError as err:
         raise DatasetFormatError(f'cannot read MSRA joint file {path}: {err.strerror}') from err
+    except UnicodeDecodeError as err:
+        raise DatasetFormatError(f'{path}: not a text file: {err}') from err
     try:
         count = int(lines[0].strip())
     except ValueError:
@@ -169,12 +171,16 @@ def read_msra_joints(path: str | Path) -> np.ndarray:
     if len(body) != count:
         raise DatasetFormatError(f'{path}: header says {count} frames, found {len(body)} lines')
     try:
-        values = np.array([[float(v) for v in line.split()] for line in body], dtype=np.float32)
+        values = np.array([[float(v) for v in line.split()] for line in body], dtype=np.float64)
     except ValueError as err:
         raise DatasetFormatError(f'{path}: {err}') from err
     if count and values.shape != (count, 3 * NUM_JOINTS):
         raise DatasetFormatError(f'{path}: expected {3 * NUM_JOINTS} numbers per line')
-    return values.reshape(count, NUM_JOINTS, 3) * _FLIP
+    fits = (np.abs(values) <= np.finfo(np.float32).max).all(axis=1) if count else []
+    if not np.all(fits):              # (NaN, inf, or beyond float32)
+        raise DatasetFormatError(f'{path}:{int(np.flatnonzero(~fits)[0]) + 2}: a coordinate '
+                                 'is not a finite number (or beyond float32)')
+    return values.astype(np.float32).reshape(count, NUM_JOINTS, 3) * _FLIP
 
 
 def write_msra_joints(path: str | Path, joints_mm: np.ndarray) -> None:
@@ -205,8 +211,11 @@ def read_stretched(path: str | Path) -> np.ndarray:
         lines = [line.split() for line in path.read_text(encoding='utf-8').splitlines()]
     except OSError as err:
         raise DatasetFormatError(f'cannot read stretched file {path}: {err.strerror}') from err
+    except UnicodeDecodeError as err:
+        raise DatasetFormatError(f'{path}: not a text file: {err}') from err
     lines = [tokens for tokens in lines if tokens]
-    if not lines or len(lines[0]) != 1 or not lines[0][0].isdigit():
+    if not lines or len(lines[0]) != 1 or not (lines[0][0].isascii()
+                                               and lines[0][0].isdigit()):
         raise DatasetFormatError(f'{path}: first line should be the frame count')
     count = int(lines[0][0])
     body = lines[1:]
@@ -401,6 +410,8 @@ class MsraWriter:
     def close(self) -> None:
         """Write the label files of every folder written to."""
         for folder, joints in self._joints.items():
+            if not joints:     # (its first frame failed: nothing to label)
+                continue
             write_msra_joints(folder / JOINT_FILE, np.stack(joints))
             flags = self._flags[folder]
             if flags and flags[0] is not None:

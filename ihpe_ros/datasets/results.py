@@ -75,6 +75,10 @@ def _parse_uvd_line(tokens: list[str], num_joints: int, path: Path, line_no: int
     n = 3 * num_joints
     if len(tokens) == n + 1:
         name, numbers = tokens[0], tokens[1:]
+        if _is_number(name):
+            # (A name-less line with one number too many would otherwise be read shifted by one.)
+            raise DatasetFormatError(f'{path}:{line_no}: {n + 1} numbers, expected {n} '
+                                     f'({num_joints} joints x u v d), optionally after a name')
     elif len(tokens) == n:
         name, numbers = None, tokens
     else:
@@ -85,7 +89,19 @@ def _parse_uvd_line(tokens: list[str], num_joints: int, path: Path, line_no: int
         values = np.array([float(t) for t in numbers], dtype=np.float64)
     except ValueError as err:
         raise DatasetFormatError(f'{path}:{line_no}: not a number: {err}') from err
+    if not np.isfinite(values).all():
+        raise DatasetFormatError(f'{path}:{line_no}: a coordinate is not a finite number '
+                                 '(label files have no missing value)')
     return name, values.reshape(num_joints, 3)
+
+
+def _is_number(token: str) -> bool:
+    """Whether ``token`` reads as a float."""
+    try:
+        float(token)
+    except ValueError:
+        return False
+    return True
 
 
 def iter_uvd_labels(path: str | Path, num_joints: int) -> Iterator[tuple[str | None, np.ndarray]]:
@@ -111,10 +127,15 @@ def iter_uvd_labels(path: str | Path, num_joints: int) -> Iterator[tuple[str | N
     except OSError as err:
         raise DatasetFormatError(f'cannot open label file {path}: {err.strerror}') from err
     with handle:
-        for line_no, line in enumerate(handle, start=1):
-            tokens = line.split()
-            if tokens:
-                yield _parse_uvd_line(tokens, num_joints, path, line_no)
+        line_no = 0
+        try:
+            for line_no, line in enumerate(handle, start=1):
+                tokens = line.split()
+                if tokens:
+                    yield _parse_uvd_line(tokens, num_joints, path, line_no)
+        except UnicodeDecodeError as err:
+            raise DatasetFormatError(f'{path}: not a text file (after line {line_no}): '
+                                     f'{err}') from err
 
 
 def read_uvd_labels_with_names(path: str | Path,
@@ -296,6 +317,8 @@ def read_result_file(path: str | Path) -> tuple[np.ndarray, JointLayout, np.ndar
         lines = path.read_text(encoding='utf-8').splitlines()
     except OSError as err:
         raise DatasetFormatError(f'cannot read result file {path}: {err.strerror}') from err
+    except UnicodeDecodeError as err:
+        raise DatasetFormatError(f'{path}: not a text file: {err}') from err
     if not lines or lines[0].strip() != RESULT_MAGIC:
         raise DatasetFormatError(f'{path}: not an ihpe_ros result file (first line should be '
                                  f'{RESULT_MAGIC!r})')
@@ -330,7 +353,10 @@ def read_result_file(path: str | Path) -> tuple[np.ndarray, JointLayout, np.ndar
         try:
             rows.append(np.array([float(v) for v in fields[1:1 + num]], dtype=np.float64))
             if with_stretched:
-                flags.append([int(v) != 0 for v in fields[1 + num:]])
+                given = fields[1 + num:]
+                if set(given) - {'0', '1'}:
+                    raise ValueError(f'stretched flags must be 0 or 1, got {given}')
+                flags.append([v == '1' for v in given])
         except ValueError as err:
             raise DatasetFormatError(f'{path}:{i}: {err}') from err
         names.append(fields[0])

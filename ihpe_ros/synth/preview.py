@@ -96,6 +96,8 @@ def write_contact_sheet(path: Path, frames: Sequence[LabelledFrame], columns: in
                         tile_h: int = 180) -> Path:
     """Write :func:`contact_sheet` of ``frames`` to a PNG at ``path``; return the path."""
     path = Path(path)
+    if path.is_dir() or not cv2.haveImageWriter(str(path)):
+        raise IhpeError(f'contact sheet {str(path)!r}: give a .png file')
     path.parent.mkdir(parents=True, exist_ok=True)
     if not cv2.imwrite(str(path), contact_sheet(frames, columns, tile_h)):
         raise IhpeError(f'could not write contact sheet PNG {str(path)!r}')
