@@ -127,6 +127,8 @@ def test_iter_msra_streams_and_filters(tmp_path):
     assert next(frames, None) is None
     # gesture folders come in MSRA's order: '5' before 'TIP'
     assert [f.gesture for f in msra.iter_msra(tmp_path, subjects=['P0'])] == ['5', 'TIP']
+    # one subject named twice ('0' and 'P0') is read once
+    assert len(list(msra.iter_msra(tmp_path, subjects=['0', 'P0', 0]))) == 2
 
 
 def test_msra_subject_names():
@@ -448,6 +450,10 @@ def test_uvd_lines_with_one_number_too_many_or_not_finite_are_refused(tmp_path):
     extra.write_text(''.join(line + ' 1.0\n' for line in good.read_text().splitlines()))
     with pytest.raises(DatasetFormatError, match=r'extra\.txt:1: 49 numbers, expected 48'):
         results.read_uvd_labels(extra, 16)
+    underscored = tmp_path / 'underscored.txt'
+    underscored.write_text(good.read_text().replace('500.000000', '5_00', 1))
+    with pytest.raises(DatasetFormatError, match=r'underscored\.txt:1: not a number'):
+        results.read_uvd_labels(underscored, 16)
     with_nan = tmp_path / 'nan.txt'
     with_nan.write_text(good.read_text().replace('500.000000', 'nan', 1))
     with pytest.raises(DatasetFormatError, match=r'nan\.txt:1: a coordinate is not a finite'):

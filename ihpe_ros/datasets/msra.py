@@ -248,7 +248,7 @@ def _folders(root: Path, subjects: Iterable[str | int] | None,
         names = sorted((p.name for p in root.iterdir() if p.is_dir() and p.name[:1] == 'P'
                         and p.name[1:].isdigit()), key=lambda n: int(n[1:]))
     else:
-        names = [msra_subject(s) for s in subjects]
+        names = list(dict.fromkeys(msra_subject(s) for s in subjects))   # ('8' and 'P8': once)
     if not names:
         raise DatasetFormatError(f'no subject folders P0, P1, ... under {root}')
     wanted = None if gestures is None else [str(g) for g in gestures]

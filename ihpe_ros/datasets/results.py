@@ -86,6 +86,8 @@ def _parse_uvd_line(tokens: list[str], num_joints: int, path: Path, line_no: int
             f'{path}:{line_no}: expected {n} numbers ({num_joints} joints x u v d), optionally '
             f'after a name, found {len(tokens)} fields')
     try:
+        if any('_' in t for t in numbers):      # (Python's float reads '1_0' as 10)
+            raise ValueError('a number with "_" in it')
         values = np.array([float(t) for t in numbers], dtype=np.float64)
     except ValueError as err:
         raise DatasetFormatError(f'{path}:{line_no}: not a number: {err}') from err
