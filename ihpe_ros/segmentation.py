@@ -1125,13 +1125,12 @@ def _regrow_into(grown: np.ndarray, z_ref: float, palm_uv: np.ndarray, wrist_uv,
                                forearm_dir_uv, (u0, v0))
     mask8 = np.ascontiguousarray(mask).view(np.uint8)
     band8 = cv2.bitwise_or(cv2.bitwise_and(band8, keep), mask8)
-    if not whole:
-        n_mask = cv2.countNonZero(mask8)
-        if n_mask == 0 or cv2.countNonZero(band8) == n_mask:
-            return True
+    n_mask = None if whole else cv2.countNonZero(mask8)
+    if n_mask is not None and (n_mask == 0 or cv2.countNonZero(band8) == n_mask):
+        return True
     bridge = max(1, int(round(params.regrow_bridge_mm * intrinsics.fx / max(z_ref, 1.0))))
     seed = (int(round(cu)) - u0, int(round(cv)) - v0) if whole else cv2.minMaxLoc(mask8)[3]
-    add8 = _joined_to_mask(band8, mask, mask8, bridge, seed, check_whole=not whole)
+    add8 = _joined_to_mask(band8, mask, mask8, bridge, seed, n_mask)
     mask |= cv2.bitwise_and(add8, band8).view(bool)
     return True
 
@@ -1219,7 +1218,7 @@ def _hand_side_of_wrist(shape: tuple[int, int], palm_uv: tuple[float, float], re
 
 
 def _joined_to_mask(band8: np.ndarray, mask: np.ndarray, mask8: np.ndarray, bridge: int,
-                    seed: tuple[int, int], check_whole: bool) -> np.ndarray:
+                    seed: tuple[int, int], n_mask: int | None) -> np.ndarray:
     """The pixels of ``band8`` joined to the mask across dropout seams up to ``bridge`` wide.
 
     The dilated squares of two pixels meet inside the two pixels' bounding box, so working on
@@ -1235,9 +1234,9 @@ def _joined_to_mask(band8: np.ndarray, mask: np.ndarray, mask8: np.ndarray, brid
         Half-width of the dilation's square, pixels.
     seed : (u, v)
         A pixel of the mask, box coordinates.
-    check_whole : bool
-        Whether the mask may lie in several parts of the dilated band (then every part holding
-        a mask pixel joins, not only the seed's).
+    n_mask : int or None
+        The mask's pixel count when it may lie in several parts of the dilated band (then every
+        part holding a mask pixel joins, not only the seed's); None when it is one piece.
 
     Returns
     -------
@@ -1249,7 +1248,7 @@ def _joined_to_mask(band8: np.ndarray, mask: np.ndarray, mask8: np.ndarray, brid
     # so nearly always), it is the only part that joins.
     cv2.floodFill(joined, None, seed, 2, 0, 0, 8)
     add8 = cv2.compare(joined, 2, cv2.CMP_EQ)
-    if check_whole and cv2.countNonZero(cv2.bitwise_and(add8, mask8)) < cv2.countNonZero(mask8):
+    if n_mask is not None and cv2.countNonZero(cv2.bitwise_and(add8, mask8)) < n_mask:
         n, labels = cv2.connectedComponents(cv2.compare(joined, 0, cv2.CMP_GT), connectivity=8)
         keep = np.zeros(n, bool)
         keep[labels[mask]] = True
