@@ -220,8 +220,10 @@ class BagSource:
         self._reader: Any = None
         self._salvage: _McapSalvage | None = None
         self._typestore: Any = None
-        #: Whether the bag's metadata says its messages are compressed one by one.
+        #: Whether the bag's metadata says its messages are compressed one by one ...
         self._declared_compressed = False
+        #: ... and then its storage readers, read directly (None: read through rosbags).
+        self._compressed_storages: list | None = None
 
     def __enter__(self) -> BagSource:
         self.open()
@@ -272,11 +274,15 @@ class BagSource:
             return
         self._reader = reader
         self.topics = {c.topic: c.msgtype for c in reader.connections}
-        self._declared_compressed = _compressed_per_message(_bag_folder_reader(reader))
+        folder = _bag_folder_reader(reader)
+        self._declared_compressed = _compressed_per_message(folder)
+        if self._declared_compressed:
+            self._compressed_storages = getattr(folder, 'storages', None) or None
 
     def close(self) -> None:
         if self._reader is not None:
             self._reader.close()
+            self._compressed_storages = None
             self._reader = None
 
     def message_count(self, topic: str) -> int:
@@ -328,7 +334,7 @@ class BagSource:
             conns = [c for c in reader.connections if topics is None or c.topic in topics]
             if not conns:
                 return
-            for topic, msgtype, timestamp, raw in self._raw_messages(reader, conns):
+            for topic, msgtype, timestamp, raw in self._raw_messages(conns):
                 count += 1
                 yield self._plain(BagMessage(topic, msgtype, timestamp, bytes(raw)))
         except BagError:
@@ -337,8 +343,7 @@ class BagSource:
             self._problem(f'{self.path}: read error after {count} messages, the rest of the bag '
                           f'is skipped: {err!r}')
 
-    @staticmethod
-    def _raw_messages(reader: Any, conns: list) -> Iterator[tuple[str, str, int, bytes]]:
+    def _raw_messages(self, conns: list) -> Iterator[tuple[str, str, int, bytes]]:
         """``(topic, msgtype, timestamp, data)`` of the connections ``conns``, in time order.
 
         A rosbag2 whose messages are compressed one by one is read from its storage files
@@ -347,10 +352,9 @@ class BagSource:
         instead of an error inside rosbags' iterator that ends the whole read. Any other bag,
         or a rosbags version without these attributes, is read through ``reader.messages``.
         """
-        folder = _bag_folder_reader(reader)
-        storages = getattr(folder, 'storages', None)
-        if not _compressed_per_message(folder) or not storages:
-            for conn, timestamp, raw in reader.messages(connections=conns):
+        storages = self._compressed_storages
+        if storages is None:
+            for conn, timestamp, raw in self._reader.messages(connections=conns):
                 yield conn.topic, conn.msgtype, timestamp, raw
             return
         wanted = {(c.topic, c.msgtype) for c in conns}
