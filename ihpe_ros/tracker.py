@@ -261,13 +261,41 @@ def _place_named_fingers(assigned: dict, joints: np.ndarray, stretched: np.ndarr
     """
     update = []
     for finger, detection in assigned.items():
-        stretched[finger] = True
         chain = FINGER_JOINTS[finger, 1:]
         candidate = np.asarray(detection.joints_mm[1:], dtype=np.float32)
         if np.all(np.isfinite(candidate)):
+            stretched[finger] = True
             joints[chain] = candidate
             update.extend(int(j) for j in chain)
     return update
+
+
+def _keep_finite_votes(voted: np.ndarray, placed: np.ndarray, refined: np.ndarray,
+                       spread: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The voted joints where they are finite, the placed (pre-vote) ones elsewhere.
+
+    Parameters
+    ----------
+    voted : ndarray of shape (21, 3), float32, mm
+        The joints after voting (and the axial shift).
+    placed : ndarray of shape (21, 3), float32, mm
+        The joints before voting: the baseline with the named fingers' detected joints; finite.
+    refined : ndarray of shape (21,), bool
+    spread : ndarray of shape (21,), float32, mm
+        The votes' result per joint.
+
+    Returns
+    -------
+    (joints, refined, spread)
+        A joint whose vote is not finite takes its placed position, is not refined and has no
+        spread.
+    """
+    bad = ~np.isfinite(voted).all(axis=1)
+    if not bad.any():
+        return voted, refined, spread
+    joints, refined, spread = voted.copy(), refined.copy(), spread.copy()
+    joints[bad], refined[bad], spread[bad] = placed[bad], False, 0.0
+    return joints, refined, spread
 
 
 def _mask_at_input_size(mask: np.ndarray, factor: int, shape: tuple[int, ...]) -> np.ndarray:
@@ -527,8 +555,8 @@ class HandTracker:
         Returns
         -------
         (joints, refined, spread, stretched)
-            As :func:`_baseline_answer`; ``joints`` clamped to the frustum, the baseline again
-            (nothing refined) when the refinement gave a non-finite joint.
+            As :func:`_baseline_answer`; ``joints`` clamped to the frustum. A joint whose vote
+            is not finite keeps its pre-vote position, unrefined (:func:`_keep_finite_votes`).
         """
         config = self.config
         t2 = time.perf_counter()
@@ -539,11 +567,10 @@ class HandTracker:
         timings['finger_detection'] = (t3 - t2) * 1e3
         update = _place_named_fingers(assigned, joints, stretched)
         if update:
-            joints, refined, spread = self._voted_joints(depth_mm, segment.mask, intrinsics,
-                                                         joints, update)
+            voted, refined, spread = self._voted_joints(depth_mm, segment.mask, intrinsics,
+                                                        joints, update)
+            joints, refined, spread = _keep_finite_votes(voted, joints, refined, spread)
         timings['voting'] = (time.perf_counter() - t3) * 1e3
-        if not np.all(np.isfinite(joints)):
-            joints, refined = baseline.copy(), np.zeros(NUM_JOINTS, bool)
         joints = clamp_to_frustum(joints, intrinsics, config.near_mm, config.far_mm)
         return joints, refined, spread, stretched
 

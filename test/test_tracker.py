@@ -241,3 +241,35 @@ def test_a_window_camera_with_its_principal_point_off_the_window_is_not_refused(
     assert window.principal_point_problem() == ''
     result = HandTracker().track_mm(frame.depth_mm, window)
     assert result.hand and 'principal point' not in result.reason
+
+
+def test_a_non_finite_vote_keeps_the_placed_joint_and_the_other_votes(tracker, test_frames,
+                                                                      monkeypatch):
+    # A vote that comes out NaN (a forest bug, a degenerate ballot) must not leak into the
+    # output, nor throw away the votes that were fine: that joint alone keeps its pre-vote
+    # (detected, interpolated) position, unrefined.
+    frame = next(f for f in test_frames
+                 if tracker.track(f.depth_mm, f.intrinsics).refined.sum() >= 2)
+    real = tracker.track(frame.depth_mm, frame.intrinsics)
+    voted_real = np.flatnonzero(real.refined)
+    spoiled = int(voted_real[-1])
+    seen = {}
+    original = HandTracker._voted_joints
+
+    def spoiling(self, depth_mm, mask, intrinsics, joints, update):
+        seen['placed'] = joints.copy()
+        voted, refined, spread = original(self, depth_mm, mask, intrinsics, joints, update)
+        voted = voted.copy()
+        voted[spoiled] = np.nan
+        return voted, refined, spread
+
+    monkeypatch.setattr(HandTracker, '_voted_joints', spoiling)
+    result = tracker.track(frame.depth_mm, frame.intrinsics)
+    assert result.hand and np.all(np.isfinite(result.joints_mm))
+    assert not result.refined[spoiled]
+    np.testing.assert_allclose(result.joints_mm[spoiled], seen['placed'][spoiled], atol=1e-3)
+    # The other votes stand, and the finger stays stretched.
+    others = voted_real[voted_real != spoiled]
+    assert result.refined[others].all()
+    np.testing.assert_allclose(result.joints_mm[others], real.joints_mm[others], atol=1e-4)
+    np.testing.assert_array_equal(result.stretched, real.stretched)
