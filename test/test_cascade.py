@@ -301,3 +301,32 @@ def test_starts_run_batched_as_alone_and_fuse_by_the_median(trained):
         assert several.dtype == np.float32
         assert_allclose(several, np.median(batch, axis=0), atol=1e-4)
         assert not np.allclose(several, single)
+
+@pytest.mark.parametrize('kind', ['baseline', 'voting', 'fingers', 'names'])
+@pytest.mark.parametrize('fmt, subject, message', [
+    ('synthetic', '9', r'--test-subject: subject must be 0\.\.8'),
+    ('msra', '3', r'--test-subject 3: .*P3 does not exist'),
+    ('icvl', '1', '--test-subject is for synthetic and msra data'),
+])
+def test_train_command_refuses_an_unusable_test_subject_before_training(
+        tmp_path, monkeypatch, kind, fmt, subject, message):
+    # The held-out check runs after training (an hour for the shipped set): a subject it
+    # cannot use must stop the command first, not at the end (ICVL would even score the
+    # training frames as held out).
+    import argparse
+
+    from ihpe_ros.commands import train
+    from ihpe_ros.errors import IhpeError
+
+    (tmp_path / 'data' / 'P0').mkdir(parents=True)
+
+    def no_frames(*args, **kwargs):
+        raise AssertionError('training started')
+
+    monkeypatch.setattr(train, '_frames', no_frames)
+    parser = argparse.ArgumentParser()
+    train.add_arguments(parser)
+    args = parser.parse_args([kind, '--format', fmt, '--data', str(tmp_path / 'data'),
+                              '--test-subject', subject, '--out', str(tmp_path / 'out')])
+    with pytest.raises(IhpeError, match=message):
+        train.run(args)

@@ -506,6 +506,40 @@ def test_cli_option_values_out_of_range_are_usage_errors(argv, message, capsys, 
     assert not (tmp_path / 'x').exists()                   # refused before any work
 
 
+@pytest.mark.parametrize('camera, message', [
+    (['--fx', '1e-30'], 'a hand 900 mm away would be a speck'),
+    (['--fy', '20'], 'a hand 900 mm away would be a speck'),
+    (['--cx', '1e9'], 'outside the 320x240 image'),
+    (['--cy', '-3'], 'outside the 320x240 image'),
+    (['--width', '64', '--height', '48', '--fx', '241'], 'would not fit in the image'),
+])
+@pytest.mark.parametrize('output', [['--format', 'msra'], ['--format', 'bag']])
+def test_synth_refuses_a_camera_that_would_not_show_the_hand(camera, message, output, capsys,
+                                                             tmp_path):
+    # Such a camera used to write a dataset (or bags) of empty or sub-pixel hands.
+    from ihpe_ros.cli import main
+
+    out = tmp_path / 'out'
+    code = main(['synth', *output, '--out', str(out), '--frames-per-gesture', '1', *camera])
+    err = capsys.readouterr().err
+    assert code != 0 and message in err and 'Traceback' not in err
+    assert not out.exists() or not any(out.rglob('*.*'))
+
+
+def test_synth_renders_through_a_camera_given_in_part(tmp_path):
+    # Only --width given: the focal length scales with it and the principal point centres.
+    import argparse
+
+    from ihpe_ros.commands import synth as synth_command
+
+    parser = argparse.ArgumentParser()
+    synth_command.add_arguments(parser)
+    camera = synth_command._intrinsics(parser.parse_args(['--width', '160', '--height', '120']),
+                                       MSRA_INTRINSICS)
+    assert (camera.width, camera.height, camera.cx, camera.cy) == (160, 120, 79.5, 59.5)
+    assert camera.fx == pytest.approx(241.42 / 2, rel=0.01)
+
+
 def test_an_output_path_that_cannot_be_written_is_one_error_line(tmp_path, capsys):
     from ihpe_ros.cli import main
 

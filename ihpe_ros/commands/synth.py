@@ -73,7 +73,38 @@ def _intrinsics(args: argparse.Namespace, default):
         else default.cx
     cy = args.cy if args.cy is not None else (height - 1) / 2.0 if height != default.height \
         else default.cy
-    return Intrinsics(fx, fy, cx, cy, width, height)
+    camera = Intrinsics(fx, fy, cx, cy, width, height)
+    problem = _unrenderable(camera)
+    if problem:
+        from ihpe_ros.errors import IhpeError
+        raise IhpeError(f'--fx/--fy/--cx/--cy/--width/--height: {problem}')
+    return camera
+
+
+#: Focal lengths the synthetic hand can be rendered through (:func:`_unrenderable`).
+_MIN_FOCAL_PX = 45.0
+_MAX_FOCAL_PER_SIDE = 4.0
+
+
+def _unrenderable(camera) -> str:
+    """Why frames rendered through ``camera`` would not show a usable hand, or ''.
+
+    The engine puts the hand near the optical axis, 250 to 900 mm away: the principal point
+    must lie in the image, a palm (~80 mm) at 900 mm must span at least 4 pixels (focal length
+    at least 45 px), and at 250 mm must fit in the image (focal length at most 4 times the
+    shorter side).
+    """
+    if not (0.0 <= camera.cx <= camera.width - 1 and 0.0 <= camera.cy <= camera.height - 1):
+        return (f'principal point ({camera.cx:g}, {camera.cy:g}) outside the {camera.width}x'
+                f'{camera.height} image: the hand, placed on the optical axis, would be off it')
+    low, high = min(camera.fx, camera.fy), max(camera.fx, camera.fy)
+    if low < _MIN_FOCAL_PX:
+        return f'focal length {low:g} px < {_MIN_FOCAL_PX:g}: a hand 900 mm away would be a speck'
+    side = min(camera.width, camera.height)
+    if high > _MAX_FOCAL_PER_SIDE * side:
+        return (f'focal length {high:g} px > {_MAX_FOCAL_PER_SIDE:g} x {side} px: a hand 250 mm '
+                f'away would not fit in the image')
+    return ''
 
 
 def _subjects(text: str) -> list[int]:

@@ -588,5 +588,40 @@ def _train_shipped(args) -> int:
     return 0
 
 
+def check_test_subject(args: argparse.Namespace) -> None:
+    """Refuse a ``--test-subject`` that no held-out check can use, before any training.
+
+    Raises
+    ------
+    IhpeError
+        With ICVL data (its reader has no subjects: the check would score the training
+        frames), a synthetic subject the engine does not have, or an MSRA15 subject without
+        a folder under ``--data``.
+    """
+    from ihpe_ros.errors import IhpeError
+
+    subject = getattr(args, 'test_subject', None)
+    if subject is None:
+        return
+    if args.format == 'icvl':
+        raise IhpeError('--test-subject is for synthetic and msra data: ICVL frames have no '
+                        'subjects (score held-out ICVL frames with ihpe-ros evaluate '
+                        '--format icvl after training)')
+    if args.format == 'synthetic':
+        from ihpe_ros.synth.hand import subject_shape
+        try:
+            subject_shape(subject)
+        except ValueError as err:
+            raise IhpeError(f'--test-subject: {err}') from None
+        return
+    from pathlib import Path
+
+    from ihpe_ros.datasets.msra import msra_subject
+    if args.data and not (Path(args.data) / msra_subject(subject)).is_dir():
+        raise IhpeError(f'--test-subject {subject}: {Path(args.data) / msra_subject(subject)} '
+                        f'does not exist')
+
+
 def run(args: argparse.Namespace) -> int:
+    check_test_subject(args)
     return int(args.train(args))
