@@ -694,6 +694,51 @@ def _is_flat(piece: np.ndarray, z: np.ndarray, sl: tuple[slice, slice], fx: floa
     return plane_rms_mm(points) < params.max_flat_rms_mm
 
 
+def _band_pieces(comp: np.ndarray, dc: np.ndarray, limit_mm: float, n_comp: int,
+                 max_pieces: int):
+    """A blob's depth band and its pieces, nearest first; None when the band is empty.
+
+    Parameters
+    ----------
+    comp : ndarray of shape (bh, bw), bool
+        The blob, on its box.
+    dc : ndarray of shape (bh, bw), float32, mm
+        Depth on the box.
+    limit_mm : float
+        The band's far end, mm.
+    n_comp : int
+        Pixels of ``comp``.
+    max_pieces : int
+        At most this many pieces are returned.
+
+    Returns
+    -------
+    (band, lab, z_min, order) or None
+        ``band`` (bh, bw) bool, ``comp`` itself (the same object) when it is the whole blob;
+        ``lab`` its 8-connected pieces (None for the whole blob, then piece 1 is ``comp``);
+        ``z_min`` each piece's nearest depth, mm, by label; ``order`` the labels nearest first
+        (ties: first in row-major order).
+    """
+    band = comp & (dc <= limit_mm)
+    band8 = band.view(np.uint8)
+    if cv2.countNonZero(band8) == n_comp:
+        return comp, None, [0.0, cv2.minMaxLoc(dc, mask=band8)[0]], [1][:max_pieces]
+    n, lab = cv2.connectedComponents(band8, connectivity=8)
+    if n <= 1:
+        return None
+    z_min, order = _pieces_by_depth(lab, n, dc)
+    return band, lab, z_min, order[:max_pieces]
+
+
+def _touches_border(piece: np.ndarray, z32: np.ndarray, sl: tuple[slice, slice],
+                    shape: tuple[int, int], f_mean: float, params: SegmentationParams) -> bool:
+    """Whether a piece (on the box ``sl``, depths ``z32`` mm) runs along the image border
+    for more than ``max_border_contact_mm``: a body or a table edge, not a hand."""
+    contact = _border_contact(piece, sl, shape)
+    contact_mm = contact * median_float(z32) / f_mean if contact else 0.0
+    return contact_mm > params.max_border_contact_mm
+
+
 def _hand_region_in_band(comp: np.ndarray, dc: np.ndarray, near: float,
                          sl: tuple[slice, slice], shape: tuple[int, int], fx: float, fy: float,
                          params: SegmentationParams, big: np.ndarray | None, cx: float,
@@ -714,20 +759,10 @@ def _hand_region_in_band(comp: np.ndarray, dc: np.ndarray, near: float,
     f_mean = 0.5 * (fx + fy)
     n_comp = cv2.countNonZero(comp.view(np.uint8))
     for _ in range(params.band_tightening_steps + 1):
-        band = comp & (dc <= near + band_mm)
-        band8 = band.view(np.uint8)
-        if cv2.countNonZero(band8) == n_comp:
-            # The band is the whole blob, one piece: ``comp`` itself is returned as the band
-            # (callers test ``band is comp``).
-            band, lab = comp, None
-            z_min, order = [0.0, cv2.minMaxLoc(dc, mask=band8)[0]], [1]
-        else:
-            n, lab = cv2.connectedComponents(band8, connectivity=8)
-            if n <= 1:
-                return None
-            # The pieces of the band, nearest first (ties: first in row-major order).
-            z_min, order = _pieces_by_depth(lab, n, dc)
-        order = order[:params.max_band_pieces]
+        pieces = _band_pieces(comp, dc, near + band_mm, n_comp, params.max_band_pieces)
+        if pieces is None:
+            return None
+        band, lab, z_min, order = pieces
         too_big = False
         near_cut = near + 0.1 * band_mm
         for k in order:
@@ -740,16 +775,13 @@ def _hand_region_in_band(comp: np.ndarray, dc: np.ndarray, near: float,
             if area > params.max_hand_area_mm2:
                 too_big = too_big or bool(np.any(z <= near_cut))
                 continue
-            contact = _border_contact(piece, sl, shape)
-            contact_mm = contact * median_float(z32) / f_mean if contact else 0.0
-            if contact_mm > params.max_border_contact_mm:
+            if _touches_border(piece, z32, sl, shape, f_mean, params):
                 continue
             if big is not None:
                 if fringe is None:
                     touch, fringe = _grown_crops(big, sl, params.fringe_px)
                 if np.count_nonzero(piece & fringe) > params.max_fringe_fraction * z.size:
-                    # The rim left over from a removed large structure (a torso's edge).
-                    continue
+                    continue        # the rim left over from a removed structure (a torso's edge)
             if _is_flat(piece, z32, sl, fx, fy, cx, cy, params):
                 flat = piece if flat is None else flat | piece
                 continue
