@@ -76,9 +76,86 @@ def _discontinuity(z: np.ndarray, jump_mm: float) -> np.ndarray:
     return ((hi - zf) > jump_mm) | ((zf - lo) > jump_mm)
 
 
+def _add_flying_pixels(z: np.ndarray, valid: np.ndarray, edge: np.ndarray, rate: float,
+                       rng: np.random.Generator) -> None:
+    """Mixed pixels on depth steps, in place: a fraction ``rate`` of the edge pixels in front of
+    a farther neighbour take a depth between the near surface and their own (or, where nothing
+    was hit, 20-200 mm behind it) and become valid.
+
+    ``z`` (H, W) float64 mm (``inf`` invalid), ``valid`` (H, W) bool, ``edge`` (H, W) bool.
+    """
+    zf = np.where(valid, z, _FAR).astype(np.float32)
+    near = cv2.erode(zf, np.ones((3, 3), np.uint8))     # nearest neighbour surface
+    cand = np.flatnonzero(edge & (near < zf - 12.0))
+    cand = cand[rng.random(cand.size) < rate]
+    zc = z.reshape(-1)[cand]
+    nc = near.reshape(-1)[cand].astype(np.float64)
+    behind = np.where(np.isfinite(zc), zc, nc + rng.uniform(20.0, 200.0, cand.size))
+    z.reshape(-1)[cand] = nc + rng.uniform(0.1, 0.9, cand.size) * (behind - nc)
+    valid.reshape(-1)[cand] = True
+
+
+def _edge_dropout(valid: np.ndarray, edge: np.ndarray, rate: float,
+                  rng: np.random.Generator) -> np.ndarray:
+    """(H, W) bool: clumps of dropout on the depth steps (seeds on the discontinuities, half of
+    ``rate`` of them, grown by one pixel into the edge band)."""
+    h, w = valid.shape
+    idx = np.flatnonzero(edge & valid)
+    seeds = np.zeros((h, w), np.uint8)
+    seeds.reshape(-1)[idx[rng.random(idx.size) < 0.5 * rate]] = 1
+    band = cv2.dilate(edge.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    grown = cv2.dilate(seeds, np.ones((3, 3), np.uint8)).astype(bool)
+    return valid & band & grown
+
+
+def _grazing_dropout(valid: np.ndarray, cos_incidence: np.ndarray, grazing_cos: float,
+                     rng: np.random.Generator) -> np.ndarray:
+    """(H, W) bool: pixels lost to a grazing view, the more likely the flatter the angle."""
+    drop = np.zeros(valid.shape, dtype=bool)
+    c = cos_incidence.reshape(-1)
+    idx = np.flatnonzero(valid.reshape(-1) & (c > 0) & (c < grazing_cos))
+    p = np.clip((grazing_cos - c[idx]) / grazing_cos, 0.0, 1.0) ** 0.7
+    drop.reshape(-1)[idx[rng.random(idx.size) < p]] = True
+    return drop
+
+
+def _holes(valid: np.ndarray, per_frame: float, rng: np.random.Generator) -> np.ndarray | None:
+    """(H, W) bool: a Poisson number (mean ``per_frame``) of small elliptic holes centred on
+    valid pixels; None when there is none."""
+    h, w = valid.shape
+    n = rng.poisson(per_frame)
+    vidx = np.flatnonzero(valid)
+    if not (n and vidx.size):
+        return None
+    hole = np.zeros((h, w), np.uint8)
+    for k in vidx[rng.integers(0, vidx.size, size=n)]:
+        axes = (int(rng.integers(1, 5)), int(rng.integers(1, 4)))
+        cv2.ellipse(hole, (int(k % w), int(k // w)), axes, float(rng.uniform(0, 180)),
+                    0.0, 360.0, 1, -1)
+    return hole.astype(bool)
+
+
+def _noisy(zk: np.ndarray, idx: np.ndarray, shape: tuple[int, int], model: SensorModel,
+           rng: np.random.Generator) -> np.ndarray:
+    """The kept depths ``zk`` (N,) mm, at the flat (row-major) indices ``idx``, with the
+    depth-dependent noise and
+    the low-frequency wobble added."""
+    h, w = shape
+    zm = zk / 1000.0
+    zk = zk + rng.standard_normal(idx.size) * (model.noise_a_mm + model.noise_b_mm * zm * zm)
+    if model.lowfreq_mm > 0:
+        coarse = rng.standard_normal((max(2, h // 16), max(2, w // 16))).astype(np.float32)
+        low = cv2.resize(coarse, (w, h), interpolation=cv2.INTER_CUBIC)
+        zk = zk + low.reshape(-1)[idx] * model.lowfreq_mm
+    return zk
+
+
 def apply_sensor(depth: np.ndarray, cos_incidence: np.ndarray, model: SensorModel,
                  rng: np.random.Generator) -> np.ndarray:
     """Turn a clean depth image into a sensor-like one.
+
+    The effects, in this order (each draws its random numbers only for the pixels it can
+    touch): flying pixels, edge dropout, grazing dropout, holes, noise.
 
     Parameters
     ----------
@@ -96,55 +173,24 @@ def apply_sensor(depth: np.ndarray, cos_incidence: np.ndarray, model: SensorMode
     z = depth.copy()
     valid = np.isfinite(z) & (z <= model.max_range_mm)
     z[~valid] = np.inf
-    h, w = z.shape
-    drop = np.zeros((h, w), dtype=bool)
-    # Random numbers are drawn only for the pixels an effect can touch (speed).
+    drop = np.zeros(z.shape, dtype=bool)
     if model.edge_dropout > 0 or model.flying_pixels > 0:
         edge = _discontinuity(z, 12.0)
     if model.flying_pixels > 0:
-        zf = np.where(valid, z, _FAR).astype(np.float32)
-        near = cv2.erode(zf, np.ones((3, 3), np.uint8))     # nearest neighbour surface
-        cand = np.flatnonzero(edge & (near < zf - 12.0))
-        cand = cand[rng.random(cand.size) < model.flying_pixels]
-        zc = z.reshape(-1)[cand]
-        nc = near.reshape(-1)[cand].astype(np.float64)
-        behind = np.where(np.isfinite(zc), zc, nc + rng.uniform(20.0, 200.0, cand.size))
-        z.reshape(-1)[cand] = nc + rng.uniform(0.1, 0.9, cand.size) * (behind - nc)
-        valid.reshape(-1)[cand] = True
+        _add_flying_pixels(z, valid, edge, model.flying_pixels, rng)
     if model.edge_dropout > 0:
-        # Seeds on the discontinuities, grown by one pixel into the edge band: clumps.
-        idx = np.flatnonzero(edge & valid)
-        seeds = np.zeros((h, w), np.uint8)
-        seeds.reshape(-1)[idx[rng.random(idx.size) < 0.5 * model.edge_dropout]] = 1
-        band = cv2.dilate(edge.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-        grown = cv2.dilate(seeds, np.ones((3, 3), np.uint8)).astype(bool)
-        drop |= valid & band & grown
+        drop |= _edge_dropout(valid, edge, model.edge_dropout, rng)
     if model.grazing_dropout:
-        c = cos_incidence.reshape(-1)
-        idx = np.flatnonzero(valid.reshape(-1) & (c > 0) & (c < model.grazing_cos))
-        p = np.clip((model.grazing_cos - c[idx]) / model.grazing_cos, 0.0, 1.0) ** 0.7
-        drop.reshape(-1)[idx[rng.random(idx.size) < p]] = True
+        drop |= _grazing_dropout(valid, cos_incidence, model.grazing_cos, rng)
     if model.holes_per_frame > 0:
-        n = rng.poisson(model.holes_per_frame)
-        vidx = np.flatnonzero(valid)
-        if n and vidx.size:
-            hole = np.zeros((h, w), np.uint8)
-            for k in vidx[rng.integers(0, vidx.size, size=n)]:
-                axes = (int(rng.integers(1, 5)), int(rng.integers(1, 4)))
-                cv2.ellipse(hole, (int(k % w), int(k // w)), axes, float(rng.uniform(0, 180)),
-                            0.0, 360.0, 1, -1)
-            drop |= hole.astype(bool)
-    keep = valid & ~drop
-    out = np.zeros((h, w))
-    idx = np.flatnonzero(keep)
+        holes = _holes(valid, model.holes_per_frame, rng)
+        if holes is not None:
+            drop |= holes
+    out = np.zeros(z.shape)
+    idx = np.flatnonzero(valid & ~drop)
     zk = z.reshape(-1)[idx]
     if model.noise and idx.size:
-        zm = zk / 1000.0
-        zk = zk + rng.standard_normal(idx.size) * (model.noise_a_mm + model.noise_b_mm * zm * zm)
-        if model.lowfreq_mm > 0:
-            coarse = rng.standard_normal((max(2, h // 16), max(2, w // 16))).astype(np.float32)
-            low = cv2.resize(coarse, (w, h), interpolation=cv2.INTER_CUBIC)
-            zk = zk + low.reshape(-1)[idx] * model.lowfreq_mm
+        zk = _noisy(zk, idx, z.shape, model, rng)
     out.reshape(-1)[idx] = zk
     return out
 
