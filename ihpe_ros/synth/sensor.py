@@ -138,8 +138,7 @@ def _holes(valid: np.ndarray, per_frame: float, rng: np.random.Generator) -> np.
 def _noisy(zk: np.ndarray, idx: np.ndarray, shape: tuple[int, int], model: SensorModel,
            rng: np.random.Generator) -> np.ndarray:
     """The kept depths ``zk`` (N,) mm, at the flat (row-major) indices ``idx``, with the
-    depth-dependent noise and
-    the low-frequency wobble added."""
+    depth-dependent noise and the low-frequency wobble added."""
     h, w = shape
     zm = zk / 1000.0
     zk = zk + rng.standard_normal(idx.size) * (model.noise_a_mm + model.noise_b_mm * zm * zm)
