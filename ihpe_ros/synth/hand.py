@@ -251,6 +251,62 @@ PART_HAND = 1
 PART_FOREARM = 2
 
 
+#: One tapered capsule: end points (3,) mm, their radii mm, and its part id.
+_Capsule = tuple[np.ndarray, np.ndarray, float, float, int]
+
+
+def _finger_capsules(shape: HandShape, j: np.ndarray) -> list[_Capsule]:
+    """Three tapered phalanges per finger, on the joints ``j`` (21, 3) mm, hand frame.
+
+    The tip joint is the skin tip, so the last capsule's end is pulled back by its radius.
+    """
+    capsules = []
+    for f in range(5):
+        idx = [1 + 4 * f + k for k in range(4)]
+        r = shape.radii_mm[f]
+        for k in range(3):
+            a_pt, b_pt = j[idx[k]], j[idx[k + 1]]
+            if k == 2:
+                d = b_pt - a_pt
+                b_pt = b_pt - d / max(np.linalg.norm(d), 1e-6) * r[3]
+            capsules.append((a_pt, b_pt, r[k], r[k + 1], PART_HAND))
+    return capsules
+
+
+def _palm_capsules(shape: HandShape, j: np.ndarray) -> list[_Capsule]:
+    """The palm on the joints ``j`` (21, 3) mm, hand frame: metacarpals from the carpus to each
+    MCP, knuckle and carpal bars, the wrist flattened by two capsules along x, and the thenar
+    eminence and web."""
+    pr = shape.palm_radius_mm
+    mcp = j[[1, 5, 9, 13]]
+    xs = mcp[:, 0]
+    carpus = np.stack([0.45 * xs + 1.0, np.full(4, 14.0), np.full(4, 1.5)], axis=1)
+    capsules = [(carpus[k], mcp[k] - np.array([0.0, 2.0, 0.0]), pr * 1.02, pr * (0.92 - 0.04 * k),
+                 PART_HAND) for k in range(4)]
+    capsules += [(mcp[k], mcp[k + 1], pr * 0.85, pr * 0.8, PART_HAND) for k in range(3)]
+    capsules.append((carpus[0], carpus[3], pr * 1.15, pr * 1.1, PART_HAND))
+    fr = shape.forearm_radius_mm
+    capsules.append((np.array([fr * 0.4, 4.0, 0.0]), carpus[0], fr * 0.78, pr, PART_HAND))
+    capsules.append((np.array([-fr * 0.4, 4.0, 0.0]), carpus[3], fr * 0.78, pr, PART_HAND))
+    capsules.append((j[17] + np.array([-4.0, -6.0, -2.0]), j[18], shape.radii_mm[4, 0] * 1.05,
+                     shape.radii_mm[4, 1], PART_HAND))
+    capsules.append((0.5 * (j[17] + j[18]), mcp[0] + np.array([-4.0, -14.0, 0.0]), pr * 0.75,
+                     pr * 0.75, PART_HAND))
+    return capsules
+
+
+def _forearm_capsules(shape: HandShape, pose: HandPose) -> list[_Capsule]:
+    """The forearm, hand frame: one round cone widening towards the elbow, cut into three
+    pieces so that each piece's screen bounding box stays tight."""
+    fr = shape.forearm_radius_mm
+    d = forearm_direction(pose.wrist_deg)
+    start = np.array([0.0, 2.0, 0.0]) + d * 2.0
+    cuts = np.array([0.0, 0.2, 0.5, 1.0])
+    radius = fr * (0.98 + 0.4 * cuts)
+    return [(start + d * pose.forearm_mm * cuts[k], start + d * pose.forearm_mm * cuts[k + 1],
+             radius[k], radius[k + 1], PART_FOREARM) for k in range(3)]
+
+
 def hand_primitives(shape: HandShape, pose: HandPose,
                     joints_hand: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Surface of the hand and forearm as tapered capsules, in the camera frame.
@@ -265,56 +321,12 @@ def hand_primitives(shape: HandShape, pose: HandPose,
     Returns
     -------
     dict with ``pa``, ``pb`` (N, 3) float64 mm endpoints, ``ra``, ``rb`` (N,) float64 mm radii and
-    ``part`` (N,) int (:data:`PART_HAND` or :data:`PART_FOREARM`).
+    ``part`` (N,) int (:data:`PART_HAND` or :data:`PART_FOREARM`): the fingers' capsules, then
+    the palm's, then the forearm's.
     """
     j = forward_kinematics(shape, pose.angles_deg) if joints_hand is None else joints_hand
-    pa, pb, ra, rb, part = [], [], [], [], []
-
-    def add(a, b, r0, r1, p=PART_HAND):
-        pa.append(a)
-        pb.append(b)
-        ra.append(r0)
-        rb.append(r1)
-        part.append(p)
-
-    # Fingers: three tapered phalanges each; the tip joint is the skin tip, so pull the last
-    # capsule's end back by its radius.
-    for f in range(5):
-        idx = [1 + 4 * f + k for k in range(4)]
-        r = shape.radii_mm[f]
-        for k in range(3):
-            a_pt, b_pt = j[idx[k]], j[idx[k + 1]]
-            if k == 2:
-                d = b_pt - a_pt
-                b_pt = b_pt - d / max(np.linalg.norm(d), 1e-6) * r[3]
-            add(a_pt, b_pt, r[k], r[k + 1])
-    # Palm: metacarpal capsules from the carpus to each MCP, knuckle and carpal bars.
-    pr = shape.palm_radius_mm
-    mcp = j[[1, 5, 9, 13]]
-    xs = mcp[:, 0]
-    carpus = np.stack([0.45 * xs + 1.0, np.full(4, 14.0), np.full(4, 1.5)], axis=1)
-    for k in range(4):
-        add(carpus[k], mcp[k] - np.array([0.0, 2.0, 0.0]), pr * 1.02, pr * (0.92 - 0.04 * k))
-    for k in range(3):
-        add(mcp[k], mcp[k + 1], pr * 0.85, pr * 0.8)
-    add(carpus[0], carpus[3], pr * 1.15, pr * 1.1)
-    # Wrist: flattened by two capsules along x, and the thenar eminence / web.
-    fr = shape.forearm_radius_mm
-    add(np.array([fr * 0.4, 4.0, 0.0]), carpus[0], fr * 0.78, pr)
-    add(np.array([-fr * 0.4, 4.0, 0.0]), carpus[3], fr * 0.78, pr)
-    add(j[17] + np.array([-4.0, -6.0, -2.0]), j[18], shape.radii_mm[4, 0] * 1.05,
-        shape.radii_mm[4, 1])
-    add(0.5 * (j[17] + j[18]), mcp[0] + np.array([-4.0, -14.0, 0.0]), pr * 0.75, pr * 0.75)
-    # Forearm: one round cone widening towards the elbow, cut into three pieces so that each
-    # piece's screen bounding box stays tight.
-    d = forearm_direction(pose.wrist_deg)
-    start = np.array([0.0, 2.0, 0.0]) + d * 2.0
-    cuts = np.array([0.0, 0.2, 0.5, 1.0])
-    radius = fr * (0.98 + 0.4 * cuts)
-    for k in range(3):
-        add(start + d * pose.forearm_mm * cuts[k], start + d * pose.forearm_mm * cuts[k + 1],
-            radius[k], radius[k + 1], PART_FOREARM)
-    pa_c = to_camera(pose, np.array(pa))
-    pb_c = to_camera(pose, np.array(pb))
-    return {'pa': pa_c, 'pb': pb_c, 'ra': np.array(ra), 'rb': np.array(rb),
-            'part': np.array(part, dtype=np.int8)}
+    capsules = _finger_capsules(shape, j) + _palm_capsules(shape, j) + _forearm_capsules(shape,
+                                                                                          pose)
+    pa, pb, ra, rb, part = zip(*capsules)
+    return {'pa': to_camera(pose, np.array(pa)), 'pb': to_camera(pose, np.array(pb)),
+            'ra': np.array(ra), 'rb': np.array(rb), 'part': np.array(part, dtype=np.int8)}
