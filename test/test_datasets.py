@@ -495,6 +495,19 @@ def test_subject_ranges_that_are_not_ranges_are_refused(text):
     (['train', 'baseline', '--out', 'x', '--random-poses', '2'], 'from 0 to 1'),
     (['synth', '--out', 'x', '--width', '5000'], '1 to 4096 pixels'),
     (['synth', '--out', 'x', '--random-poses', 'nan'], 'from 0 to 1'),
+    # These used to train on nothing (0 frames per gesture), or to fail with a traceback deep
+    # in scikit-learn or joblib after the frames were rendered.
+    (['train', 'baseline', '--out', 'x', '--frames-per-gesture', '0'], 'expected an integer >= 1'),
+    (['train', 'baseline', '--out', 'x', '--test-frames-per-gesture', '0'],
+     'expected an integer >= 1'),
+    (['train', 'baseline', '--out', 'x', '--jobs', '0'], 'expected an integer >= 1'),
+    (['train', 'baseline', '--out', 'x', '--update-folds', '-1'], 'expected an integer >= 0'),
+    (['train', 'voting', '--out', 'x', '--stride', '0'], 'expected an integer >= 1'),
+    (['train', 'names', '--out', 'x', '--c', 'nan'], 'expected a finite number > 0'),
+    (['train', 'shipped', '--out', 'x', '--jobs', '-2'], 'expected an integer >= 1'),
+    (['evaluate', '--synthetic', '--json', 'x', '--frames-per-gesture', '0'],
+     'expected an integer >= 1'),
+    (['bench', '--json', 'x', '--replay-seconds', '-1'], 'expected a finite number >= 0'),
 ])
 def test_cli_option_values_out_of_range_are_usage_errors(argv, message, capsys, tmp_path):
     from ihpe_ros.cli import main

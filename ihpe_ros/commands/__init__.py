@@ -8,6 +8,7 @@ stays fast; heavy imports happen inside ``run``.
 from __future__ import annotations
 
 import argparse
+import math
 
 
 def add_synthetic_view_arguments(parser: argparse.ArgumentParser) -> None:
@@ -30,6 +31,39 @@ def positive_int(text: str) -> int:
         raise argparse.ArgumentTypeError(f'expected an integer >= 1, got {text!r}') from None
     if value < 1:
         raise argparse.ArgumentTypeError(f'expected an integer >= 1, got {text!r}')
+    return value
+
+
+def nonnegative_int(text: str) -> int:
+    """An argparse type: an integer >= 0 (counts where 0 turns a step off)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected an integer >= 0, got {text!r}') from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f'expected an integer >= 0, got {text!r}')
+    return value
+
+
+def positive_number(text: str) -> float:
+    """An argparse type: a finite number > 0 (strengths, scales)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected a finite number > 0, got {text!r}') from None
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f'expected a finite number > 0, got {text!r}')
+    return value
+
+
+def seconds(text: str) -> float:
+    """An argparse type: a finite number of seconds >= 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected a finite number >= 0, got {text!r}') from None
+    if not (math.isfinite(value) and value >= 0.0):
+        raise argparse.ArgumentTypeError(f'expected a finite number >= 0, got {text!r}')
     return value
 
 

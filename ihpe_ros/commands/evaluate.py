@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import argparse
 
-from ihpe_ros.commands import add_synthetic_view_arguments
+from ihpe_ros.commands import add_synthetic_view_arguments, positive_int
 
 HELP = "Score hand-pose predictions with the paper's metrics (per joint, fingers, fingertips)."
 
@@ -65,7 +65,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--models', metavar='DIR',
                         help='with --data: model folder (default: the shipped models)')
     synthetic = parser.add_argument_group('with --synthetic')
-    synthetic.add_argument('--frames-per-gesture', type=int, default=6,
+    synthetic.add_argument('--frames-per-gesture', type=positive_int, default=6,
                            help='frames per subject and gesture (default 6)')
     add_synthetic_view_arguments(synthetic)
     synthetic.add_argument('--seed', type=int, default=8008, help='render seed (default 8008)')

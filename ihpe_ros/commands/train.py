@@ -10,7 +10,13 @@ import sys
 import time
 from typing import Any
 
-from ihpe_ros.commands import add_synthetic_view_arguments, fraction, positive_int
+from ihpe_ros.commands import (
+    add_synthetic_view_arguments,
+    fraction,
+    nonnegative_int,
+    positive_int,
+    positive_number,
+)
 
 HELP = ('Train a model: "baseline" (cascaded hierarchical regression), "voting" '
         '(neighbour-pixel voting forest), "fingers" (stretched-finger verifier) or "names" '
@@ -96,9 +102,9 @@ def add_data_arguments(parser: argparse.ArgumentParser) -> None:
                         help='training subjects, e.g. 0-7 or 0,2,5 (synthetic, msra)')
     parser.add_argument('--test-subject', default=None,
                         help='held-out subject evaluated after training (synthetic, msra)')
-    parser.add_argument('--frames-per-gesture', type=int, default=10,
+    parser.add_argument('--frames-per-gesture', type=positive_int, default=10,
                         help='synthetic frames per subject and gesture (default 10)')
-    parser.add_argument('--test-frames-per-gesture', type=int, default=5,
+    parser.add_argument('--test-frames-per-gesture', type=positive_int, default=5,
                         help='synthetic held-out frames per gesture (default 5)')
     parser.add_argument('--random-poses', type=fraction, default=0.0,
                         help='fraction of synthetic frames with free random poses')
@@ -108,18 +114,24 @@ def add_data_arguments(parser: argparse.ArgumentParser) -> None:
                              "poses) or a comma-separated list of names; held-out frames always "
                              "use the 17")
     add_synthetic_view_arguments(parser)
-    parser.add_argument('--stride', type=int, default=1,
+    parser.add_argument('--stride', type=positive_int, default=1,
                         help='use every STRIDE-th real frame (msra, icvl)')
     parser.add_argument('--label-file', default=None,
                         help='ICVL label file (default labels.txt in --data or in the folder '
                              'above it)')
     parser.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
-    parser.add_argument('--jobs', type=int, default=1,
+    parser.add_argument('--jobs', type=positive_int, default=1,
                         help='worker processes for rendering and threads for forests')
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     kinds = parser.add_subparsers(dest='kind', metavar='KIND', required=True)
+    for add_kind in (_add_baseline, _add_voting, _add_fingers, _add_names, _add_shipped):
+        add_kind(kinds)
+
+
+def _add_baseline(kinds: Any) -> None:
+    """``train baseline``: the cascade and its forests' settings."""
     base = kinds.add_parser('baseline', help='cascaded hierarchical regression (paper Sec. 2)',
                             description='Train the cascaded hierarchical regressor.',
                             epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -132,7 +144,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help='random feature bank per forest (default 600)')
     base.add_argument('--finger-candidates', type=positive_int, default=300,
                       help='feature bank per finger forest (default 300)')
-    base.add_argument('--update-folds', type=int, default=2,
+    base.add_argument('--update-folds', type=nonnegative_int, default=2,
                       help='out-of-fold training updates between stages (default 2; 0 = off)')
     base.add_argument('--min-samples-leaf', type=positive_int, default=5, help='(default 5)')
     base.add_argument('--n-init', type=positive_int, default=3,
@@ -142,6 +154,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     base.add_argument('--segmentation', default='auto', choices=('auto', 'segmenter', 'mask'),
                       help='how training frames are segmented (default auto)')
     base.set_defaults(train=_train_baseline)
+
+
+def _add_voting(kinds: Any) -> None:
+    """``train voting``: the per-pixel offset forest."""
     vote = kinds.add_parser('voting', help='neighbour-pixel voting forest (paper Sec. 3.2)',
                             description='Train the per-pixel offset forest of neighbour-pixel '
                                         'voting (Algorithm 2).',
@@ -159,6 +175,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     vote.add_argument('--forest', default='extra', choices=('extra', 'random'),
                       help='ExtraTrees (default) or RandomForest')
     vote.set_defaults(train=_train_voting)
+
+
+def _add_fingers(kinds: Any) -> None:
+    """``train fingers``: the stretched-finger verifier."""
     verify = kinds.add_parser('fingers', help='stretched-finger verifier (extension of Sec. 3.1)',
                               description='Train the forest that accepts or rejects the loose '
                                           'stretched-finger candidates (ihpe_ros.finger_verifier)'
@@ -176,6 +196,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='lowest score that adds a candidate the thresholds reject '
                              '(default 0.5)')
     verify.set_defaults(train=_train_fingers)
+
+
+def _add_names(kinds: Any) -> None:
+    """``train names``: the finger namer."""
     names = kinds.add_parser('names', help='stretched-finger namer (extension of Eq. 3)',
                              description='Train the logistic regression that names the detected '
                                          'stretched fingers (ihpe_ros.finger_namer); runs the '
@@ -185,9 +209,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     names.add_argument('--models', metavar='DIR', default=None,
                        help='folder with the baseline cascade, voting forest and verifier '
                             '(default: the shipped models)')
-    names.add_argument('--c', type=float, default=1.0,
+    names.add_argument('--c', type=positive_number, default=1.0,
                        help="inverse L2 regularisation strength, scikit-learn's C (default 1)")
     names.set_defaults(train=_train_names)
+
+
+def _add_shipped(kinds: Any) -> None:
+    """``train shipped``: the whole shipped set."""
     shipped = kinds.add_parser('shipped', help='the whole shipped model set, in one command',
                                description='Train the four models of the shipped set into --out '
                                            '(cascade, voting forest, finger verifier, finger '
@@ -195,7 +223,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                                            'shipped models were trained with (each step is '
                                            'printed as the single command it runs).')
     shipped.add_argument('--out', metavar='DIR', required=True, help='output model directory')
-    shipped.add_argument('--jobs', type=int, default=1,
+    shipped.add_argument('--jobs', type=positive_int, default=1,
                          help='worker processes for rendering and threads for forests; the '
                               'models are the same for any value (default 1)')
     shipped.set_defaults(train=_train_shipped)
