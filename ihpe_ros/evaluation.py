@@ -18,7 +18,15 @@ Definitions, for N frames and a layout's joints (all errors are 3D Euclidean dis
 - ``threshold_curve``: the fraction of frames whose worst joint error is at most t, for
   t = 0, 1, ..., 80 mm (Taylor et al.'s "all joints within distance" curve).
 
-Joints that are NaN in either array (e.g. missing from a layout) are ignored everywhere.
+Missing values:
+
+- a joint that the ground truth never has, or that the prediction's layout cannot give (lost in
+  a layout conversion, :func:`scorable_joints`), is not scored (``unscored_joints``);
+- a scored joint that the prediction leaves NaN in a frame where the ground truth has it is a
+  *missing prediction* (no hand found, a method's failure): it is counted
+  (``missing_predictions``, ``frames_with_missing``), left out of the means, and its frame
+  fails every threshold of the curve, so that leaving hard joints out never improves a score;
+- a ground-truth joint that is NaN in some frames only is left out of those frames.
 """
 
 from __future__ import annotations
@@ -30,12 +38,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ihpe_ros.joints import FINGER_NAMES, JointLayout
+from ihpe_ros.joints import FINGER_NAMES, JointLayout, convert_joints
 
 __all__ = [
     'THRESHOLDS_MM',
     'format_table',
     'joint_errors',
+    'scorable_joints',
     'summarize',
     'threshold_curve',
     'write_report',
@@ -72,7 +81,8 @@ def _nanmean(values: np.ndarray) -> float:
     return float(finite.mean()) if finite.size else math.nan
 
 
-def threshold_curve(errors: np.ndarray, thresholds_mm: np.ndarray = THRESHOLDS_MM) -> np.ndarray:
+def threshold_curve(errors: np.ndarray, thresholds_mm: np.ndarray = THRESHOLDS_MM,
+                    failed: np.ndarray | None = None) -> np.ndarray:
     """Fraction of frames whose worst joint error is at most each threshold.
 
     Parameters
@@ -80,21 +90,59 @@ def threshold_curve(errors: np.ndarray, thresholds_mm: np.ndarray = THRESHOLDS_M
     errors : ndarray of shape (N, J)
         Per-joint errors, mm (NaN ignored; frames with no valid joint are left out).
     thresholds_mm : ndarray of shape (T,)
+    failed : ndarray of shape (N,), bool, optional
+        Frames that fail every threshold whatever their errors (a missing prediction); they
+        count even without a valid joint.
 
     Returns
     -------
     ndarray of shape (T,), float64, in [0, 1]
     """
     errors = np.asarray(errors, dtype=np.float64)
-    valid = ~np.all(np.isnan(errors), axis=1)
+    failed = np.zeros(len(errors), bool) if failed is None else np.asarray(failed, bool)
+    valid = ~np.all(np.isnan(errors), axis=1) | failed
     if not valid.any():
         return np.full(len(thresholds_mm), math.nan)
-    worst = np.nanmax(errors[valid], axis=1)
+    worst = np.full(int(valid.sum()), np.inf)
+    scored = valid & ~failed
+    worst[~failed[valid]] = np.nanmax(errors[scored], axis=1) if scored.any() else []
     return (worst[None, :] <= np.asarray(thresholds_mm, np.float64)[:, None]).mean(axis=1)
 
 
+def _missing_predictions(gt_mm: np.ndarray, pred_mm: np.ndarray,
+                         scored: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """Which joints are scored, and where a scored joint's prediction is missing.
+
+    Parameters
+    ----------
+    gt_mm, pred_mm : ndarray of shape (N, J, 3)
+    scored : ndarray of shape (J,), bool, or None
+        The joints the prediction's layout can give; None: all.
+
+    Returns
+    -------
+    scored : ndarray of shape (J,), bool
+        The given ones that the ground truth has in at least one frame.
+    missing : ndarray of shape (N, J), bool
+        Scored joints, finite in the ground truth, NaN (or not finite) in the prediction.
+    """
+    gt_ok = np.isfinite(np.asarray(gt_mm, np.float64)).all(axis=2)
+    pred_ok = np.isfinite(np.asarray(pred_mm, np.float64)).all(axis=2)
+    scored = gt_ok.any(axis=0) & (True if scored is None else np.asarray(scored, bool))
+    return scored, gt_ok & ~pred_ok & scored[None, :]
+
+
+def scorable_joints(from_layout: JointLayout, to_layout: JointLayout) -> np.ndarray:
+    """(J,) bool: the joints of ``to_layout`` that poses in ``from_layout`` convert to (the
+    others are NaN after :func:`ihpe_ros.joints.convert_joints`, so they are not scored)."""
+    if from_layout.name == to_layout.name:
+        return np.ones(to_layout.num_joints, bool)
+    probe = convert_joints(np.zeros((1, from_layout.num_joints, 3)), from_layout, to_layout)
+    return np.isfinite(probe[0]).all(axis=1)
+
+
 def summarize(gt_mm: np.ndarray, pred_mm: np.ndarray, layout: JointLayout,
-              stretched: np.ndarray | None = None) -> dict:
+              stretched: np.ndarray | None = None, scored: np.ndarray | None = None) -> dict:
     """All the paper's metrics for one method (see the module docstring for definitions).
 
     Parameters
@@ -104,13 +152,18 @@ def summarize(gt_mm: np.ndarray, pred_mm: np.ndarray, layout: JointLayout,
     layout : JointLayout
     stretched : ndarray of shape (N, 5), bool, optional
         Ground-truth stretched-out flags (index, middle, ring, little, thumb).
+    scored : ndarray of shape (J,), bool, optional
+        The joints the prediction's layout gives (:func:`scorable_joints`); default all. A
+        scored joint the prediction leaves NaN is a missing prediction, not an unscored joint.
 
     Returns
     -------
     dict
         JSON-ready: ``frames``, ``layout``, ``joint_names``, ``mean_mm``, ``per_joint_mm`` (J),
         ``per_finger_mm`` (5), ``per_fingertip_mm`` (5), ``all_fingers_mm``,
-        ``all_fingertips_mm``, ``threshold_curve`` (``thresholds_mm``, ``fraction``); with
+        ``all_fingertips_mm``, ``threshold_curve`` (``thresholds_mm``, ``fraction``),
+        ``unscored_joints`` (names), ``missing_predictions`` and ``frames_with_missing``
+        (counts; see the module docstring); with
         ``stretched`` also ``stretched_frames`` (5), ``stretched_per_finger_mm`` (5),
         ``stretched_per_fingertip_mm`` (5), ``stretched_fingers_mm``,
         ``stretched_fingertips_mm``. NaN marks a value with no data.
@@ -119,6 +172,8 @@ def summarize(gt_mm: np.ndarray, pred_mm: np.ndarray, layout: JointLayout,
     if errors.shape[1] != layout.num_joints:
         raise ValueError(f'joints have {errors.shape[1]} columns, layout {layout.name!r} has '
                          f'{layout.num_joints}')
+    scored, missing = _missing_predictions(gt_mm, pred_mm, scored)
+    errors[:, ~scored] = np.nan
     fingers = [list(f) for f in layout.finger_joints]
     tips = list(layout.fingertips)
     per_finger = [_nanmean(errors[:, f]) for f in fingers]
@@ -136,8 +191,11 @@ def summarize(gt_mm: np.ndarray, pred_mm: np.ndarray, layout: JointLayout,
         'all_fingertips_mm': _nanmean(np.array(per_tip)),
         'threshold_curve': {
             'thresholds_mm': THRESHOLDS_MM.tolist(),
-            'fraction': threshold_curve(errors).tolist(),
+            'fraction': threshold_curve(errors, failed=missing.any(axis=1)).tolist(),
         },
+        'unscored_joints': [name for name, ok in zip(layout.joint_names, scored) if not ok],
+        'missing_predictions': int(missing.sum()),
+        'frames_with_missing': int(missing.any(axis=1).sum()),
     }
     if stretched is not None:
         flags = np.asarray(stretched, dtype=bool)
@@ -201,9 +259,9 @@ def write_report(summary: dict, json_path: str | Path | None = None,
     ``fraction_worst_below_mm``).
     """
     if json_path is not None:
-        with open(json_path, 'w', encoding='utf-8') as handle:
-            json.dump(_json_ready(summary), handle, indent=1, allow_nan=False)
-            handle.write('\n')
+        # Serialised first: a value JSON cannot hold fails before the file is touched.
+        text = json.dumps(_json_ready(summary), indent=1, allow_nan=False) + '\n'
+        Path(json_path).write_text(text, encoding='utf-8')
     if csv_path is not None:
         named = {'': summary} if _is_summary(summary) else {
             k: v for k, v in summary.items() if isinstance(v, dict) and _is_summary(v)}

@@ -13,7 +13,7 @@ from typing import Iterable
 
 import numpy as np
 
-from ihpe_ros.evaluation import summarize
+from ihpe_ros.evaluation import scorable_joints, summarize
 from ihpe_ros.frames import LabelledFrame
 from ihpe_ros.joints import (
     FINGER_NAMES,
@@ -37,7 +37,8 @@ class ExperimentResult:
     gt_mm, baseline_mm, refined_mm : ndarray of shape (N, 21, 3), float32, mm
         Ground truth and the two estimates; NaN rows where no hand was found.
     gt_stretched, detected : ndarray of shape (N, 5), bool
-        Ground-truth stretched flags and the tracker's detections (finger identity included).
+        Ground-truth stretched flags (all False in frames without labels) and the tracker's
+        detections (finger identity included).
     hand_found : ndarray of shape (N,), bool
     total_ms : ndarray of shape (N,), float64
         Tracker time per frame, ms.
@@ -46,7 +47,9 @@ class ExperimentResult:
         Layout of ``gt_mm`` and of the estimates (converted from MSRA's where the dataset's
         differs, e.g. ICVL's 16 joints).
     has_stretched_labels : bool
-        Whether the frames carried stretched-finger labels.
+        Whether any frame carried stretched-finger labels.
+    stretched_labelled : ndarray of shape (N,), bool, optional
+        The frames that did (default: all when ``has_stretched_labels``).
     """
 
     gt_mm: np.ndarray
@@ -59,9 +62,17 @@ class ExperimentResult:
     names: list = field(default_factory=list)
     layout: JointLayout = MSRA21
     has_stretched_labels: bool = True
+    stretched_labelled: np.ndarray | None = None
+
+    def _labelled(self) -> np.ndarray:
+        """(N,) bool: the frames with stretched-finger labels."""
+        if self.stretched_labelled is not None:
+            return np.asarray(self.stretched_labelled, bool)
+        return np.full(len(self.hand_found), bool(self.has_stretched_labels))
 
     def detected_tip_errors(self) -> dict:
-        """Tip errors split by detection outcome (MSRA layout only).
+        """Tip errors split by detection outcome (MSRA layout only), in the frames with a hand
+        and stretched-finger labels.
 
         ``true_positive``: stretched fingers detected and named correctly (refined and baseline
         tip error of the same fingers); ``missed``: stretched fingers not detected (their tips
@@ -69,7 +80,7 @@ class ExperimentResult:
         """
         if self.layout.name != MSRA21.name:
             return {}
-        found = self.hand_found
+        found = self.hand_found & self._labelled()
         tips = np.asarray(MSRA21.fingertips)
         gt = self.gt_mm[found][:, tips]
         refined = np.linalg.norm(self.refined_mm[found][:, tips] - gt, axis=-1)
@@ -83,19 +94,26 @@ class ExperimentResult:
                 'false_positive': int((~truth & detected).sum())}
 
     def report(self) -> dict:
-        """``baseline``, ``refined`` (metric summaries), ``detection`` and run statistics."""
-        found = self.hand_found
-        stretched = self.gt_stretched[found] if self.has_stretched_labels else None
-        gt = self.gt_mm[found]
+        """``baseline``, ``refined`` (metric summaries), ``detection`` and run statistics.
+
+        Over every frame: a frame without a hand is a missing prediction (left out of the
+        means, failing every threshold of the curve, :func:`ihpe_ros.evaluation.summarize`),
+        and its stretched fingers are misses of the detection. Stretched-finger metrics and the
+        detection count the frames with labels only (``stretched_labelled_frames``).
+        """
+        labelled = self._labelled()
+        any_labels = bool(labelled.any())
+        stretched = self.gt_stretched & labelled[:, None] if any_labels else None
+        scored = scorable_joints(MSRA21, self.layout)
         return {
-            'frames': int(len(found)),
-            'hand_found': int(found.sum()),
-            'baseline': summarize(gt, self.baseline_mm[found], self.layout, stretched),
-            'refined': summarize(gt, self.refined_mm[found], self.layout, stretched),
-            'detection': (detection_scores(self.gt_stretched[found], self.detected[found])
-                          if self.has_stretched_labels else None),
-            'detected_stretched_tips': (self.detected_tip_errors()
-                                        if self.has_stretched_labels else None),
+            'frames': int(len(self.hand_found)),
+            'hand_found': int(self.hand_found.sum()),
+            'stretched_labelled_frames': int(labelled.sum()),
+            'baseline': summarize(self.gt_mm, self.baseline_mm, self.layout, stretched, scored),
+            'refined': summarize(self.gt_mm, self.refined_mm, self.layout, stretched, scored),
+            'detection': (detection_scores(self.gt_stretched[labelled], self.detected[labelled])
+                          if any_labels else None),
+            'detected_stretched_tips': self.detected_tip_errors() if any_labels else None,
             'median_ms': float(np.median(self.total_ms)) if self.total_ms.size else 0.0,
         }
 
@@ -155,7 +173,7 @@ def run_experiment(frames: Iterable[LabelledFrame], tracker: HandTracker,
     """
     gt, base, refined, gt_s, det, found, total, names = [], [], [], [], [], [], [], []
     layout = None
-    labelled = True
+    labelled = []
     for frame in frames:
         if frame.joints_mm is None:
             raise ValueError(f'frame {frame.name!r} has no joint labels')
@@ -166,7 +184,7 @@ def run_experiment(frames: Iterable[LabelledFrame], tracker: HandTracker,
                              f'earlier frames in {layout.name!r}')
         result = tracker.track_mm(np.asarray(frame.depth_mm, np.float32), frame.intrinsics)
         gt.append(np.asarray(frame.joints_mm, np.float32))
-        labelled &= frame.stretched is not None
+        labelled.append(frame.stretched is not None)
         gt_s.append(np.zeros(NUM_FINGERS, bool) if frame.stretched is None
                     else np.asarray(frame.stretched, bool))
         found.append(result.hand)
@@ -188,4 +206,5 @@ def run_experiment(frames: Iterable[LabelledFrame], tracker: HandTracker,
         gt_stretched=np.array(gt_s, bool).reshape(-1, NUM_FINGERS),
         detected=np.array(det, bool).reshape(-1, NUM_FINGERS),
         hand_found=np.array(found, bool), total_ms=np.array(total, np.float64), names=names,
-        layout=layout or MSRA21, has_stretched_labels=bool(labelled and gt))
+        layout=layout or MSRA21, has_stretched_labels=any(labelled),
+        stretched_labelled=np.array(labelled, bool))

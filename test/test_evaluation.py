@@ -87,13 +87,47 @@ def test_threshold_curve_counts_the_worst_joint():
     assert curve['fraction'][39] == 0.5 and curve['fraction'][40] == 1.0
 
 
-def test_missing_joints_are_ignored():
+def test_joints_the_predictions_layout_lacks_are_not_scored():
     gt, pred, shift = _offset_case()
-    pred[:, 0] = np.nan               # no wrist
-    s = summarize(gt, pred, MSRA21)
+    pred[:, 0] = np.nan               # no wrist in the prediction's layout
+    lacks_wrist = np.ones(21, bool)
+    lacks_wrist[0] = False
+    s = summarize(gt, pred, MSRA21, scored=lacks_wrist)
     assert s['per_joint_mm'][0] != s['per_joint_mm'][0]  # NaN
     assert s['mean_mm'] == pytest.approx(shift[:, 1:].mean())
     assert s['threshold_curve']['fraction'][40] == 1.0
+    assert s['unscored_joints'] == [MSRA21.joint_names[0]] and s['missing_predictions'] == 0
+
+
+def test_missing_predictions_are_counted_and_fail_the_curve():
+    # Leaving the hard joints (or frames) out must not improve a score: a NaN where the ground
+    # truth has a joint is a missing prediction, not a joint to skip.
+    gt, pred, shift = _offset_case()  # worst errors: 20 mm (frame 0) and 40 mm (frame 1)
+    full = summarize(gt, pred, MSRA21)
+    pred[1, FINGERTIPS] = np.nan      # frame 1 without its tips
+    s = summarize(gt, pred, MSRA21)
+    assert s['missing_predictions'] == 5 and s['frames_with_missing'] == 1
+    assert s['unscored_joints'] == []
+    # The means are over the joints given (and say how many were not) ...
+    kept = np.ones_like(shift, bool)
+    kept[1, FINGERTIPS] = False
+    assert s['mean_mm'] == pytest.approx(shift[kept].mean())
+    # ... and the frame with missing joints fails every threshold.
+    assert full['threshold_curve']['fraction'][40] == 1.0
+    assert s['threshold_curve']['fraction'][80] == 0.5
+    assert s['threshold_curve']['fraction'][20] == 0.5
+    # A prediction with no joint at all in a frame: that frame fails too.
+    pred[0] = np.nan
+    assert summarize(gt, pred, MSRA21)['threshold_curve']['fraction'][80] == 0.0
+
+
+def test_scorable_joints_follow_the_layout_conversion():
+    from ihpe_ros.evaluation import scorable_joints
+    from ihpe_ros.joints import ICVL16
+
+    assert scorable_joints(MSRA21, MSRA21).all()
+    into_icvl = scorable_joints(MSRA21, ICVL16)
+    assert into_icvl.shape == (16,) and 0 < into_icvl.sum() < 16
 
 
 def test_write_report_json_has_no_nan_and_csv_rows(tmp_path):
@@ -228,3 +262,158 @@ def test_convert_uvd_to_result_and_back(tmp_path):
                             '--format', 'icvl', '--to', 'msra-joints'])
     with pytest.raises(IhpeError, match='missing'):
         convert.run(args)
+
+
+# ------------------------------------------------------------------ evaluate: bad input, honestly
+def _gt_and_noisy(tmp_path, names=None):
+    rng = np.random.default_rng(3)
+    gt = rng.uniform(-80, 80, (6, 21, 3))
+    gt[..., 2] += 500
+    pred = gt + rng.normal(0, 10, gt.shape)
+    results.write_result_file(tmp_path / 'gt.csv', gt, MSRA21, names=names)
+    return gt, pred
+
+
+def _evaluate_json(tmp_path, *argv):
+    from ihpe_ros.cli import main
+
+    out = tmp_path / 'out.json'
+    out.unlink(missing_ok=True)
+    assert main(['evaluate', '--format', 'msra', '--gt', str(tmp_path / 'gt.csv'), *argv,
+                 '--json', str(out)]) == 0
+    return json.loads(out.read_text())
+
+
+def test_predictions_left_out_never_score_better(tmp_path, capsys):
+    gt, pred = _gt_and_noisy(tmp_path)
+    worse = pred.copy()
+    worse[:, FINGERTIPS] += 80.0                       # bad tips ...
+    dropped = pred.copy()
+    dropped[:, FINGERTIPS] = np.nan                    # ... or no tips at all
+    for name, joints in (('good', pred), ('worse', worse), ('dropped', dropped)):
+        results.write_result_file(tmp_path / f'{name}.csv', joints, MSRA21)
+    good = _evaluate_json(tmp_path, '--pred', str(tmp_path / 'good.csv'))
+    gone = _evaluate_json(tmp_path, '--pred', str(tmp_path / 'dropped.csv'))
+    assert gone['missing_predictions'] == 6 * 5 and gone['frames_with_missing'] == 6
+    assert 'joint estimates missing' in capsys.readouterr().out
+    # Every frame lacks its tips: none is within any threshold (it was 76 % against 59 %).
+    assert max(gone['threshold_curve']['fraction']) == 0.0
+    assert max(good['threshold_curve']['fraction']) > 0.5
+    both = _evaluate_json(tmp_path, '--pred', str(tmp_path / 'good.csv'),
+                          '--pred', str(tmp_path / 'dropped.csv'))
+    assert both['dropped']['unscored_joints'] == []
+
+
+def test_a_prediction_file_with_inf_is_refused_and_writes_nothing(tmp_path):
+    from ihpe_ros.cli import main
+
+    gt, pred = _gt_and_noisy(tmp_path)
+    results.write_result_file(tmp_path / 'inf.csv', pred, MSRA21)
+    text = (tmp_path / 'inf.csv').read_text().splitlines()
+    fields = text[-1].split(',')
+    fields[5] = 'inf'
+    text[-1] = ','.join(fields)
+    (tmp_path / 'inf.csv').write_text('\n'.join(text) + '\n')
+    out = tmp_path / 'out.json'
+    assert main(['evaluate', '--format', 'msra', '--gt', str(tmp_path / 'gt.csv'), '--pred',
+                 str(tmp_path / 'inf.csv'), '--json', str(out)]) != 0
+    assert not out.exists()
+    with pytest.raises(results.DatasetFormatError, match=r'inf\.csv:\d+: a coordinate is inf'):
+        results.read_result_file(tmp_path / 'inf.csv')
+    labels = tmp_path / 'huge.txt'
+    results.write_uvd_labels(labels, np.full((1, 16, 3), 100.0), names=['a.png'])
+    labels.write_text(labels.read_text().replace('100.000000', '1e200', 1))
+    with pytest.raises(results.DatasetFormatError, match=r'huge\.txt:1: .*within float32'):
+        results.read_uvd_labels(labels, 16)
+
+
+def test_predictions_are_paired_with_the_ground_truth_by_frame_name(tmp_path):
+    names = [f'f{i:03d}' for i in range(6)]
+    gt, pred = _gt_and_noisy(tmp_path, names)
+    order = [3, 0, 5, 1, 4, 2]
+    results.write_result_file(tmp_path / 'same.csv', pred, MSRA21, names=names)
+    results.write_result_file(tmp_path / 'shuffled.csv', pred[order], MSRA21,
+                              names=[names[i] for i in order])
+    same = _evaluate_json(tmp_path, '--pred', str(tmp_path / 'same.csv'))
+    shuffled = _evaluate_json(tmp_path, '--pred', str(tmp_path / 'shuffled.csv'))
+    assert shuffled['mean_mm'] == pytest.approx(same['mean_mm'])
+    results.write_result_file(tmp_path / 'other.csv', pred, MSRA21,
+                              names=names[:5] + ['elsewhere'])
+    with pytest.raises(IhpeError, match="name different frames.*'f005'"):
+        evaluate.run(_parse(evaluate, ['--format', 'msra', '--gt', str(tmp_path / 'gt.csv'),
+                                       '--pred', str(tmp_path / 'other.csv')]))
+
+
+@pytest.mark.parametrize('extra, message', [
+    (['--csv', 'GT'], r'--csv .* would overwrite'),
+    (['--json', 'OUT', '--csv', 'OUT'], r'--csv .* would overwrite the --json output'),
+    (['--models', 'M'], '--models not used with --gt'),
+    (['--subjects', '8'], '--subjects not used with --gt'),
+])
+def test_evaluate_refuses_outputs_over_inputs_and_options_it_would_ignore(tmp_path, extra,
+                                                                            message):
+    gt, pred = _gt_and_noisy(tmp_path)
+    results.write_result_file(tmp_path / 'p.csv', pred, MSRA21)
+    before = (tmp_path / 'gt.csv').read_bytes()
+    paths = {'GT': str(tmp_path / 'gt.csv'), 'OUT': str(tmp_path / 'o.json'), 'M': 'models'}
+    argv = ['--format', 'msra', '--gt', str(tmp_path / 'gt.csv'), '--pred',
+            str(tmp_path / 'p.csv')] + [paths.get(a, a) for a in extra]
+    with pytest.raises(IhpeError, match=message):
+        evaluate.run(_parse(evaluate, argv))
+    assert (tmp_path / 'gt.csv').read_bytes() == before and not (tmp_path / 'o.json').exists()
+
+
+@pytest.mark.parametrize('argv, message', [
+    (['--data', 'D', '--format', 'msra', '--pred', 'p.csv'], '--pred not used with --data'),
+    (['--data', 'D', '--format', 'msra', '--labels', 'l.txt'], '--labels not used with --data'),
+    (['--data', 'D', '--format', 'icvl', '--subjects', '3'], '--subjects not used with --data'),
+    (['--data', 'D', '--format', 'msra', '--stretched', 's.txt'], '--stretched not used'),
+    (['--synthetic', '--fx', '200'], '--fx not used with --synthetic'),
+    (['--synthetic', '--format', 'icvl'], 'renders MSRA-layout frames'),
+    (['--synthetic', '--subjects', 'x'], 'the synthetic subjects are 0 to 8'),
+    (['--synthetic', '--subjects', '99'], 'the synthetic subjects are 0 to 8'),
+])
+def test_evaluate_on_data_refuses_options_it_would_ignore(tmp_path, argv, message):
+    argv = [str(tmp_path) if a == 'D' else a for a in argv]
+    with pytest.raises(IhpeError, match=message):
+        evaluate.run(_parse(evaluate, argv))
+
+
+def test_synthetic_subjects_are_each_taken_once():
+    assert evaluate.synthetic_subjects(['8', 'P8']) == ['8']
+    assert evaluate.synthetic_subjects(['0-2', '1']) == ['0', '1', '2']
+    assert evaluate.synthetic_subjects(None) == ['8']
+
+
+def test_an_msra_subject_or_gesture_folder_is_ground_truth_too(tmp_path):
+    from ihpe_ros.datasets.msra import MsraWriter
+    from ihpe_ros.synth import GESTURES, generate_frames
+
+    with MsraWriter(tmp_path / 'msra') as writer:
+        for frame in generate_frames(['8'], 1, 0, gestures=GESTURES[:2]):
+            writer.write(frame)
+    root, _, _ = results.load_joints_file(tmp_path / 'msra', 'msra')
+    subject, _, flags = results.load_joints_file(tmp_path / 'msra' / 'P8', 'msra')
+    gesture, _, _ = results.load_joints_file(tmp_path / 'msra' / 'P8' / GESTURES[1], 'msra')
+    np.testing.assert_array_equal(subject, root)
+    np.testing.assert_array_equal(gesture, root[1:])
+    assert flags is not None and flags.shape == (2, 5)
+
+
+def test_a_figure_this_run_cannot_draw_is_not_left_from_an_earlier_one(tmp_path, capsys):
+    from ihpe_ros.cli import main
+
+    gt, pred = _gt_and_noisy(tmp_path)
+    flags = np.zeros((6, 5), bool)
+    flags[:, 0] = True
+    results.write_result_file(tmp_path / 'gt_flags.csv', gt, MSRA21, stretched=flags)
+    results.write_result_file(tmp_path / 'p.csv', pred, MSRA21)
+    plots = tmp_path / 'plots'
+    assert main(['evaluate', '--format', 'msra', '--gt', str(tmp_path / 'gt_flags.csv'),
+                 '--pred', str(tmp_path / 'p.csv'), '--plots', str(plots)]) == 0
+    assert (plots / 'per_finger_stretched.png').is_file()
+    assert main(['evaluate', '--format', 'msra', '--gt', str(tmp_path / 'gt.csv'),
+                 '--pred', str(tmp_path / 'p.csv'), '--plots', str(plots)]) == 0
+    assert not (plots / 'per_finger_stretched.png').exists()
+    assert 'removed' in capsys.readouterr().out
+    assert (plots / 'per_joint.png').is_file()

@@ -26,7 +26,8 @@ def test_experiment_reports_baseline_and_refined(tiny_models_dir, test_frames):
     assert report['frames'] == 6
     assert 0 < report['hand_found'] <= 6
     for key in ('baseline', 'refined'):
-        assert report[key]['frames'] == report['hand_found']
+        assert report[key]['frames'] == report['frames']
+        assert report[key]['frames_with_missing'] == report['frames'] - report['hand_found']
         assert len(report[key]['per_joint_mm']) == 21
         assert report[key]['mean_mm'] > 0
     # The same figures from the tracker's own outputs, computed here independently.
@@ -47,6 +48,35 @@ def test_experiment_reports_baseline_and_refined(tiny_models_dir, test_frames):
     expected = detection_scores(np.array(truth), np.array(detected))
     assert (report['detection']['tp'], report['detection']['fp'],
             report['detection']['fn']) == (expected['tp'], expected['fp'], expected['fn'])
+
+
+def test_frames_without_a_hand_or_labels_are_scored_as_such(tiny_models_dir, test_frames):
+    # A frame where no hand is found must not vanish from the scores: its stretched fingers
+    # are misses of the detection and it fails every threshold of the curve. A frame without
+    # stretched labels must not take the other frames' labels away.
+    from dataclasses import replace
+
+    frames = list(test_frames[:4])
+    stretched = [f for f in frames if np.asarray(f.stretched).any()]
+    assert stretched, 'the test frames need a stretched finger'
+    blank = replace(stretched[0], depth_mm=np.zeros_like(stretched[0].depth_mm),
+                    name='blank')
+    unlabelled = replace(frames[1], stretched=None, name='unlabelled')
+    tracker = HandTracker(tiny_models_dir)
+    report = run_experiment(frames + [blank, unlabelled], tracker).report()
+    alone = run_experiment(frames, tracker).report()
+    assert report['frames'] == 6 and report['hand_found'] == alone['hand_found'] + 1
+    assert report['stretched_labelled_frames'] == 5
+    # The blank frame's stretched fingers are misses; the unlabelled frame counts nowhere.
+    lost = int(np.asarray(blank.stretched).sum())
+    assert report['detection']['fn'] == alone['detection']['fn'] + lost
+    assert report['detection']['tp'] == alone['detection']['tp']
+    assert report['detection']['fp'] == alone['detection']['fp']
+    for key in ('baseline', 'refined'):
+        assert report[key]['frames_with_missing'] == alone[key]['frames_with_missing'] + 1
+        curve = np.array(report[key]['threshold_curve']['fraction'])
+        assert curve[-1] <= 5 / 6 + 1e-9
+        assert report[key]['stretched_fingertips_mm'] is not None
 
 
 def test_evaluate_synthetic_writes_baseline_refined_and_detection(tiny_models_dir, tmp_path):

@@ -524,3 +524,14 @@ def test_labelled_scene_frames_show_their_hand():
                                   gestures=['6', 'L']))
     frames += list(generate_frames([8], 4, 9009, scene=True, gestures=['MP', 'T']))
     assert min(int(f.mask.sum()) for f in frames) > 150
+
+
+@pytest.mark.parametrize('per_gesture, sizes', [(3, [320, 320, 640]), (1, [320]), (2, [320, 640])])
+def test_camera_mix_splits_an_odd_count_without_losing_a_frame(per_gesture, sizes):
+    # 'both' used to give each camera per_gesture // 2 (at least 1): 3 frames asked, 2 made.
+    from ihpe_ros.synth import generate_camera_mix
+
+    frames, count = generate_camera_mix(['8'], per_gesture, 11, cameras='both', gestures=['5'])
+    frames = list(frames)
+    assert count == len(frames) == per_gesture
+    assert [f.depth_mm.shape[1] for f in frames] == sizes

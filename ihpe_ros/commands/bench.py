@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ihpe_ros.commands import seconds
+from ihpe_ros.commands import nonnegative_int, seconds
 
 HELP = ('benchmark the tracker per stage at 320x240 and 640x480 (single-threaded by default), '
         'against scikit-learn predict, the convex-hull peer and bag replay')
@@ -21,7 +21,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='model folder (default: the shipped models)')
     parser.add_argument('--threads', type=int, default=1, metavar='N',
                         help='BLAS/OpenMP/OpenCV threads (default: 1, one core)')
-    parser.add_argument('--seed', type=int, default=0, help='seed of the synthetic frames')
+    parser.add_argument('--seed', type=nonnegative_int, default=0,
+                        help='seed of the synthetic frames')
     parser.add_argument('--replay-seconds', type=seconds, default=3.5, metavar='S',
                         help='length of the sample bag replayed at 30 frames/s (0: skip)')
     parser.add_argument('--no-sklearn', action='store_true',

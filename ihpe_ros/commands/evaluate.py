@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import argparse
 
-from ihpe_ros.commands import add_synthetic_view_arguments, positive_int
+from ihpe_ros.commands import add_synthetic_view_arguments, nonnegative_int, positive_int
 
 HELP = "Score hand-pose predictions with the paper's metrics (per joint, fingers, fingertips)."
 
@@ -68,7 +68,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     synthetic.add_argument('--frames-per-gesture', type=positive_int, default=6,
                            help='frames per subject and gesture (default 6)')
     add_synthetic_view_arguments(synthetic)
-    synthetic.add_argument('--seed', type=int, default=8008, help='render seed (default 8008)')
+    synthetic.add_argument('--seed', type=nonnegative_int, default=8008,
+                           help='render seed (default 8008)')
     parser.add_argument('--json', metavar='OUT', help='write the metrics as JSON')
     parser.add_argument('--csv', metavar='OUT', help='write the metrics as CSV')
     parser.add_argument('--plots', metavar='DIR', help='write PNG figures into DIR')
@@ -80,6 +81,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from ihpe_ros.errors import IhpeError
 
+    _refuse_unused_options(args)
+    _refuse_outputs_over_inputs(args)
     if args.synthetic:
         return run_on_dataset(args)
     if args.format is None:
@@ -89,13 +92,71 @@ def run(args: argparse.Namespace) -> int:
     return run_on_files(args)
 
 
+#: The options of each mode; any other given (not None) is refused rather than ignored.
+_FILE_ONLY = ('pred', 'name', 'stretched', 'fx', 'fy', 'cx', 'cy')
+_DATASET_ONLY = ('subjects', 'labels', 'models')
+
+
+def _refuse_unused_options(args: argparse.Namespace) -> None:
+    """Raise IhpeError for an option the chosen mode would ignore."""
+    from ihpe_ros.errors import IhpeError
+
+    if args.gt is not None:
+        mode, unused = '--gt', _DATASET_ONLY
+    elif args.synthetic:
+        mode, unused = '--synthetic', _FILE_ONLY + ('labels',)
+        if args.format not in (None, 'msra'):
+            raise IhpeError('--synthetic renders MSRA-layout frames: --format must be msra or '
+                            'left out')
+    else:
+        mode, unused = '--data', _FILE_ONLY + (('labels',) if args.format == 'msra' else
+                                               ('subjects',) if args.format == 'icvl' else ())
+    given = [name for name in unused if getattr(args, name, None) is not None]
+    if given:
+        flags = ', '.join('--' + name for name in given)
+        raise IhpeError(f'{flags} not used with {mode}'
+                        + (f' --format {args.format}' if mode == '--data' else ''))
+
+
+def _refuse_outputs_over_inputs(args: argparse.Namespace) -> None:
+    """Raise IhpeError when --json or --csv names an input file or the other output."""
+    from pathlib import Path
+
+    from ihpe_ros.errors import IhpeError
+
+    inputs = [p for p in [args.gt, args.stretched, args.labels, *(args.pred or [])] if p]
+    taken = {Path(p).resolve(): p for p in inputs}
+    for option in ('json', 'csv'):
+        out = getattr(args, option)
+        if not out:
+            continue
+        clash = taken.get(Path(out).resolve())
+        if clash is not None:
+            raise IhpeError(f'--{option} {out} would overwrite {clash}')
+        taken[Path(out).resolve()] = f'the --{option} output'
+
+
 def _synthetic_frames(args: argparse.Namespace):
     """(frames, count) rendered for ``--synthetic``: subjects ``--subjects`` (default 8)."""
     from ihpe_ros.synth import generate_camera_mix
 
-    subjects = [str(s).lstrip('Pp') for s in (args.subjects or ['8'])]
-    return generate_camera_mix(subjects, args.frames_per_gesture, args.seed,
-                               cameras=args.cameras, scene=args.scene)
+    return generate_camera_mix(synthetic_subjects(args.subjects), args.frames_per_gesture,
+                               args.seed, cameras=args.cameras, scene=args.scene)
+
+
+def synthetic_subjects(given: list[str] | None) -> list[str]:
+    """``--subjects`` of ``--synthetic`` (default 8): ``8``, ``P8`` or ranges ``0-7``, each
+    subject once, every one a subject of the engine; IhpeError otherwise."""
+    from ihpe_ros.commands.train import parse_subjects
+    from ihpe_ros.errors import IhpeError
+    from ihpe_ros.synth.hand import NUM_SUBJECTS
+
+    subjects = parse_subjects(','.join(str(s).lstrip('Pp') for s in (given or ['8'])))
+    bad = [s for s in subjects if not (s.isdecimal() and int(s) < NUM_SUBJECTS)]
+    if bad or not subjects:
+        raise IhpeError(f'--subjects: the synthetic subjects are 0 to {NUM_SUBJECTS - 1}, got '
+                        f'{bad or given}')
+    return list(dict.fromkeys(str(int(s)) for s in subjects))
 
 
 def _intrinsics(args: argparse.Namespace):
@@ -150,36 +211,80 @@ def save_outputs(named: dict[str, dict], layout, args: argparse.Namespace,
                                     title=f'Mean 3D error per joint ({layout.name})')
         plots.plot_threshold_curves(named, folder / 'threshold_curve.png')
         plots.plot_per_finger(named, folder / 'per_finger.png')
+        stretched_png = folder / 'per_finger_stretched.png'
         if all('stretched_per_finger_mm' in s for s in named.values()):
-            plots.plot_per_finger(named, folder / 'per_finger_stretched.png', stretched=True)
+            plots.plot_per_finger(named, stretched_png, stretched=True)
+        elif stretched_png.exists():
+            # (Left from an earlier run with labels, it would not match this run's numbers.)
+            stretched_png.unlink()
+            print(f'removed {stretched_png}: no stretched-finger labels in this run')
     written = [p for p in (args.json, args.csv, args.plots) if p]
     if written:
         print('wrote ' + ', '.join(written))
 
 
+def _in_ground_truth_order(pred, pred_names, gt_names, pred_path, gt_path):
+    """``pred`` (N, J, 3) with its rows in the ground truth's order of frame names.
+
+    Without names on either side the rows are taken in order. IhpeError when the names are not
+    the ground truth's.
+    """
+    from ihpe_ros.errors import IhpeError
+
+    if pred_names is None or gt_names is None or list(pred_names) == list(gt_names):
+        return pred
+    row = {name: i for i, name in enumerate(pred_names)}
+    if len(row) != len(pred_names) or len(set(gt_names)) != len(gt_names):
+        raise IhpeError(f'frame names repeat in {pred_path} or {gt_path}: cannot pair the frames')
+    absent = [name for name in gt_names if name not in row]
+    extra = [name for name in pred_names if name not in set(gt_names)]
+    if absent or extra:
+        raise IhpeError(f'{pred_path} and {gt_path} name different frames (e.g. '
+                        f'{(absent or extra)[0]!r} is only in '
+                        f'{gt_path if absent else pred_path})')
+    return pred[[row[name] for name in gt_names]]
+
+
+def _say_missing(named: dict[str, dict]) -> None:
+    """One line per method with missing predictions, and one for joints not scored."""
+    for name, summary in named.items():
+        if summary.get('missing_predictions'):
+            print(f"{name}: {summary['missing_predictions']} joint estimates missing (NaN) in "
+                  f"{summary['frames_with_missing']} of {summary['frames']} frames: left out of "
+                  f"the means, those frames fail every threshold of the curve")
+    unscored = next(iter(named.values())).get('unscored_joints')
+    if unscored:
+        print(f"not scored (a prediction's layout has no such joint): {', '.join(unscored)}")
+
+
 def run_on_files(args: argparse.Namespace) -> int:
-    """Mode 1: score each ``--pred`` file against ``--gt``."""
+    """Mode 1: score each ``--pred`` file against ``--gt``, on the joints every one gives."""
     import numpy as np
 
-    from ihpe_ros.datasets.results import load_joints_file
+    from ihpe_ros.datasets.results import load_joints_and_names
     from ihpe_ros.errors import IhpeError
-    from ihpe_ros.evaluation import summarize
+    from ihpe_ros.evaluation import scorable_joints, summarize
     from ihpe_ros.joints import convert_joints
 
     if not args.pred:
         raise IhpeError('--gt needs at least one --pred PRED_FILE')
     intrinsics = _intrinsics(args)
-    gt, layout, stretched = load_joints_file(args.gt, args.format, intrinsics, args.stretched)
-    named = {}
+    gt, layout, stretched, gt_names = load_joints_and_names(args.gt, args.format, intrinsics,
+                                                            args.stretched)
+    preds, scored = {}, np.ones(layout.num_joints, bool)
     for name, pred_path in zip(_method_names(args), args.pred):
-        pred, pred_layout, _ = load_joints_file(pred_path, args.format, intrinsics)
+        pred, pred_layout, _, names = load_joints_and_names(pred_path, args.format, intrinsics)
         if pred_layout.name != layout.name:
             pred = convert_joints(pred, pred_layout, layout)
+            scored &= scorable_joints(pred_layout, layout)
         if pred.shape != gt.shape:
             raise IhpeError(f'{pred_path} has {len(pred)} frames of {pred.shape[1]} joints, the '
                             f'ground truth {args.gt} has {len(gt)} of {gt.shape[1]}')
-        named[name] = summarize(gt, np.asarray(pred), layout, stretched)
+        preds[name] = _in_ground_truth_order(pred, names, gt_names, pred_path, args.gt)
+    named = {name: summarize(gt, np.asarray(pred), layout, stretched, scored)
+             for name, pred in preds.items()}
     save_outputs(named, layout, args)
+    _say_missing(named)
     return 0
 
 
@@ -220,10 +325,14 @@ def run_on_dataset(args: argparse.Namespace) -> int:
     if report['frames'] == 0:
         raise IhpeError(f'no frames to evaluate (data {args.data!r}, subjects {args.subjects})')
     named = {'baseline': report['baseline'], 'refined': report['refined']}
-    extra = {key: report[key] for key in ('frames', 'hand_found', 'detection',
-                                          'detected_stretched_tips', 'median_ms')}
-    print(f"hand found in {report['hand_found']} of {report['frames']} frames; "
+    extra = {key: report[key] for key in ('frames', 'hand_found', 'stretched_labelled_frames',
+                                          'detection', 'detected_stretched_tips', 'median_ms')}
+    print(f"hand found in {report['hand_found']} of {report['frames']} frames (the others: no "
+          f"estimate, failures in the threshold curve, misses of the detection); "
           f"median {report['median_ms']:.2f} ms per frame")
+    if 0 < report['stretched_labelled_frames'] < report['frames']:
+        print(f"stretched-finger labels in {report['stretched_labelled_frames']} of "
+              f"{report['frames']} frames: the stretched metrics and the detection use those")
     detection = report['detection']
     if detection is not None:
         print(f"stretched-finger detection: precision {detection['precision']:.3f}, "

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from ihpe_ros.commands import fraction, image_side
+from ihpe_ros.commands import fraction, image_side, nonnegative_int
 
 HELP = 'render synthetic depth hands with exact labels (MSRA15, ICVL or rosbag2 output)'
 
@@ -26,7 +26,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "and the gestures node's click and zoom poses")
     parser.add_argument('--random-poses', type=fraction, default=0.0,
                         help='fraction of frames replaced by free random poses (default 0)')
-    parser.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
+    parser.add_argument('--seed', type=nonnegative_int, default=0, help='random seed (default 0)')
     parser.add_argument('--width', type=image_side, default=None,
                         help='image width, 1 to 4096 pixels')
     parser.add_argument('--height', type=image_side, default=None,

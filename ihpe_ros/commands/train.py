@@ -119,7 +119,7 @@ def add_data_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--label-file', default=None,
                         help='ICVL label file (default labels.txt in --data or in the folder '
                              'above it)')
-    parser.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
+    parser.add_argument('--seed', type=nonnegative_int, default=0, help='random seed (default 0)')
     parser.add_argument('--jobs', type=positive_int, default=1,
                         help='worker processes for rendering and threads for forests')
 

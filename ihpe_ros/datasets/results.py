@@ -36,6 +36,7 @@ __all__ = [
     'RESULT_MAGIC',
     'ResultFileWriter',
     'iter_uvd_labels',
+    'load_joints_and_names',
     'load_joints_file',
     'read_result_file',
     'read_uvd_labels',
@@ -48,6 +49,8 @@ __all__ = [
 
 #: First line of every project result file.
 RESULT_MAGIC = '# ihpe_ros joints v1'
+#: Largest coordinate magnitude the readers take, mm (beyond it errors would overflow).
+_FLOAT32_MAX = float(np.finfo(np.float32).max)
 _STRETCHED_COLUMNS = tuple(f'stretched_{name}' for name in FINGER_NAMES)
 
 #: Intrinsics that the published evaluation of each dataset's uvd files uses (see
@@ -91,9 +94,9 @@ def _parse_uvd_line(tokens: list[str], num_joints: int, path: Path, line_no: int
         values = np.array([float(t) for t in numbers], dtype=np.float64)
     except ValueError as err:
         raise DatasetFormatError(f'{path}:{line_no}: not a number: {err}') from err
-    if not np.isfinite(values).all():
-        raise DatasetFormatError(f'{path}:{line_no}: a coordinate is not a finite number '
-                                 '(label files have no missing value)')
+    if not (np.abs(values) <= _FLOAT32_MAX).all():
+        raise DatasetFormatError(f'{path}:{line_no}: a coordinate is not a finite number within '
+                                 'float32 (label files have no missing value)')
     return name, values.reshape(num_joints, 3)
 
 
@@ -353,7 +356,11 @@ def read_result_file(path: str | Path) -> tuple[np.ndarray, JointLayout, np.ndar
             raise DatasetFormatError(f'{path}:{i}: expected {len(columns)} fields, found '
                                      f'{len(fields)}')
         try:
-            rows.append(np.array([float(v) for v in fields[1:1 + num]], dtype=np.float64))
+            row = np.array([float(v) for v in fields[1:1 + num]], dtype=np.float64)
+            if np.any(np.abs(row[~np.isnan(row)]) > _FLOAT32_MAX):
+                raise ValueError('a coordinate is infinite or beyond float32 (NaN marks a '
+                                 'joint without an estimate)')
+            rows.append(row)
             if with_stretched:
                 given = fields[1 + num:]
                 if set(given) - {'0', '1'}:
@@ -383,17 +390,47 @@ def _is_msra_joint_file(path: Path) -> bool:
         return False
 
 
+def _msra_folder_labels(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
+    """The labels of an MSRA15 folder: the dataset root (``P0`` ... ``P8``), one subject's
+    folder (``P8``) or one gesture's folder (its ``joint.txt``, and ``stretched.txt`` beside).
+    """
+    from ihpe_ros.datasets import msra
+
+    if (path / msra.JOINT_FILE).is_file():
+        joints = msra.read_msra_joints(path / msra.JOINT_FILE).astype(np.float64)
+        beside = path / msra.STRETCHED_FILE
+        return joints, (msra.read_stretched(beside) if beside.is_file() else None)
+    is_subject = path.name[:1] in 'Pp' and path.name[1:].isdecimal()
+    if is_subject and not any(p.is_dir() and p.name[:1] == 'P' for p in path.iterdir()):
+        return msra.read_msra_labels(path.parent, [path.name])
+    return msra.read_msra_labels(path)
+
+
 def load_joints_file(path: str | Path, format: str, intrinsics: Intrinsics | None = None,
                      stretched_path: str | Path | None = None
                      ) -> tuple[np.ndarray, JointLayout, np.ndarray | None]:
+    """Load ground truth or predictions for evaluation, in mm, camera optical frame.
+
+    :func:`load_joints_and_names` without the frame names.
+    """
+    joints, layout, stretched, _ = load_joints_and_names(path, format, intrinsics,
+                                                         stretched_path)
+    return joints, layout, stretched
+
+
+def load_joints_and_names(path: str | Path, format: str, intrinsics: Intrinsics | None = None,
+                          stretched_path: str | Path | None = None
+                          ) -> tuple[np.ndarray, JointLayout, np.ndarray | None,
+                                     list[str] | None]:
     """Load ground truth or predictions for evaluation, in mm, camera optical frame.
 
     What ``path`` is, is recognised from its content:
 
     - a project result file (first line ``# ihpe_ros joints v1``): any layout;
     - with ``format='msra'``: an MSRA15 dataset folder (every ``P*/<gesture>/joint.txt`` in
-      order, with ``stretched.txt`` where present), or one MSRA ``joint.txt`` (first line the frame
-      count); joints are converted from MSRA's y-up, z-negative frame;
+      order, with ``stretched.txt`` where present), one subject's folder (``P8``) or one
+      gesture's, or one MSRA ``joint.txt`` (first line the frame count); joints are converted
+      from MSRA's y-up, z-negative frame;
     - otherwise a uvd label file of the format's layout (16 ICVL, 14 NYU or 21 MSRA joints), with
       or without a name column, back-projected with ``intrinsics``.
 
@@ -413,6 +450,9 @@ def load_joints_file(path: str | Path, format: str, intrinsics: Intrinsics | Non
     joints_mm : ndarray of shape (N, J, 3), float64
     layout : JointLayout
     stretched : ndarray of shape (N, 5), bool, or None
+    names : list of str, or None
+        The frames' names where the file has them (result files, uvd files with a name
+        column); None for MSRA15 labels, whose order is the dataset's.
     """
     from ihpe_ros.datasets import msra
 
@@ -422,25 +462,26 @@ def load_joints_file(path: str | Path, format: str, intrinsics: Intrinsics | Non
     if not path.exists():
         raise DatasetFormatError(f'joints file {path} does not exist')
     layout = layout_by_name(format)
-    stretched = None
+    stretched = names = None
     if path.is_dir():
         if format != 'msra':
             raise DatasetFormatError(f'{path} is a folder; only --format msra reads a dataset '
                                      'folder (its joint.txt files)')
-        joints, stretched = msra.read_msra_labels(path)
+        joints, stretched = _msra_folder_labels(path)
     elif _is_result_file(path):
-        joints, layout, stretched, _ = read_result_file(path)
+        joints, layout, stretched, names = read_result_file(path)
+        names = names if any(names) else None       # (written without names: all empty)
     elif format == 'msra' and _is_msra_joint_file(path):
         joints = msra.read_msra_joints(path).astype(np.float64)
         beside = path.with_name(msra.STRETCHED_FILE)
         if beside.is_file():
             stretched = msra.read_stretched(beside)
     else:
-        uvd = read_uvd_labels(path, layout.num_joints)
+        names, uvd = read_uvd_labels_with_names(path, layout.num_joints)
         joints = uvd_to_xyz(uvd, intrinsics or EVALUATION_INTRINSICS[format])
     if stretched_path is not None:
         stretched = msra.read_stretched(stretched_path)
     if stretched is not None and len(stretched) != len(joints):
         raise DatasetFormatError(f'{len(stretched)} stretched-flag rows for {len(joints)} frames '
                                  f'in {path}')
-    return joints, layout, stretched
+    return joints, layout, stretched, names

@@ -284,7 +284,8 @@ def generate_camera_mix(subjects: Sequence[int | str], frames_per_gesture: int, 
         :func:`generate_frames`.
     cameras : {'msra', 'realsense', 'both'}
         ``'msra'``: the 320x240 f=241.42 camera; ``'realsense'``: 640x480 with fx 380-620 drawn
-        per frame; ``'both'``: half of ``frames_per_gesture`` each (different seeds).
+        per frame; ``'both'``: half of ``frames_per_gesture`` each (different seeds; the MSRA
+        camera takes the odd one).
 
     Returns
     -------
@@ -294,11 +295,13 @@ def generate_camera_mix(subjects: Sequence[int | str], frames_per_gesture: int, 
     if cameras not in CAMERA_CHOICES:
         raise ValueError(f'cameras must be one of {CAMERA_CHOICES}, got {cameras!r}')
     kinds = ('msra', 'realsense') if cameras == 'both' else (cameras,)
-    per_camera = max(1, int(frames_per_gesture) // len(kinds))
+    total = int(frames_per_gesture)
+    # Split as evenly as it goes, the MSRA camera taking the odd frame.
+    per_camera = [(total + k) // len(kinds) for k in range(len(kinds) - 1, -1, -1)]
     names = GESTURES if gestures is None else tuple(gestures)
-    parts = [generate_frames(subjects, per_camera, seed + 7919 * k, scene=scene,
+    parts = [generate_frames(subjects, n, seed + 7919 * k, scene=scene,
                              random_poses=random_poses, jobs=jobs, gestures=names,
                              intrinsics='realsense' if kind == 'realsense' else MSRA_INTRINSICS)
-             for k, kind in enumerate(kinds)]
-    count = len(kinds) * len(subjects) * len(names) * per_camera
+             for k, (kind, n) in enumerate(zip(kinds, per_camera)) if n > 0]
+    count = len(subjects) * len(names) * sum(per_camera)
     return itertools.chain(*parts), count
