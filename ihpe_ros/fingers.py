@@ -428,17 +428,18 @@ def detect_stretched_fingers(mask: np.ndarray, depth_mm: np.ndarray, intrinsics:
         return []
     c, r_px = palm
     # 2. Tips: local maxima of the distance to the palm centre, far enough and sharp enough.
-    dist, cosang, step_px = _scan_contour(cont, c, px_per_mm, params.curvature_step_mm)
+    dist, step_px, ks = _scan_contour(cont, c, px_per_mm, params.curvature_step_mm)
     nms = _arc_points(params.nms_arc_mm, px_per_mm, step_px)
     thresh = max(params.tip_min_dist_r * r_px, params.tip_min_dist_mm * px_per_mm)
-    cand = _tip_candidates(dist, cosang, nms, thresh, params.max_tip_angle_deg)
+    cand, cand_cos = _tip_candidates(cont, dist, ks, nms, thresh, params.max_tip_angle_deg)
     if forearm_dir_uv is not None and cand.size:
-        cand = cand[_away_from_forearm(cont[cand] - c, forearm_dir_uv, params.forearm_max_cos)]
+        away = _away_from_forearm(cont[cand] - c, forearm_dir_uv, params.forearm_max_cos)
+        cand, cand_cos = cand[away], cand_cos[away]
     if cand.size == 0:
         return []
     tips = _farthest_apart(cand, dist, nms)
     # 3. Each tip's base (at the nearer valley beside it), axis and width: finger-sized ones ...
-    found, ok = _measure_candidates(cont, dist, cosang, tips,
+    found, ok = _measure_candidates(cont, dist, cand_cos[np.searchsorted(cand, tips)], tips,
                                     _arc_points(params.max_finger_arc_mm, px_per_mm, step_px))
     ok &= _finger_sized(found.vis_len, found.width_px, px_per_mm, params)
     # (The first finger is kept even with max_fingers < 1, as the detector always did.)
@@ -603,8 +604,8 @@ def _arc_points(mm: float, px_per_mm: float, step_px: float) -> int:
 
 
 def _scan_contour(contour: np.ndarray, palm_uv: np.ndarray, px_per_mm: float,
-                  curvature_step_mm: float) -> tuple[np.ndarray, np.ndarray, float]:
-    """Distance to the palm centre and k-curvature at every point of a closed contour.
+                  curvature_step_mm: float) -> tuple[np.ndarray, float, list[int]]:
+    """Distance to the palm centre at every point of a closed contour, and the k-curvature arcs.
 
     Parameters
     ----------
@@ -622,63 +623,69 @@ def _scan_contour(contour: np.ndarray, palm_uv: np.ndarray, px_per_mm: float,
     -------
     dist : ndarray of shape (N,), float64, pixels
         Distance of each point to the palm centre.
-    cos : ndarray of shape (N,), float64
-        Cosine of the k-curvature angle at each point, the larger of the two arcs' (1 = sharp).
     step_px : float
         Mean distance between neighbouring points, pixels (at least 1e-6).
+    ks : list of 2 int
+        The two arcs of the k-curvature test (:func:`_k_curvature`), contour points.
     """
     n = contour.shape[0]
-    # The contour's columns wrapped by a quarter of its length at both ends: ``ring[q + i - k]``
-    # is point ``i - k`` (mod n) for shifts ``|k| <= q``, as np.roll gives them.
-    q = n // 4
-    ring_u = np.concatenate((contour[-q:, 0], contour[:, 0], contour[:q, 0]))
-    ring_v = np.concatenate((contour[-q:, 1], contour[:, 1], contour[:q, 1]))
-    cu, cv_ = ring_u[q:q + n], ring_v[q:q + n]
-    step_px = max(float(np.hypot(ring_u[q + 1:q + 1 + n] - cu,
-                                 ring_v[q + 1:q + 1 + n] - cv_).mean()), 1e-6)
-    ks = [min(_arc_points(curvature_step_mm * f, px_per_mm, step_px), q) for f in (1.0, 1.5)]
-    dist = np.hypot(cu - palm_uv[0], cv_ - palm_uv[1])
-    return dist, _k_curvature(ring_u, ring_v, q, ks), step_px
+    u, v = contour[:, 0], contour[:, 1]
+    # The step from each point to the next, the last one's to the first (np.roll's order).
+    du = np.empty(n)
+    dv = np.empty(n)
+    np.subtract(u[1:], u[:-1], out=du[:-1])
+    np.subtract(v[1:], v[:-1], out=dv[:-1])
+    du[-1], dv[-1] = u[0] - u[-1], v[0] - v[-1]
+    step_px = max(float(np.hypot(du, dv).mean()), 1e-6)
+    ks = [min(_arc_points(curvature_step_mm * f, px_per_mm, step_px), n // 4) for f in (1.0, 1.5)]
+    dist = np.hypot(u - palm_uv[0], v - palm_uv[1])
+    return dist, step_px, ks
 
 
-def _k_curvature(ring_u: np.ndarray, ring_v: np.ndarray, q: int, ks: list[int]) -> np.ndarray:
-    """Largest cosine, over the arcs ``ks``, of the angle at each point between its neighbours.
+def _k_curvature(contour: np.ndarray, at: np.ndarray, ks: list[int]) -> np.ndarray:
+    """Largest cosine, over the arcs ``ks``, of the angle at points between their neighbours.
 
     Parameters
     ----------
-    ring_u, ring_v : ndarray of shape (N + 2 q,), float64
-        The contour's columns, pixels, wrapped by ``q`` points at both ends.
-    q : int
+    contour : ndarray of shape (N, 2), float64
+        A closed outline, pixels.
+    at : ndarray of shape (C,), intp
+        The points to test (contour indices).
     ks : list of int
-        Arcs, contour points, each at most ``q``: the angle at point ``i`` is between the
-        vectors to points ``i - k`` and ``i + k``.
+        Arcs, contour points, each at most ``N // 4``: the angle at point ``i`` is between the
+        vectors to points ``i - k`` and ``i + k`` (mod N).
 
     Returns
     -------
-    ndarray of shape (N,), float64
+    ndarray of shape (C,), float64
         In [-1, 1]; thick fingertips need the longer arc, so the sharper one counts.
     """
-    n = ring_u.size - 2 * q
-    cu, cv_ = ring_u[q:q + n], ring_v[q:q + n]
-    cosang = np.full(n, -1.0)
-    for k in ks:
-        au, av = ring_u[q - k:q - k + n] - cu, ring_v[q - k:q - k + n] - cv_
-        bu, bv = ring_u[q + k:q + k + n] - cu, ring_v[q + k:q + k + n] - cv_
-        cosk = (au * bu + av * bv) / np.maximum(np.hypot(au, av) * np.hypot(bu, bv), 1e-9)
-        cosang = np.maximum(cosang, cosk)
-    return cosang
+    n = contour.shape[0]
+    k = np.asarray(ks, np.intp)[:, None]                                   # (A, 1)
+    point = contour[at]                                                    # (C, 2)
+    a = contour[(at - k) % n] - point                                      # (A, C, 2)
+    b = contour[(at + k) % n] - point
+    au, av, bu, bv = a[..., 0], a[..., 1], b[..., 0], b[..., 1]
+    cos = (au * bu + av * bv) / np.maximum(np.hypot(au, av) * np.hypot(bu, bv), 1e-9)
+    # The running maximum from -1 over the arcs, in their order.
+    return np.maximum(cos.max(axis=0), -1.0)
 
 
-def _tip_candidates(dist: np.ndarray, cos: np.ndarray, nms: int, min_dist_px: float,
-                    max_angle_deg: float) -> np.ndarray:
+def _tip_candidates(contour: np.ndarray, dist: np.ndarray, ks: list[int], nms: int,
+                    min_dist_px: float, max_angle_deg: float) -> tuple[np.ndarray, np.ndarray]:
     """Contour points far from the palm centre, farthest around and sharp: candidate tips.
+
+    The k-curvature is computed at the far local maxima only (the points the other two tests
+    keep), not along the whole contour.
 
     Parameters
     ----------
+    contour : ndarray of shape (N, 2), float64
+        The outline, box pixels.
     dist : ndarray of shape (N,), float64
         Distance of each contour point to the palm centre, pixels.
-    cos : ndarray of shape (N,), float64
-        k-curvature cosine of each point.
+    ks : list of int
+        The k-curvature arcs (:func:`_scan_contour`).
     nms : int
         A candidate is within 1e-3 pixels of the farthest of the ``nms`` points on either side.
     min_dist_px : float
@@ -688,12 +695,16 @@ def _tip_candidates(dist: np.ndarray, cos: np.ndarray, nms: int, min_dist_px: fl
 
     Returns
     -------
-    ndarray of shape (C,), intp
+    cand : ndarray of shape (C,), intp
         Their contour indices, ascending.
+    cos : ndarray of shape (C,), float64
+        Their k-curvature cosines (:func:`_k_curvature`).
     """
     is_max = dist >= _sliding_max(dist, nms) - 1e-3
+    far = np.flatnonzero(is_max & (dist >= min_dist_px))
+    cos = _k_curvature(contour, far, ks)
     sharp = cos >= np.cos(np.deg2rad(max_angle_deg))
-    return np.flatnonzero(is_max & sharp & (dist >= min_dist_px))
+    return far[sharp], cos[sharp]
 
 
 def _away_from_forearm(rel_uv: np.ndarray, forearm_dir_uv: np.ndarray,
@@ -778,7 +789,7 @@ def _valleys(dist: np.ndarray, tips: np.ndarray, max_arc: int) -> tuple[np.ndarr
     return np.minimum(jl, jr) + 1, valley
 
 
-def _measure_candidates(contour: np.ndarray, dist: np.ndarray, cos: np.ndarray,
+def _measure_candidates(contour: np.ndarray, dist: np.ndarray, tip_cos: np.ndarray,
                         tips: np.ndarray, max_arc: int) -> tuple[_FingerCandidates, np.ndarray]:
     """Each tip's valleys, base, axis, visible length and width, all tips at once.
 
@@ -789,8 +800,10 @@ def _measure_candidates(contour: np.ndarray, dist: np.ndarray, cos: np.ndarray,
     ----------
     contour : ndarray of shape (N, 2), float64
         The outline, box pixels.
-    dist, cos : ndarray of shape (N,), float64
-        Distance of each point to the palm centre (pixels) and its k-curvature cosine.
+    dist : ndarray of shape (N,), float64
+        Distance of each point to the palm centre, pixels.
+    tip_cos : ndarray of shape (K,), float64
+        The k-curvature cosine at each tip.
     tips : ndarray of shape (K,), intp
         Contour indices of the tips.
     max_arc : int
@@ -813,7 +826,7 @@ def _measure_candidates(contour: np.ndarray, dist: np.ndarray, cos: np.ndarray,
     axis[ok] /= vis_len[ok, None]
     width_px = _widths_across(contour, tips, np.maximum(1, arc // 2), axis)
     found = _FingerCandidates(index=tips, arc=arc, valley=valley, tip_dist=dist[tips],
-                              tip_cos=cos[tips], tip_c=tip_c, base=base, axis=axis,
+                              tip_cos=tip_cos, tip_c=tip_c, base=base, axis=axis,
                               vis_len=vis_len, width_px=width_px)
     return found, ok
 
