@@ -88,7 +88,7 @@ def candidate_features(detected: list[DetectedFinger],
         rows[:] = np.nan              # not from the detector: never accepted by score
     if not good:
         return rows
-    joints = np.stack([np.asarray(detected[k].joints_mm) for k in good])  # (G, 4, 3)
+    joints = np.array([detected[k].joints_mm for k in good])              # (G, 4, 3)
     # Distances as np.linalg.norm(..., axis=1) computes them, for all candidates at once.
     tip_d = base[FINGERTIPS][None] - joints[:, None, 3]                  # (G, 5, 3)
     tip_d = np.sqrt(np.add.reduce(tip_d * tip_d, axis=2))
@@ -96,7 +96,7 @@ def candidate_features(detected: list[DetectedFinger],
     root_d = np.sqrt(np.add.reduce(root_d * root_d, axis=2))
     nearest = np.argmin(tip_d, axis=1)
     at = np.arange(len(good))
-    rows[good, :n_shape] = np.stack([detected[k].features for k in good])
+    rows[good, :n_shape] = np.array([detected[k].features for k in good])
     rows[good, n_shape] = tip_d[at, nearest]
     rows[good, n_shape + 1] = root_d.min(axis=1)
     rows[good, n_shape + 2] = straightness[nearest]
@@ -109,15 +109,39 @@ def _described(detected: list[DetectedFinger]) -> list[int]:
             if finger.features is not None and len(finger.features) == len(CANDIDATE_FEATURES)]
 
 
-def _passes_thresholds(detected: list[DetectedFinger], params: FingerParams) -> np.ndarray:
-    """:func:`ihpe_ros.fingers.meets_thresholds` of every candidate, in one pass."""
+def _passes_thresholds(detected: list[DetectedFinger], params: FingerParams,
+                       rows: np.ndarray | None = None) -> np.ndarray:
+    """:func:`ihpe_ros.fingers.meets_thresholds` of every candidate, in one pass.
+
+    Parameters
+    ----------
+    detected : list of DetectedFinger
+    params : FingerParams
+    rows : ndarray of shape (len(detected), len(FEATURE_NAMES)), float32, optional
+        :func:`candidate_features` of ``detected``: when every candidate's ``features`` are the
+        detector's (float32, of :data:`CANDIDATE_FEATURES`' length), their first columns hold
+        them as they are, and are tested instead of stacking the features again.
+
+    Returns
+    -------
+    ndarray of shape (len(detected),), bool
+    """
     n_shape = len(CANDIDATE_FEATURES)
+    if rows is not None and all(_detector_features(finger) for finger in detected):
+        return thresholds_met(rows[:, :n_shape], params)
     x = np.full((len(detected), n_shape), np.nan)
     good = [k for k, finger in enumerate(detected)
             if finger.features is not None and len(finger.features) >= n_shape]
     if good:
-        x[good] = np.stack([np.asarray(detected[k].features)[:n_shape] for k in good])
+        x[good] = np.array([np.asarray(detected[k].features)[:n_shape] for k in good])
     return thresholds_met(x, params)
+
+
+def _detector_features(finger: DetectedFinger) -> bool:
+    """Whether ``finger.features`` is a float32 row of :data:`CANDIDATE_FEATURES`, as the
+    detector fills it in."""
+    x = finger.features
+    return getattr(x, 'dtype', None) == np.float32 and len(x) == len(CANDIDATE_FEATURES)
 
 
 @dataclass
@@ -185,7 +209,7 @@ class FingerVerifier:
             return []
         rows = candidate_features(detected, baseline_joints_mm)
         score = self._scores(rows)
-        passes = (_passes_thresholds(detected, thresholds) if thresholds is not None
+        passes = (_passes_thresholds(detected, thresholds, rows) if thresholds is not None
                   else np.zeros(len(detected), bool))
         order = np.lexsort((-score, ~passes))
         return [detected[i] for i in order if passes[i] or score[i] >= self.threshold][:5]
