@@ -585,13 +585,36 @@ def _bordered_crop(feature_image: np.ndarray | None,
     crop = np.full((vhi - vlo + 1, uhi - ulo + 1), np.float32(BACKGROUND_MM), dtype=np.float32)
     iu0, iu1, iv0, iv1 = max(ulo, 0), min(uhi + 1, w), max(vlo, 0), min(vhi + 1, h)
     if iu1 > iu0 and iv1 > iv0:
+        inner = crop[iv0 - vlo:iv1 - vlo, iu0 - ulo:iu1 - ulo]
         if feature_image is not None:
-            inner = feature_image[iv0:iv1, iu0:iu1]
+            inner[:] = feature_image[iv0:iv1, iu0:iu1]
         else:
-            inner = prepare_feature_image(source[0][iv0:iv1, iu0:iu1],
-                                          source[1][iv0:iv1, iu0:iu1])
-        crop[iv0 - vlo:iv1 - vlo, iu0 - ulo:iu1 - ulo] = inner
+            _hand_depth_into(inner, source[0][iv0:iv1, iu0:iu1], source[1][iv0:iv1, iu0:iu1])
     return crop
+
+
+def _hand_depth_into(out: np.ndarray, depth_mm: np.ndarray, mask: np.ndarray) -> None:
+    """Write the depth of the hand pixels into an image of background, in place.
+
+    The values :func:`~ihpe_ros.features.prepare_feature_image` gives those pixels, without
+    its own array of background to copy from.
+
+    Parameters
+    ----------
+    out : ndarray of shape (h, w), float32, mm
+        :data:`BACKGROUND_MM` everywhere; gains the depth where ``mask`` is set and the depth is
+        valid (finite and positive once in float32).
+    depth_mm : ndarray of shape (h, w), mm
+    mask : ndarray of shape (h, w), bool
+    """
+    if depth_mm.shape != out.shape or mask.shape != out.shape:
+        raise ValueError(f'depth {depth_mm.shape} and mask {mask.shape} differ from the '
+                         f'image {out.shape}')
+    image = depth_mm.astype(np.float32, copy=False)
+    valid = image > 0                 # NaN and -inf fail this test, +inf the next
+    valid &= image < np.float32(np.inf)
+    valid &= np.asarray(mask, dtype=bool)
+    np.copyto(out, image, where=valid)
 
 
 def _lanes(u: np.ndarray, v: np.ndarray, px_per_mm: np.ndarray,
@@ -726,10 +749,8 @@ def _mean_over_trees(values: np.ndarray, leaf: np.ndarray, n_trees: int) -> np.n
     ndarray of shape (N, O), float32
     """
     per_tree = values.take(leaf, axis=0).reshape(n_trees, -1, values.shape[1])
-    total = per_tree[0].copy()
-    for tree in range(1, n_trees):
-        total += per_tree[tree]
-    return total / np.float32(n_trees)
+    # A reduction over the outer axis adds the trees one after the other, in their order.
+    return np.add.reduce(per_tree, axis=0) / np.float32(n_trees)
 
 
 def _search_box(intrinsics: Intrinsics, joints_mm: np.ndarray, reach_mm: float,
@@ -758,17 +779,16 @@ def _search_box(intrinsics: Intrinsics, joints_mm: np.ndarray, reach_mm: float,
         joints project off it.
     """
     h, w = shape
-    x, y, z = joints_mm[:, 0], joints_mm[:, 1], joints_mm[:, 2]
-    if not np.all(z > reach_mm):
+    z = joints_mm[:, 2:3]                                                 # (J, 1)
+    if not (z > reach_mm).all():
         return slice(0, h), slice(0, w)
-    u, v, _ = intrinsics.project(joints_mm).T
-    shrink = reach_mm / (z - reach_mm)
-    reach_u = intrinsics.fx * shrink * np.sqrt(1.0 + (x / z) ** 2)
-    reach_v = intrinsics.fy * shrink * np.sqrt(1.0 + (y / z) ** 2)
-    u0 = int(max(0, np.floor((u - reach_u).min())))
-    u1 = int(min(w, np.ceil((u + reach_u).max()) + 1))
-    v0 = int(max(0, np.floor((v - reach_v).min())))
-    v1 = int(min(h, np.ceil((v + reach_v).max()) + 1))
+    # u and v side by side, as Intrinsics.project and the bound above compute each.
+    focal = np.array([intrinsics.fx, intrinsics.fy])
+    uv = focal * joints_mm[:, :2] / z + np.array([intrinsics.cx, intrinsics.cy])
+    reach = focal * (reach_mm / (z - reach_mm)) * np.sqrt(1.0 + (joints_mm[:, :2] / z) ** 2)
+    (u0, v0), (u1, v1) = np.floor((uv - reach).min(axis=0)), np.ceil((uv + reach).max(axis=0))
+    u0, v0 = int(max(0, u0)), int(max(0, v0))
+    u1, v1 = int(min(w, u1 + 1)), int(min(h, v1 + 1))
     return slice(v0, max(v1, v0)), slice(u0, max(u1, u0))
 
 
@@ -866,7 +886,10 @@ def _choose_voters(candidates: np.ndarray, joint: np.ndarray, distance_mm: np.nd
     # distance, a joint's voters are the first of its run.
     can = (near | ~enough[joint]) & (votes[joint] > 0)
     candidates, joint, distance_mm = candidates[can], joint[can], distance_mm[can]
-    order = np.lexsort((distance_mm, joint))
+    # np.lexsort((distance_mm, joint)) in two stable sorts, the second a radix sort of the
+    # joints (0 to 20: uint8), twice as fast on a thousand candidates.
+    order = np.argsort(distance_mm, kind='stable')
+    order = order[np.argsort(joint[order].astype(np.uint8), kind='stable')]
     candidates, joint = candidates[order], joint[order]
     run = np.bincount(joint, minlength=NUM_JOINTS)
     rank = np.arange(candidates.size) - (np.cumsum(run) - run)[joint]
