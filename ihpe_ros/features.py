@@ -42,7 +42,8 @@ __all__ = [
 BACKGROUND_MM = 10000.0
 
 
-def prepare_feature_image(depth_mm: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
+def prepare_feature_image(depth_mm: np.ndarray, mask: np.ndarray | None = None,
+                          out: np.ndarray | None = None) -> np.ndarray:
     """Build the image features read from: depth on the hand, background elsewhere.
 
     Parameters
@@ -51,6 +52,9 @@ def prepare_feature_image(depth_mm: np.ndarray, mask: np.ndarray | None = None) 
         Depth, mm; 0 (or non-finite) marks an invalid pixel.
     mask : ndarray of shape (H, W), bool, optional
         Hand pixels. Without a mask every valid pixel counts as hand.
+    out : ndarray of shape (H, W), float32, optional
+        Written in place and returned instead of a new image: it gains the depth of the valid
+        hand pixels and keeps its values elsewhere (:data:`BACKGROUND_MM` when it holds that).
 
     Returns
     -------
@@ -69,7 +73,11 @@ def prepare_feature_image(depth_mm: np.ndarray, mask: np.ndarray | None = None) 
         if mask.shape != depth.shape:
             raise ValueError(f'mask shape {mask.shape} differs from depth shape {depth.shape}')
         valid &= mask
-    out = np.full(image.shape, np.float32(BACKGROUND_MM), dtype=np.float32)
+    if out is None:
+        out = np.full(image.shape, np.float32(BACKGROUND_MM), dtype=np.float32)
+    elif out.shape != depth.shape or out.dtype != np.float32:
+        raise ValueError(f'out must be a float32 image of shape {depth.shape}, got '
+                         f'{out.dtype} {out.shape}')
     np.copyto(out, image, where=valid)
     return out
 

@@ -589,32 +589,9 @@ def _bordered_crop(feature_image: np.ndarray | None,
         if feature_image is not None:
             inner[:] = feature_image[iv0:iv1, iu0:iu1]
         else:
-            _hand_depth_into(inner, source[0][iv0:iv1, iu0:iu1], source[1][iv0:iv1, iu0:iu1])
+            prepare_feature_image(source[0][iv0:iv1, iu0:iu1], source[1][iv0:iv1, iu0:iu1],
+                                  out=inner)
     return crop
-
-
-def _hand_depth_into(out: np.ndarray, depth_mm: np.ndarray, mask: np.ndarray) -> None:
-    """Write the depth of the hand pixels into an image of background, in place.
-
-    The values :func:`~ihpe_ros.features.prepare_feature_image` gives those pixels, without
-    its own array of background to copy from.
-
-    Parameters
-    ----------
-    out : ndarray of shape (h, w), float32, mm
-        :data:`BACKGROUND_MM` everywhere; gains the depth where ``mask`` is set and the depth is
-        valid (finite and positive once in float32).
-    depth_mm : ndarray of shape (h, w), mm
-    mask : ndarray of shape (h, w), bool
-    """
-    if depth_mm.shape != out.shape or mask.shape != out.shape:
-        raise ValueError(f'depth {depth_mm.shape} and mask {mask.shape} differ from the '
-                         f'image {out.shape}')
-    image = depth_mm.astype(np.float32, copy=False)
-    valid = image > 0                 # NaN and -inf fail this test, +inf the next
-    valid &= image < np.float32(np.inf)
-    valid &= np.asarray(mask, dtype=bool)
-    np.copyto(out, image, where=valid)
 
 
 def _lanes(u: np.ndarray, v: np.ndarray, px_per_mm: np.ndarray,

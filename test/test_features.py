@@ -205,3 +205,20 @@ def test_batched_pose_indexed_features_equal_one_sample_at_a_time():
     np.testing.assert_array_equal(shared, pose_indexed_features(
         image, intr, joints, np.repeat(angles[:1], 4), bank['joint'], bank['offsets'],
         bank['use_ref_depth']))
+
+
+def test_prepare_feature_image_into_a_given_image_is_the_same_image():
+    from ihpe_ros.features import BACKGROUND_MM, prepare_feature_image
+
+    rng = np.random.default_rng(5)
+    depth = rng.uniform(-50, 900, (7, 9)).astype(np.float32)
+    depth[0, :3] = [np.nan, np.inf, -np.inf]
+    mask = rng.random((7, 9)) < 0.6
+    fresh = prepare_feature_image(depth, mask)
+    out = np.full((11, 12), np.float32(BACKGROUND_MM), np.float32)
+    view = out[2:9, 1:10]                       # a crop of a bigger image, as voting writes it
+    assert prepare_feature_image(depth, mask, out=view) is view
+    np.testing.assert_array_equal(view, fresh)
+    assert (out[:2] == np.float32(BACKGROUND_MM)).all()
+    with pytest.raises(ValueError, match='float32 image of shape'):
+        prepare_feature_image(depth, mask, out=np.zeros((7, 9)))
