@@ -249,6 +249,20 @@ def _csv_rows(name: str, summary: dict):
         yield name, 'fraction_worst_below_mm', f'{t:g}', fmt(frac)
 
 
+def _run_rows(report: dict):
+    """CSV rows of a tracker run's own figures (``section`` ``run``): frames, hands found and
+    the detection's precision and recall, where the report has them."""
+    for key in ('frames', 'hand_found', 'stretched_labelled_frames'):
+        if not _is_summary(report) and isinstance(report.get(key), int):
+            yield '', 'run', key, report[key]
+    detection = report.get('detection')
+    if isinstance(detection, dict):
+        for key in ('precision', 'recall'):
+            value = detection.get(key)
+            yield '', 'run', f'detection_{key}', '' if value is None or value != value else \
+                f'{value:.4f}'
+
+
 def write_report(summary: dict, json_path: str | Path | None = None,
                  csv_path: str | Path | None = None) -> None:
     """Save a summary (or a dict of name -> summary) as JSON and/or CSV.
@@ -256,7 +270,8 @@ def write_report(summary: dict, json_path: str | Path | None = None,
     JSON holds the summary as is (NaN as null). The CSV has one value per row:
     ``method,section,item,value`` (sections ``overall``, ``joint_mm``, ``per_finger``,
     ``per_fingertip``, ``stretched_per_finger``, ``stretched_per_fingertip``,
-    ``fraction_worst_below_mm``).
+    ``fraction_worst_below_mm``, and for a tracker run ``run``: frames, hands found, detection
+    precision and recall).
     """
     if json_path is not None:
         # Serialised first: a value JSON cannot hold fails before the file is touched.
@@ -270,6 +285,7 @@ def write_report(summary: dict, json_path: str | Path | None = None,
             writer.writerow(['method', 'section', 'item', 'value'])
             for name, one in named.items():
                 writer.writerows(_csv_rows(name, one))
+            writer.writerows(_run_rows(summary))
 
 
 def format_table(named_summaries: dict[str, dict]) -> str:

@@ -86,9 +86,16 @@ def test_evaluate_synthetic_writes_baseline_refined_and_detection(tiny_models_di
 
     out = tmp_path / 'eval.json'
     code = main(['evaluate', '--synthetic', '--subjects', '8', '--frames-per-gesture', '1',
-                 '--models', str(tiny_models_dir), '--json', str(out)])
+                 '--models', str(tiny_models_dir), '--json', str(out), '--csv',
+                 str(tmp_path / 'eval.csv')])
     assert code == 0
     report = json.loads(out.read_text())
+    # The CSV carries the run's own figures too, not only the two summaries.
+    rows = (tmp_path / 'eval.csv').read_text().splitlines()
+    assert ',run,frames,17' in rows
+    recall = next(r for r in rows if r.startswith(',run,detection_recall,'))
+    assert float(recall.rsplit(',', 1)[1]) == pytest.approx(report['detection']['recall'],
+                                                            abs=1e-4)
     assert report['frames'] == 17
     for key in ('baseline', 'refined'):
         assert set(report[key]) >= {'mean_mm', 'per_joint_mm', 'all_fingers_mm',
