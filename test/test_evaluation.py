@@ -417,3 +417,17 @@ def test_a_figure_this_run_cannot_draw_is_not_left_from_an_earlier_one(tmp_path,
     assert not (plots / 'per_finger_stretched.png').exists()
     assert 'removed' in capsys.readouterr().out
     assert (plots / 'per_joint.png').is_file()
+
+
+def test_msra_ground_truth_with_stretched_labels_in_some_folders_only_is_refused(tmp_path):
+    from ihpe_ros.datasets.msra import STRETCHED_FILE, MsraWriter
+    from ihpe_ros.synth import GESTURES, generate_frames
+
+    with MsraWriter(tmp_path / 'msra') as writer:
+        for frame in generate_frames(['8'], 1, 0, gestures=GESTURES[:3]):
+            writer.write(frame)
+    (tmp_path / 'msra' / 'P8' / GESTURES[1] / STRETCHED_FILE).unlink()
+    with pytest.raises(results.DatasetFormatError, match=r'stretched\.txt in 2 of 3 gesture'):
+        results.load_joints_file(tmp_path / 'msra', 'msra')
+    with pytest.raises(results.DatasetFormatError, match=r'stretched\.txt in 2 of 3 gesture'):
+        results.load_joints_file(tmp_path / 'msra' / 'P8', 'msra')

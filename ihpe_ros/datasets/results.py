@@ -402,8 +402,19 @@ def _msra_folder_labels(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
         return joints, (msra.read_stretched(beside) if beside.is_file() else None)
     is_subject = path.name[:1] in 'Pp' and path.name[1:].isdecimal()
     if is_subject and not any(p.is_dir() and p.name[:1] == 'P' for p in path.iterdir()):
-        return msra.read_msra_labels(path.parent, [path.name])
-    return msra.read_msra_labels(path)
+        joints, flags = msra.read_msra_labels(path.parent, [path.name])
+        pattern = '*/'
+    else:
+        joints, flags = msra.read_msra_labels(path)
+        pattern = 'P*/*/'
+    labelled = len(list(path.glob(pattern + msra.STRETCHED_FILE)))
+    if flags is None and labelled:
+        # (Scored on the labelled folders only, the stretched metrics would silently cover
+        # another set of frames than the rest.)
+        total = len(list(path.glob(pattern + msra.JOINT_FILE)))
+        raise DatasetFormatError(f'{path}: {msra.STRETCHED_FILE} in {labelled} of {total} '
+                                 f'gesture folders; give it in all of them, or none')
+    return joints, flags
 
 
 def load_joints_file(path: str | Path, format: str, intrinsics: Intrinsics | None = None,
