@@ -35,3 +35,5 @@
     zoom_follow_mm: 12.0         # 0..100
     zoom_grace_frames: 5         # 0..100
     zoom_median_frames: 3        # 1..30
+    lost_grace_frames: 2         # 0..30
+    max_gap_ms: 500.0            # 10..60000

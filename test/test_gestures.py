@@ -322,3 +322,103 @@ def test_zoom_follows_its_two_tips_under_other_names():
     assert [round(e.scale, 2) for e in events] == [1.5, 1.04, 1.08]
     with pytest.raises(ValueError, match='zoom_follow_mm'):
         GestureConfig(zoom_follow_mm=-1.0)
+
+
+# ------------------------------------------------------------------- time, losses and settings
+TWO = np.array([True, False, False, False, True])
+
+
+def _kinds(events):
+    return [(t, type(e).__name__) for t, e in events]
+
+
+def test_no_gesture_carries_over_a_stall_of_the_stream():
+    # Fingertips stop coming (rejected frames publish nothing, a camera stalls): the pinch's
+    # first frame and one 10 s later are no 10 s hold, and a zoom does not resume from a start
+    # spread taken 30 s before.
+    assert run([tips(0, 10), tips(10_000, 10)]) == []
+    assert _kinds(run([tips(0, 10), tips(10_000, 10), tips(10_033, 10), tips(10_099, 10)])) == [
+        (10_099, 'ClickEvent')]
+    zoom = [tips(33 * k, stretched=TWO, spread_mm=80) for k in range(4)]
+    zoom += [tips(30_000 + 33 * k, stretched=TWO, spread_mm=160) for k in range(4)]
+    assert all(round(e.scale, 2) == 1.0 for _, e in run(zoom))
+    # Held over the gap, a pressed pinch is let go: a pinch a minute later clicks again.
+    frames = [tips(33 * k, 10) for k in range(4)] + [tips(60_000 + 33 * k, 10) for k in range(4)]
+    assert [t for t, _ in run(frames)] == [66, 60_066]
+
+
+def test_stamps_out_of_order_repeated_or_from_another_frame():
+    # A repeated frame is no second frame of the hold; a late one is skipped.
+    assert run([tips(1000, 10), tips(1000, 10), tips(1000, 10)], min_hold_ms=0) == []
+    assert _kinds(run([tips(0, 10), tips(66, 10), tips(33, 10), tips(99, 10)])) == [
+        (66, 'ClickEvent')]
+    # Time going back (a bag played again) starts afresh instead of blocking every click.
+    frames = [tips(5_000, 80), tips(5_033, 10)] + [tips(100 + 33 * k, 10) for k in range(4)]
+    assert [t for t, _ in run(frames)] == [166]
+    # Unstamped frames (stamp 0) hold by frames.
+    det = GestureDetector(GestureConfig(min_hold_frames=3))
+    zero = [Fingertips(0, 'cam', tips(0, 10).tips_mm, ALL) for _ in range(3)]
+    assert [type(e).__name__ for f in zero for e in det.update(f)] == ['ClickEvent']
+    # Another camera's fingertips start afresh: no click confirmed across two frames.
+    a, b = tips(0, 10), tips(40, 10)
+    b.frame_id = 'other'
+    assert run([a, b]) == []
+
+
+def test_a_frame_or_two_without_the_hand_neither_clicks_twice_nor_ends_the_zoom():
+    frames = [tips(33 * k, 10) for k in range(4)] + [None] + [tips(33 * k, 10)
+                                                               for k in range(5, 9)]
+    assert _kinds(run(frames)) == [(66, 'ClickEvent')]
+    ring_lost = [tips(33 * k, 10) for k in range(9)]
+    ring_lost[4].tips_mm[2] = np.nan                      # only the ring tip is not finite
+    assert _kinds(run(ring_lost)) == [(66, 'ClickEvent')]
+    # Longer than lost_grace_frames (2): released, and the pinch clicks again.
+    frames = ([tips(33 * k, 10) for k in range(4)] + [None] * 3
+              + [tips(33 * k, 10) for k in range(7, 11)])
+    assert [t for t, _ in run(frames)] == [66, 297]
+    # The zoom rides over a lost frame on the same start spread.
+    zoom = [tips(33 * k, stretched=TWO, spread_mm=s) for k, s in enumerate([80, 80, 120])]
+    zoom += [None, tips(132, stretched=TWO, spread_mm=160)]
+    assert [(t, round(e.scale, 2)) for t, e in run(zoom)] == [(66, 1.5), (132, 2.0)]
+
+
+def test_changing_zoom_min_frames_mid_zoom_keeps_its_start_spread():
+    det = GestureDetector(GestureConfig(zoom_median_frames=1, zoom_start_mm=0.0))
+    scales = []
+    for k, s in enumerate([80, 80, 100, 120, 140, 160]):
+        if k == 3:
+            det.config = GestureConfig(zoom_median_frames=1, zoom_start_mm=0.0,
+                                       zoom_min_frames=10)
+        scales += [round(e.scale, 2) for e in det.update(tips(33 * k, stretched=TWO,
+                                                                spread_mm=s))]
+    assert scales == [1.25, 1.5, 1.75, 2.0]
+
+
+def test_zoom_median_covers_the_last_frames_seen_or_not():
+    thumb_only = np.array([False, False, False, False, True])
+    frames = [tips(33 * k, stretched=TWO if s else thumb_only, spread_mm=s or 50)
+              for k, s in enumerate([140, 140, 140, None, None, 100])]
+    events = run(frames, zoom_median_frames=3, zoom_start_mm=0.0)
+    # The last three frames hold one spread (100): the median is that, not 120.
+    assert events[-1][1].spread_mm == pytest.approx(100.0)
+
+
+@pytest.mark.parametrize('change', [
+    {'zoom_min_spread_mm': 0.0}, {'zoom_min_spread_mm': float('nan')},
+    {'min_hold_ms': float('nan')}, {'min_hold_frames': 1.5}, {'zoom_median_frames': 2.5},
+    {'zoom_grace_frames': True}, {'max_gap_ms': 0.0}, {'lost_grace_frames': -1},
+])
+def test_config_refuses_values_that_would_disable_or_break_a_gesture(change):
+    with pytest.raises(ValueError):
+        GestureConfig(**change)
+
+
+def test_gestures_node_with_disagreeing_thresholds_stops_with_one_line(monkeypatch, capsys):
+    from rclpy.parameter import Parameter
+
+    node_class = gestures_node.GesturesNode
+    monkeypatch.setattr(gestures_node, 'GesturesNode', lambda: node_class(
+        factory=F, parameter_overrides=[Parameter('press_mm', value=50.0)]))
+    assert gestures_node.main([]) == 1
+    err = capsys.readouterr().err
+    assert 'bad parameters' in err and 'press_mm < release_mm' in err and 'Traceback' not in err

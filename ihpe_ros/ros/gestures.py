@@ -5,9 +5,16 @@ Gestures
 --------
 **click** — a thumb–index pinch. The pinch *presses* once the thumb-tip to index-tip distance has
 stayed below ``press_mm`` (default 25 mm) for at least ``min_hold_frames`` consecutive frames
-(default 2) **and** ``min_hold_ms`` (default 60 ms); it *releases* when the distance rises above
-``release_mm`` (default 45 mm) or the hand is lost. One click event is emitted at the press (the
-stamp of the frame that confirmed it); no new click until released (hysteresis).
+(default 2) **and** ``min_hold_ms`` (default 60 ms, by the frames' stamps); it *releases* when the
+distance rises above ``release_mm`` (default 45 mm) or the hand is lost for more than
+``lost_grace_frames`` frames in a row (default 2; a pinch not yet pressed starts over at the first
+lost frame). One click event is emitted at the press (the stamp of the frame that confirmed it);
+no new click until released (hysteresis).
+
+**Time** — the frames' stamps are the clock. A frame more than ``max_gap_ms`` (default 500 ms, the
+markers' lifetime) after or before the last one, or from another ``frame_id``, starts afresh: no
+pinch or zoom carries over a stalled stream or a bag played again. A frame not newer than the last
+(a repeat, a late one) is skipped. Unstamped frames (stamp 0) hold by frames only.
 
 **zoom** — the change of spread between two stretched fingertips: thumb+index, or index+middle,
 while exactly that pair is stretched and the other three fingers are folded (so an open hand or a
@@ -24,9 +31,10 @@ close are a pinch on its way, not a zoom; the tracker takes the half-bent index 
 click's ready pose, ~50 mm apart, for stretched now and then, and they close to press). A frame
 where the pair is not seen (the tracker misses or misnames a finger now and then; once a zoom runs,
 a frame showing the other pair, or a thumb-index distance under ``press_mm`` not yet held long
-enough to press, counts as such a frame) emits nothing but keeps the zoom for up to
-``zoom_grace_frames`` such frames in a row (default 5, 167 ms at 30 Hz); after more, a pinch
-presses or the hand is lost, the zoom ends. No zoom during a pinch. The finger names follow the
+enough to press, counts as such a frame, and so does a frame without the hand) emits nothing but
+keeps the zoom for up to ``zoom_grace_frames`` such frames in a row (default 5, 167 ms at 30 Hz);
+after more, when a pinch presses or the hand is lost for more than ``lost_grace_frames``, the zoom
+ends. No zoom during a pinch. The finger names follow the
 baseline, which swaps fingers now and then (a thumb taken for the middle finger): once a zoom runs,
 a frame showing the other pair with both tips within ``zoom_follow_mm`` (default 12 mm) of the
 running pair's last tips, in either order, is the same two fingers, and the zoom goes on with them
@@ -45,6 +53,7 @@ topic               type                            content
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -100,17 +109,29 @@ class GestureConfig:
     zoom_median_frames: int = 3
     zoom_start_mm: float = 12.0
     zoom_follow_mm: float = 12.0
+    lost_grace_frames: int = 2
+    max_gap_ms: float = 500.0
 
     def __post_init__(self) -> None:
+        for name, value in vars(self).items():
+            kind = type(getattr(GestureConfig, name))
+            if kind is int and (isinstance(value, bool) or not isinstance(value, int)):
+                raise ValueError(f'{name} must be a whole number, got {value!r}')
+            if kind is float and (isinstance(value, bool) or not isinstance(value, (int, float))
+                                  or not math.isfinite(value)):
+                raise ValueError(f'{name} must be a finite number, got {value!r}')
         if not 0 < self.press_mm < self.release_mm:
             raise ValueError(f'need 0 < press_mm < release_mm, got {self.press_mm!r}, '
                              f'{self.release_mm!r}')
         if (self.min_hold_frames < 1 or self.zoom_min_frames < 1 or self.min_hold_ms < 0
                 or self.zoom_grace_frames < 0 or self.zoom_median_frames < 1
-                or not self.zoom_start_mm >= 0 or not self.zoom_follow_mm >= 0):
+                or self.zoom_start_mm < 0 or self.zoom_follow_mm < 0
+                or self.lost_grace_frames < 0):
             raise ValueError('min_hold_frames, zoom_min_frames and zoom_median_frames must be '
-                             '>= 1, min_hold_ms, zoom_grace_frames, zoom_start_mm and '
-                             'zoom_follow_mm >= 0')
+                             '>= 1, min_hold_ms, zoom_grace_frames, zoom_start_mm, '
+                             'zoom_follow_mm and lost_grace_frames >= 0')
+        if self.zoom_min_spread_mm <= 0 or self.max_gap_ms <= 0:
+            raise ValueError('zoom_min_spread_mm and max_gap_ms must be > 0')
 
 
 def decode_fingertips(marker_array: Any) -> Fingertips | None:
@@ -152,14 +173,21 @@ class GestureDetector:
         self.reset()
 
     def reset(self) -> None:
+        """Forget every gesture in progress (and the last frame's stamp and frame)."""
         self.pressed = False
         self._pinch_frames = 0
         self._pinch_start_ns = 0
+        self._lost = 0
+        self._last: tuple[int, str] | None = None
+        self._end_zoom()
+
+    def _end_zoom(self) -> None:
         self._zoom_pair: tuple[int, int] | None = None
         self._zoom_frames = 0
-        self._zoom_d0 = 0.0
+        self._zoom_d0: float | None = None
         self._zoom_missed = 0
-        self._zoom_spreads: list[float] = []
+        self._zoom_tick = 0
+        self._zoom_spreads: list[tuple[int, float]] = []     # (tick, spread mm)
         self._zoom_started = False
         self._zoom_tips: np.ndarray | None = None
 
@@ -172,11 +200,17 @@ class GestureDetector:
     def update(self, tips: Fingertips | None) -> list[ClickEvent | ZoomEvent]:
         """Advance by one frame; return the events it produces (often none).
 
-        A frame without a hand (None), or with a tip that is not finite, ends any gesture.
+        A frame without a hand (None), or without finite thumb and index tips, is a lost
+        frame: a pinch being held and a zoom survive ``lost_grace_frames`` of them in a row; a
+        pinch not yet pressed starts over. Frames in time (:meth:`_in_time`): one more than
+        ``max_gap_ms`` after the last, from another frame, or back in time by more than that
+        starts afresh; one not newer than the last (a repeat, a late arrival) is skipped.
         """
-        if tips is None or not np.isfinite(tips.tips_mm).all():
-            self.reset()
+        if tips is not None and not self._in_time(tips):
             return []
+        if tips is None or not np.isfinite(tips.tips_mm[[THUMB, INDEX]]).all():
+            return self._lost_frame()
+        self._lost = 0
         cfg = self.config
         events: list[ClickEvent | ZoomEvent] = []
         thumb, index = tips.tips_mm[THUMB], tips.tips_mm[INDEX]
@@ -189,13 +223,63 @@ class GestureDetector:
             if self._pinch_frames == 0:
                 self._pinch_start_ns = tips.stamp_ns
             self._pinch_frames += 1
+            # (Unstamped frames, stamp 0, hold by frames only.)
             held_ms = (tips.stamp_ns - self._pinch_start_ns) / 1e6
-            if self._pinch_frames >= cfg.min_hold_frames and held_ms >= cfg.min_hold_ms:
+            if self._pinch_frames >= cfg.min_hold_frames and (
+                    held_ms >= cfg.min_hold_ms or tips.stamp_ns == 0):
                 self.pressed = True
                 events.append(ClickEvent(tips.stamp_ns, tips.frame_id, (thumb + index) / 2))
         else:
             self._pinch_frames = 0
         return events + self._zoom_step(tips)
+
+    def _in_time(self, tips: Fingertips) -> bool:
+        """Whether to take the frame, after starting afresh when it breaks the timeline.
+
+        Resets on another ``frame_id``, or a stamp more than ``max_gap_ms`` after or before the
+        last one (a stalled camera, a bag played again); skips a frame not newer than the last
+        by less than that (a repeat, a late one). Unstamped frames (0) are always taken.
+        """
+        last, self._last = self._last, (tips.stamp_ns, tips.frame_id)
+        if last is None or tips.stamp_ns == 0:
+            return True
+        step_ms = (tips.stamp_ns - last[0]) / 1e6
+        if tips.frame_id != last[1] or abs(step_ms) > self.config.max_gap_ms:
+            self.reset()
+            self._last = (tips.stamp_ns, tips.frame_id)
+            return True
+        if step_ms <= 0:
+            self._last = last
+            return False
+        return True
+
+    def _lost_frame(self) -> list:
+        """A frame without the hand (see :meth:`update`); no events."""
+        self._lost += 1
+        if self._lost > self.config.lost_grace_frames:
+            last = self._last
+            self.reset()
+            self._last = last
+            return []
+        if not self.pressed:
+            self._pinch_frames = 0
+        if self._zoom_pair is not None and not self._zoom_miss():
+            self._end_zoom()
+        return []
+
+    def _zoom_miss(self) -> bool:
+        """Count a frame without the zoom pair against the grace; False once it is used up."""
+        if self._zoom_missed >= self.config.zoom_grace_frames:
+            return False
+        self._zoom_missed += 1
+        self._zoom_tick += 1
+        self._age_spreads()
+        return True
+
+    def _age_spreads(self) -> None:
+        """Keep the spreads of the last ``zoom_median_frames`` frames, seen or not."""
+        oldest = self._zoom_tick - self.config.zoom_median_frames
+        self._zoom_spreads = [(t, d) for t, d in self._zoom_spreads if t > oldest]
 
     def _zoom_step(self, tips: Fingertips) -> list[ZoomEvent]:
         """The zoom's share of :meth:`update`, after the pinch state is updated."""
@@ -205,35 +289,35 @@ class GestureDetector:
         pinch_pending = not self.pressed and self._pinch_frames > 0
         pair = (None if self.pressed or pinch_pending
                 else self._zoom_pair_of(np.asarray(tips.stretched, bool)))
+        if pair is not None and not np.isfinite(tips.tips_mm[list(pair)]).all():
+            pair = None
         running = (self._zoom_pair is not None and self._zoom_frames > start
-                   and self._zoom_d0 >= cfg.zoom_min_spread_mm)
+                   and self._zoom_d0 is not None and self._zoom_d0 >= cfg.zoom_min_spread_mm)
         if (running and pair is not None and pair != self._zoom_pair
                 and self._same_tips(tips.tips_mm[list(pair)], cfg.zoom_follow_mm)):
             # The same two fingertips under other names (the naming follows the baseline, which
             # swaps fingers now and then): the zoom goes on with them.
             self._zoom_pair = pair
         unseen = pair is None or (running and pair != self._zoom_pair)
-        if (unseen and not self.pressed and self._zoom_pair is not None
-                and self._zoom_missed < cfg.zoom_grace_frames):
-            self._zoom_missed += 1
-            if self._zoom_spreads:          # the median covers frames, seen or not
-                del self._zoom_spreads[0]
+        if unseen and not self.pressed and self._zoom_pair is not None and self._zoom_miss():
             return []
         self._zoom_missed = 0
         if pair is None or pair != self._zoom_pair:
-            self._zoom_pair, self._zoom_frames, self._zoom_spreads = pair, 0, []
-            self._zoom_started = False
+            self._end_zoom()
+            self._zoom_pair = pair
         if pair is None:
             return []
         self._zoom_tips = tips.tips_mm[list(pair)].copy()
-        self._zoom_spreads.append(
-            float(np.linalg.norm(tips.tips_mm[pair[0]] - tips.tips_mm[pair[1]])))
-        del self._zoom_spreads[:-cfg.zoom_median_frames]
-        spread = float(np.median(self._zoom_spreads))
+        self._zoom_tick += 1
+        measured = float(np.linalg.norm(tips.tips_mm[pair[0]] - tips.tips_mm[pair[1]]))
+        self._zoom_spreads.append((self._zoom_tick, measured))
+        self._age_spreads()
+        spread = float(np.median([d for _, d in self._zoom_spreads]))
         self._zoom_frames += 1
-        if self._zoom_frames == start:
+        if self._zoom_d0 is None and self._zoom_frames >= start:
             self._zoom_d0 = spread
-        if self._zoom_frames > start and self._zoom_d0 >= cfg.zoom_min_spread_mm:
+        if (self._zoom_d0 is not None and self._zoom_frames > start
+                and self._zoom_d0 >= cfg.zoom_min_spread_mm):
             # The zoom shows once the spread has moved zoom_start_mm from d0 (then every frame).
             self._zoom_started = (self._zoom_started
                                   or abs(spread - self._zoom_d0) >= cfg.zoom_start_mm)

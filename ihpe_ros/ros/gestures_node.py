@@ -57,6 +57,10 @@ GESTURE_PARAMETERS: dict[str, tuple[Any, str, tuple]] = {
                           (0, 100)),
     'zoom_median_frames': (3, 'The zoom reports the median spread of the pair over this many '
                               'last frames (1: no filter)', (1, 30)),
+    'lost_grace_frames': (2, 'Frames in a row without the hand (or its thumb and index tips) '
+                             'that a held pinch and a zoom survive', (0, 30)),
+    'max_gap_ms': (500.0, 'A frame more than this after (or before) the last one starts '
+                          'afresh: no pinch or zoom carries over a stall, ms', (10.0, 60000.0)),
 }
 
 
@@ -131,6 +135,9 @@ def main(args: list[str] | None = None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except ValueError as err:       # parameters that disagree (press_mm >= release_mm): one line
+        print(f'ihpe_ros gestures: error: bad parameters: {err}', file=sys.stderr)
+        return 1
     finally:
         if node is not None:
             node.destroy_node()
