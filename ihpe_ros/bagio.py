@@ -391,8 +391,9 @@ def find_topic(topics: dict[str, str], msgtype: str, given: str | None = None,
     given : str, optional
         A topic the user named: checked to exist and to have that type.
     prefer : tuple of str
-        Substrings that rank topics when several have the type (e.g. ``('depth',)``); the first
-        topic (sorted) containing the most of them wins.
+        Substrings that rank topics when several have the type, the first the most important
+        (``('depth', 'rect')``: a depth topic before a rectified colour one); compared without
+        case; among equals the first topic (sorted) wins.
 
     Returns
     -------
@@ -408,7 +409,9 @@ def find_topic(topics: dict[str, str], msgtype: str, given: str | None = None,
     candidates = sorted(t for t, m in topics.items() if m == msgtype)
     if not candidates:
         return None
-    return max(candidates, key=lambda t: (sum(p in t for p in prefer), -candidates.index(t)))
+    wanted = [p.lower() for p in prefer]
+    return max(candidates, key=lambda t: (tuple(p in t.lower() for p in wanted),
+                                          -candidates.index(t)))
 
 
 def check_new_bag(path: Path, storage: str) -> None:
@@ -451,7 +454,10 @@ class SafeWriter:
         self.storage = storage
         self.compress = bool(compress)
         self.typestore = typestore or jazzy_typestore()
-        self.temp_path = self.path.parent / f'.{self.path.name}.partial-{os.getpid()}'
+        # The bag is written under its own name in a hidden folder beside the target, so that
+        # the names rosbags records (metadata.yaml, and inside the storage file) are final.
+        self.temp_parent = self.path.parent / f'.{self.path.name}.partial-{os.getpid()}'
+        self.temp_path = self.temp_parent / self.path.name
         self.counts: dict[str, int] = {}
         self._writer: Any = None
         self._connections: dict[str, Any] = {}
@@ -459,8 +465,9 @@ class SafeWriter:
     def __enter__(self) -> SafeWriter:
         from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 
-        if self.temp_path.exists():
-            shutil.rmtree(self.temp_path)
+        if self.temp_parent.exists():
+            shutil.rmtree(self.temp_parent)
+        self.temp_parent.mkdir()
         plugin = StoragePlugin.MCAP if self.storage == 'mcap' else StoragePlugin.SQLITE3
         self._writer = Writer(self.temp_path, version=8, storage_plugin=plugin)
         if self.compress:
@@ -499,7 +506,7 @@ class SafeWriter:
             writer.close()
         except Exception:  # noqa: BLE001 - the partial bag goes anyway
             pass
-        shutil.rmtree(self.temp_path, ignore_errors=True)
+        shutil.rmtree(self.temp_parent, ignore_errors=True)
 
     def close(self) -> None:
         """Finalise the bag and move it to :attr:`path`."""
@@ -509,16 +516,10 @@ class SafeWriter:
         try:
             writer.close()
         except Exception as err:
-            shutil.rmtree(self.temp_path, ignore_errors=True)
+            shutil.rmtree(self.temp_parent, ignore_errors=True)
             raise BagError(f'could not finalise output bag {str(self.path)!r}: {err}') from err
         if self.path.exists():
             raise BagError(f'output bag {str(self.path)!r} appeared while writing; the result '
                            f'is kept in {str(self.temp_path)!r}')
         os.replace(self.temp_path, self.path)
-        # rosbags names the storage file after the folder; keep the name matching the bag.
-        for old in self.path.glob(f'{self.temp_path.name}*'):
-            new = self.path / old.name.replace(self.temp_path.name, self.path.name, 1)
-            old.rename(new)
-        meta = self.path / 'metadata.yaml'
-        if meta.exists():
-            meta.write_text(meta.read_text().replace(self.temp_path.name, self.path.name))
+        self.temp_parent.rmdir()

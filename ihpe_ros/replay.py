@@ -371,6 +371,8 @@ class _MainPass:
         read (the first period starts there); None before it.
     frame_id : str
         The latest processed frame's ``frame_id`` (the diagnostics' ``hardware_id``).
+    written_diagnostics_ns : int or None
+        Log time of the last ``/diagnostics`` written, ns; None before the first.
     """
 
     source: BagSource
@@ -386,6 +388,7 @@ class _MainPass:
     last_ns: int = field(default=0, init=False)
     last_diagnostics_ns: int | None = field(default=None, init=False)
     frame_id: str = field(default='', init=False)
+    written_diagnostics_ns: int | None = field(default=None, init=False)
 
     def run(self, bar: Any) -> None:
         """Feed every depth and CameraInfo message to the core, in log-time order.
@@ -460,8 +463,9 @@ class _MainPass:
 
     def finish(self) -> None:
         """Write the last ``/diagnostics`` (at the latest message's log time) if any frame was
-        read; also after Ctrl-C."""
-        if self.summary.frames:
+        read and the last one written is not already at that time (it would report an empty
+        period); also after Ctrl-C."""
+        if self.summary.frames and self.written_diagnostics_ns != self.last_ns:
             self._write_diagnostics(self.last_ns)
 
     def _write_diagnostics(self, log_time_ns: int) -> None:
@@ -469,6 +473,7 @@ class _MainPass:
         at that log time."""
         self.writer.write('/diagnostics', log_time_ns, self.core.diagnostics(
             log_time_ns, self.frame_id, _ros_time(log_time_ns, self.summary)))
+        self.written_diagnostics_ns = log_time_ns
 
 
 def _close_overlays(overlays: _Overlays | None, summary: ReplaySummary) -> None:

@@ -383,3 +383,53 @@ def test_the_camera_info_note_compares_namespaces(depth, info, noted):
     named = _new_summary(Path('in'), Path('out'), depth, info, None, False, info_topic=info)
     assert not any('another camera' in p for p in named.problems)   # the user chose it
 
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+@pytest.mark.parametrize('name', ['out[1]', '*x', 'plain'])
+def test_output_bag_names_are_final_inside_and_out(tmp_path, storage, name):
+    # The name is no glob pattern nor YAML to fix up afterwards, and the metadata rosbags embeds
+    # in the storage file (mcap metadata record, sqlite3 metadata table) names the final file,
+    # not the temporary one (Jazzy's sqlite3 reader takes the table's).
+    from rosbags.rosbag2 import Reader
+
+    bag = write_bag(tmp_path / 'in', storage=storage)
+    replay_bag(bag, tmp_path / name, tracker=BlobTracker(), progress=False, storage=storage)
+    suffix = '.mcap' if storage == 'mcap' else '.db3'
+    assert sorted(p.name for p in (tmp_path / name).iterdir()) == sorted(
+        ['metadata.yaml', name + suffix])
+    with Reader(tmp_path / name) as reader:
+        assert reader.message_count > 0
+    stored = (tmp_path / name / (name + suffix)).read_bytes()
+    assert b'.partial-' not in stored
+    if storage == 'sqlite3':
+        with sqlite3.connect(tmp_path / name / (name + suffix)) as db:
+            (text,), = db.execute('select metadata from metadata').fetchall()
+        assert f'- {name}{suffix}' in text or f"- '{name}{suffix}'" in text
+    assert not list(tmp_path.glob('.*partial*'))
+
+
+def test_depth_outranks_rect_when_choosing_the_image_topic():
+    image = 'sensor_msgs/msg/Image'
+    assert find_topic({'/camera/color/image_rect_color': image,
+                       '/camera/depth_registered/image_raw': image}, image,
+                      prefer=('depth', 'rect')) == '/camera/depth_registered/image_raw'
+    assert find_topic({'/camera/camera/color/image_rect_raw': image,
+                       '/camera/camera/depth/image_raw': image,
+                       '/camera/camera/depth/image_rect_raw': image}, image,
+                      prefer=('depth', 'rect')) == '/camera/camera/depth/image_rect_raw'
+    assert find_topic({'/cam/Depth/raw': image, '/cam/color/raw': image}, image,
+                      prefer=('depth',)) == '/cam/Depth/raw'
+
+
+@pytest.mark.parametrize('n', [31, 32, 33])
+def test_no_diagnostics_about_an_empty_last_period(tmp_path, n):
+    # The periodic /diagnostics of the last frame used to be followed by the final one at the
+    # same log time, reporting an empty period as a warning.
+    bag = write_bag(tmp_path / 'in', n=n, extra_topic=False)
+    replay_bag(bag, tmp_path / 'out', tracker=BlobTracker(), progress=False)
+    diagnostics = read_out(tmp_path / 'out')['/diagnostics']
+    times = [t for t, _ in diagnostics]
+    assert len(times) == len(set(times))
+    assert all(msg.status[0].level == 0 for _, msg in diagnostics), [
+        msg.status[0].message for _, msg in diagnostics]

@@ -117,3 +117,46 @@ def test_shipped_samples_offer_a_realsense_recordings_qos(kind):
         for conn in reader.connections:
             (qos,) = conn.ext.offered_qos_profiles
             assert qos.reliability.name == 'RELIABLE' and qos.durability.name == 'VOLATILE'
+
+
+@pytest.mark.parametrize('kind', ['click', 'zoom', 'wave'])
+def test_shipped_samples_are_plain_mcap_any_reader_decodes(kind):
+    # Chunk-compressed like `ros2 bag record -s mcap` with a zstd preset: a reader that knows
+    # only MCAP (Foxglove, a bare-file rosbags AnyReader) decodes the images as they are. With
+    # rosbag2's per-message compression, each payload would be a zstd frame instead.
+    from pathlib import Path
+
+    from rosbags.highlevel import AnyReader
+    from ruamel.yaml import YAML
+
+    meta = YAML(typ='safe').load((SAMPLES / kind / 'metadata.yaml').read_text())
+    info = meta['rosbag2_bagfile_information']
+    assert info['compression_mode'] == '' and info['compression_format'] == ''
+    mcap = Path(SAMPLES / kind / f'{kind}.mcap')
+    assert mcap.read_bytes()[:8] == b'\x89MCAP0\r\n'
+    with AnyReader([mcap]) as reader:
+        images = [c for c in reader.connections if c.msgtype == 'sensor_msgs/msg/Image']
+        connection, _, raw = next(reader.messages(connections=images))
+        image = reader.deserialize(raw, connection.msgtype)
+    assert image.encoding == '16UC1' and image.width == 320 and image.height == 240
+
+
+def test_an_interrupted_sample_export_leaves_no_half_bag(tmp_path, monkeypatch):
+    from ihpe_ros.synth import bag_export
+
+    calls = []
+
+    def interrupted(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return original(*args, **kwargs)
+
+    original = bag_export._write_camera_messages
+    monkeypatch.setattr(bag_export, '_write_camera_messages', interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        bag_export.write_sequence_bag(tmp_path, 'click', 'click', 1, seconds=0.2)
+    assert not (tmp_path / 'click').exists()
+    monkeypatch.setattr(bag_export, '_write_camera_messages', original)
+    assert (bag_export.write_sequence_bag(tmp_path, 'click', 'click', 1, seconds=0.2)
+            / 'metadata.yaml').is_file()

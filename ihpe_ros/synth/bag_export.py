@@ -16,6 +16,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import shutil
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -87,7 +88,9 @@ def write_sequence_bag(out_dir: Path, name: str, kind: str, seed: int, storage: 
     seed : int
     storage : {'mcap', 'sqlite3'}
     compression : bool
-        zstd per-message compression.
+        zstd compression: of the storage's chunks for mcap (what ``ros2 bag record`` with an mcap
+        zstd preset writes, readable by Foxglove and any MCAP reader), of each message for
+        sqlite3.
     intrinsics : Intrinsics
     fps, seconds : float
     subject : int
@@ -132,7 +135,12 @@ def write_sequence_bag(out_dir: Path, name: str, kind: str, seed: int, storage: 
                                        frame.depth_mm, stamp_ns)
                 rows.append(_groundtruth_row(stamp_ns, frame))
     except OSError as err:
+        shutil.rmtree(bag_dir, ignore_errors=True)
         raise BagError(f'could not write bag {str(bag_dir)!r}: {err}') from err
+    except BaseException:
+        # (Interrupted or failed: no half bag that would block the next export.)
+        shutil.rmtree(bag_dir, ignore_errors=True)
+        raise
     _write_groundtruth_csv(out_dir / f'{name}.groundtruth.csv', rows)
     script = _script_record(kind, seed, fps, seconds, len(frames), subject, intrinsics,
                             _stamped_phases(events, fps, period_ns))
@@ -251,18 +259,20 @@ def _bag_writer(bag_dir: Path, plugin, compression: bool):
     bag_dir : Path
     plugin : rosbags.rosbag2.StoragePlugin
     compression : bool
-        zstd compression of each message.
+        zstd: mcap chunks, or each message of a sqlite3 bag.
 
     Returns
     -------
     rosbags.rosbag2.Writer
         To be opened as a context manager.
     """
-    from rosbags.rosbag2 import CompressionFormat, CompressionMode, Writer
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 
     writer = Writer(bag_dir, version=9, storage_plugin=plugin)
     if compression:
-        writer.set_compression(CompressionMode.MESSAGE, CompressionFormat.ZSTD)
+        mode = (CompressionMode.STORAGE if plugin == StoragePlugin.MCAP
+                else CompressionMode.MESSAGE)
+        writer.set_compression(mode, CompressionFormat.ZSTD)
     return writer
 
 

@@ -1,6 +1,6 @@
 rosbag2_bagfile_information:
-  compression_format: zstd
-  compression_mode: message
+  compression_format: ''
+  compression_mode: ''
   custom_data: null
   duration:
     nanoseconds: 3466666632
