@@ -197,7 +197,7 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
                gestures: bool = False, depth_topic: str | None = None,
                info_topic: str | None = None, overlay_dir: str | Path | None = None,
                storage: str = 'mcap', progress: bool = True, config: Any = None,
-               diagnostics_period_s: float = 1.0) -> ReplaySummary:
+               diagnostics_period_s: float = 1.0, gesture_config: Any = None) -> ReplaySummary:
     """Replay ``bag`` through the tracker and write the outputs to the new bag ``output``.
 
     Parameters
@@ -220,6 +220,8 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
     config : NodeConfig, optional
     diagnostics_period_s : float
         Bag-time interval between ``/diagnostics`` messages.
+    gesture_config : GestureConfig, optional
+        The gesture detector's thresholds (default: the gestures node's defaults).
 
     Returns
     -------
@@ -246,7 +248,7 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
         core.ensure_tracker()
         if info is not None:
             _prime_camera_info(source, info, core)
-        detector = GestureDetector() if gestures else None
+        detector = GestureDetector(gesture_config) if gestures else None
         summary.setup_s = time.perf_counter() - start
         overlays = _Overlays(Path(overlay_dir)) if overlay_dir is not None else None
         total = source.message_count(depth)

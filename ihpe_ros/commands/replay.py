@@ -29,19 +29,52 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='also write /hand/debug_image (bgr8 overlay) to the output bag')
     parser.add_argument('--smoothing', action='store_true',
                         help='smooth the joints with a One Euro filter')
+    parser.add_argument('--params-file', metavar='YAML', default=None,
+                        help="the nodes' ROS 2 parameter file (e.g. config/tracker.yaml): its "
+                             'hand_tracker and hand_gestures settings, as a live node would '
+                             'run (the options above override it)')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
+
+
+def _configs(args: argparse.Namespace) -> tuple:
+    """``(NodeConfig, GestureConfig, diagnostics period s)`` of ``--params-file`` (defaults
+    without one) with the command's options over it."""
+    from dataclasses import replace
+
+    from ihpe_ros.errors import IhpeError
+    from ihpe_ros.ros.gestures import GestureConfig
+    from ihpe_ros.ros.node_core import NodeConfig
+
+    tracker: dict = {}
+    gestures: dict = {}
+    if args.params_file:
+        from ihpe_ros.ros.gestures_node import GESTURE_PARAMETERS
+        from ihpe_ros.ros.params_file import node_parameters, read_params_file
+        from ihpe_ros.ros.tracker_node import PARAMETERS
+
+        data = read_params_file(args.params_file)
+        tracker = node_parameters(data, 'hand_tracker', PARAMETERS, args.params_file)
+        gestures = node_parameters(data, 'hand_gestures', GESTURE_PARAMETERS, args.params_file)
+    try:
+        config = NodeConfig.from_parameters(tracker)
+        gesture_config = GestureConfig(**gestures)
+    except (TypeError, ValueError) as err:
+        raise IhpeError(f'{args.params_file}: {err}') from err
+    config = replace(config, publish_debug_image=args.debug_image or config.publish_debug_image,
+                     smoothing=args.smoothing or config.smoothing,
+                     model_dir=args.model_dir or config.model_dir)
+    return config, gesture_config, float(tracker.get('diagnostics_period', 1.0))
 
 
 def run(args: argparse.Namespace) -> int:
     from ihpe_ros.replay import replay_bag
-    from ihpe_ros.ros.node_core import NodeConfig
 
-    config = NodeConfig(publish_debug_image=args.debug_image, smoothing=args.smoothing,
-                           model_dir=args.model_dir)
+    config, gesture_config, period_s = _configs(args)
     summary = replay_bag(args.bag, args.output, gestures=args.gestures,
                          depth_topic=args.depth_topic, info_topic=args.info_topic,
                          overlay_dir=args.overlay, storage=args.storage,
-                         progress=not args.no_progress, config=config)
+                         progress=not args.no_progress, config=config,
+                         gesture_config=gesture_config, diagnostics_period_s=period_s)
     print(summary.text())
     if summary.interrupted:
         print('ihpe-ros replay: interrupted; the output bag holds the frames replayed so far',

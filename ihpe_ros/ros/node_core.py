@@ -22,6 +22,7 @@ messages described in :mod:`ihpe_ros.ros.messages`.
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 from collections import Counter
@@ -85,6 +86,15 @@ class NodeConfig:
     vote_radius_mm: float = 10.0
     max_width: int = 400
     min_focal_px: float = 120.0
+
+    @classmethod
+    def from_parameters(cls, values: dict[str, Any], base: NodeConfig | None = None
+                        ) -> NodeConfig:
+        """The config with the node's parameters ``values`` (name -> value; names that are
+        not fields, such as ``queue_depth``, are the node's own and left out) over ``base``."""
+        fields = {f.name for f in dataclasses.fields(cls)}
+        given = {name: value for name, value in values.items() if name in fields}
+        return dataclasses.replace(base or cls(), **given)
 
     def __post_init__(self) -> None:
         if not self.min_depth_m < self.max_depth_m:
