@@ -23,6 +23,7 @@
     max_width: 400               # read-only; 0..4096 columns, wider images decimated (0: never)
     min_focal_px: 120.0          # read-only; px, 0..2000, decimate no further than this focal length
     model_dir: ''                # read-only; '' = models shipped with the package
+    depth_unit_mm: 1.0           # read-only; mm per 16UC1 unit: 1 (D400), 0.125 (SR30x), 0.25 (L515)
 /**/hand_gestures:
   ros__parameters:
     press_mm: 25.0               # 5..200

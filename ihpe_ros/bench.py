@@ -85,9 +85,18 @@ def summarise(values_ms: list[float] | np.ndarray) -> dict[str, float]:
             'mean_ms': float(v.mean()), 'n': int(v.size)}
 
 
-def _peak_rss_mb(who: int = resource.RUSAGE_SELF) -> float:
-    """Peak resident set size, MB (``ru_maxrss`` is kB on Linux, bytes on macOS)."""
-    peak = resource.getrusage(who).ru_maxrss
+def _peak_rss_mb() -> float:
+    """This process's peak resident set size, MiB: ``VmHWM`` where /proc has it
+    (``ru_maxrss`` survives exec, so it may be a parent's), else ``ru_maxrss`` (kB on Linux,
+    bytes on macOS)."""
+    try:
+        with open('/proc/self/status', encoding='ascii') as status:
+            for line in status:
+                if line.startswith('VmHWM:'):
+                    return int(line.split()[1]) / 1024.0
+    except (OSError, ValueError, IndexError):
+        pass
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return peak / (1024.0 * 1024.0) if sys.platform == 'darwin' else peak / 1024.0
 
 
@@ -145,8 +154,10 @@ def time_tracker(tracker: Any, frames: list, factory: Any, warmup: int = 3,
     dict
         ``stages`` (stage -> :func:`summarise` dict), ``fps`` (1000 / median end to end),
         ``throughput_fps`` (frames / summed end-to-end time), ``hands`` (frames with a hand),
-        ``results`` (list of TrackResult, frame order), and with ``repeats > 1`` ``best_of``
-        (:func:`summarise` of the per-frame best end-to-end time, plus ``repeats`` and ``fps``).
+        ``results`` (list of TrackResult, frame order), ``all_passes`` (:func:`summarise` of
+        every pass's end-to-end frame times, plus ``repeats`` and ``fps``), and with
+        ``repeats > 1`` ``best_of`` (:func:`summarise` of the per-frame best end-to-end time,
+        plus ``repeats`` and ``fps``).
     """
     from ihpe_ros.ros import messages as msgs
     from ihpe_ros.ros.image_codec import decode_depth
@@ -182,6 +193,7 @@ def time_tracker(tracker: Any, frames: list, factory: Any, warmup: int = 3,
         'hands': int(sum(r.hand for r in results)),
         'results': results,
     }
+    pooled = list(times['end_to_end'])
     if repeats > 1:
         best = np.asarray(times['end_to_end'], np.float64)
         for _ in range(repeats - 1):
@@ -189,10 +201,16 @@ def time_tracker(tracker: Any, frames: list, factory: Any, warmup: int = 3,
                 t0 = time.perf_counter()
                 result = tracker.track_mm(decode_depth(image), frame.intrinsics)
                 _output_messages(msgs, factory, image, result)
-                best[k] = min(best[k], (time.perf_counter() - t0) * 1e3)
+                took = (time.perf_counter() - t0) * 1e3
+                pooled.append(took)
+                best[k] = min(best[k], took)
         out['best_of'] = {**summarise(best), 'repeats': int(repeats)}
         out['best_of']['fps'] = (1000.0 / out['best_of']['median_ms']
                                  if out['best_of']['median_ms'] > 0 else math.nan)
+    # Every pass's frame times as samples of one distribution: a p99 over repeats x frames.
+    out['all_passes'] = {**summarise(pooled), 'repeats': int(max(repeats, 1))}
+    out['all_passes']['fps'] = (1000.0 / out['all_passes']['median_ms']
+                                if out['all_passes']['median_ms'] > 0 else math.nan)
     return out
 
 
@@ -340,7 +358,7 @@ def compare_sklearn(tracker: Any, frames: list, large_batch: int = 4096) -> dict
     for xs, forest, sk in zip(stage_x + [voting_x], forests, sk_models):
         if not xs:
             continue
-        for X in xs[:5]:
+        for X in xs:
             max_diff = max(max_diff, float(np.max(np.abs(forest.predict(X) - _sk_predict(sk, X)))))
         per_frame_ours += sum(_best_of(lambda X=X: forest.predict(X)) for X in xs) / n_frames
         per_frame_sk += sum(_best_of(lambda X=X: _sk_predict(sk, X)) for X in xs) / n_frames
@@ -388,9 +406,10 @@ def compare_peer(frames: list, results: list, gate_mm: float = 40.0) -> dict:
         match_tips_to_truth,
     )
     from ihpe_ros.joints import FINGERTIPS
+    from ihpe_ros.segmentation import segment_hand
 
     tips = np.asarray(FINGERTIPS, dtype=np.intp)
-    named, nearest, peer_ms = [], [], []
+    named, nearest, peer_ms, hull_ms = [], [], [], []
     scored: dict[str, dict[str, list]] = {m: {'errors': [], 'reported': [], 'false': []}
                                           for m in ('tracker', 'peer')}
     for frame, result in zip(frames, results):
@@ -399,9 +418,15 @@ def compare_peer(frames: list, results: list, gate_mm: float = 40.0) -> dict:
         truth = np.asarray(frame.joints_mm, dtype=np.float64)[tips]
         wanted = np.asarray(frame.stretched, dtype=bool)
         # Frames without a stretched finger count too: every tip reported there is false.
+        # The peer's speed on its own: a mask (the same segmentation as the tracker's), then
+        # the hull; it is scored on the tracker's own mask, the same pixels.
         t0 = time.perf_counter()
+        segment_hand(np.asarray(frame.depth_mm, np.float32), frame.intrinsics)
+        t1 = time.perf_counter()
         found = convex_hull_fingertips(result.mask, frame.depth_mm, frame.intrinsics)
-        peer_ms.append((time.perf_counter() - t0) * 1e3)
+        t2 = time.perf_counter()
+        peer_ms.append((t2 - t0) * 1e3)
+        hull_ms.append((t2 - t1) * 1e3)
         ours = np.asarray(result.joints_mm, np.float64)[tips]
         named.extend(np.linalg.norm(ours[wanted] - truth[wanted], axis=1))
         nearest.extend(match_tips_to_truth(found, truth[wanted]))
@@ -411,7 +436,8 @@ def compare_peer(frames: list, results: list, gate_mm: float = 40.0) -> dict:
             scored[method]['errors'].extend(match.errors_mm)
             scored[method]['reported'].append(len(tips_mm))
             scored[method]['false'].append(match.false_tips)
-    out: dict = {'tips': len(named), 'gate_mm': gate_mm, 'peer_ms': summarise(peer_ms)}
+    out: dict = {'tips': len(named), 'gate_mm': gate_mm, 'peer_ms': summarise(peer_ms),
+                 'peer_hull_ms': summarise(hull_ms)}
     for method, acc in scored.items():
         errors = np.asarray(acc['errors'], np.float64)
         paired = errors[np.isfinite(errors)]
@@ -452,9 +478,13 @@ class ErrorRecordingTracker:
             raise
 
 
+from ihpe_ros.bench import limit_threads
+
 config = TrackerConfig(cascade_starts=int(sys.argv[4]))
-tracker = ErrorRecordingTracker(HandTracker(sys.argv[3], config=config))
-s = replay_bag(sys.argv[1], sys.argv[2], progress=False, tracker=tracker)
+with limit_threads(int(sys.argv[5])):    # OpenCV ignores the environment variables
+    hand_tracker = HandTracker(sys.argv[3], config=config)
+    tracker = ErrorRecordingTracker(hand_tracker)
+    s = replay_bag(sys.argv[1], sys.argv[2], progress=False, tracker=tracker)
 import resource
 kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 try:  # ru_maxrss survives exec (it would count the parent); VmHWM is this process's own
@@ -463,7 +493,7 @@ try:  # ru_maxrss survives exec (it would count the parent); VmHWM is this proce
 except (OSError, IndexError, ValueError):
     pass
 print(json.dumps({"frames": s.frames, "hands": s.hands, "wall_s": s.wall_s,
-                  "setup_s": s.setup_s, "maxrss_kb": kb,
+                  "setup_s": s.setup_s, "maxrss_kb": kb, "load_s": hand_tracker.model_load_s,
                   "rejected": dict(s.rejected), "first_error": tracker.first_error,
                   "cascade_starts": config.cascade_starts}))
 '''
@@ -489,7 +519,7 @@ def bench_replay(model_dir: Path, seed: int, seconds: float, workdir: Path,
     env['PYTHONPATH'] = root + (os.pathsep + env['PYTHONPATH'] if env.get('PYTHONPATH') else '')
     proc = subprocess.run([sys.executable, '-c', _REPLAY_CHILD, str(bag),
                            str(workdir / 'bench_click_out'), str(model_dir),
-                           str(int(cascade_starts))],
+                           str(int(cascade_starts)), str(int(threads))],
                           capture_output=True, text=True, env=env, check=False)
     if proc.returncode != 0:
         return {'error': (proc.stderr.strip().splitlines() or ['replay failed'])[-1],
@@ -497,7 +527,7 @@ def bench_replay(model_dir: Path, seed: int, seconds: float, workdir: Path,
     child = json.loads(proc.stdout.strip().splitlines()[-1])
     loop_s = child['wall_s'] - child['setup_s']
     return {'frames': child['frames'], 'hands': child['hands'], 'wall_s': child['wall_s'],
-            'setup_s': child['setup_s'],
+            'setup_s': child['setup_s'], 'model_load_s': child['load_s'],
             'fps': child['frames'] / loop_s if loop_s > 0 else math.nan,
             'fps_wall': child['frames'] / child['wall_s'] if child['wall_s'] > 0 else math.nan,
             'peak_rss_mb': child['maxrss_kb'] / 1024.0, 'rejected': child['rejected'],
@@ -556,7 +586,7 @@ def run_bench(model_dir: str | Path | None = None, frames: int = 150, seed: int 
         timed, frames_320, results_320 = _time_resolutions(tracker, RosbagsFactory(), frames,
                                                            seed, repeats, say)
         report.update(timed)
-        report['bench_process_rss_mb_after_tracking'] = _peak_rss_mb()
+        report['bench_process_peak_rss_mb_after_tracking'] = _peak_rss_mb()
         report.update(_peer_figures(frames_320, results_320, say))
         if sklearn:
             report.update(_sklearn_figures(tracker, frames_320, say))
@@ -612,8 +642,10 @@ def _load_tracker(model_dir: Path, config: Any, loads: int = 3) -> tuple[Any, di
     -------
     tracker : HandTracker
     figures : dict
-        ``model_load_s`` (median load, s), ``model_load_first_s`` (the first load, s) and
-        ``model_bytes`` (size of the model folder's files, bytes).
+        ``model_load_first_s`` (the first load in this process, s; also ``model_load_s``
+        until the replay child's fresh-process load replaces it), ``model_load_warm_s`` (the
+        median of the ``loads``, s) and ``model_bytes`` (size of the model folder's files,
+        bytes).
     """
     from ihpe_ros.tracker import HandTracker
 
@@ -622,8 +654,10 @@ def _load_tracker(model_dir: Path, config: Any, loads: int = 3) -> tuple[Any, di
         t0 = time.perf_counter()
         tracker = HandTracker(model_dir, config=config)
         load_s.append(time.perf_counter() - t0)
-    return tracker, {'model_load_s': float(np.median(load_s)),
+    # (model_load_s: replaced by the replay child's load, in a fresh process, when it runs.)
+    return tracker, {'model_load_s': float(load_s[0]),
                      'model_load_first_s': float(load_s[0]),
+                     'model_load_warm_s': float(np.median(load_s)),
                      'model_bytes': _model_bytes(model_dir)}
 
 
@@ -678,12 +712,17 @@ def _headline_times(res: str, timed: dict) -> dict[str, float]:
     Returns
     -------
     dict
-        ``fps_<res>``, ``p99_ms_<res>``, ``median_ms_<res>`` (first pass, end to end) and,
-        when ``timed`` has ``best_of``, ``fps_<res>_best_of`` and ``p99_ms_<res>_best_of``.
+        ``fps_<res>`` (1000 / median), ``p99_ms_<res>``, ``median_ms_<res>`` over every pass's
+        end-to-end frame times (``samples_<res>`` of them), the first pass's
+        ``fps_<res>_first_pass`` and ``p99_ms_<res>_first_pass``, and, when ``timed`` has
+        ``best_of``, ``fps_<res>_best_of`` and ``p99_ms_<res>_best_of`` (of each frame's
+        fastest pass: no latency percentile, the cost without the host's interruptions).
     """
     end_to_end = timed['stages']['end_to_end']
-    out = {f'fps_{res}': timed['fps'], f'p99_ms_{res}': end_to_end['p99_ms'],
-           f'median_ms_{res}': end_to_end['median_ms']}
+    pooled = timed['all_passes']
+    out = {f'fps_{res}': pooled['fps'], f'p99_ms_{res}': pooled['p99_ms'],
+           f'median_ms_{res}': pooled['median_ms'], f'samples_{res}': pooled['n'],
+           f'fps_{res}_first_pass': timed['fps'], f'p99_ms_{res}_first_pass': end_to_end['p99_ms']}
     if 'best_of' in timed:
         out[f'fps_{res}_best_of'] = timed['best_of']['fps']
         out[f'p99_ms_{res}_best_of'] = timed['best_of']['p99_ms']
@@ -747,9 +786,13 @@ def _replay_figures(model_dir: Path, seed: int, replay_seconds: float, threads: 
     with tempfile.TemporaryDirectory(prefix='ihpe_bench_') as tmp:
         replay = bench_replay(model_dir, seed, replay_seconds, Path(tmp), threads,
                               cascade_starts)
-    return {'replay': replay, 'replay_fps': replay['fps'],
-            'replay_fps_wall': replay.get('fps_wall', math.nan),
-            'peak_rss_mb': replay['peak_rss_mb']}
+    figures = {'replay': replay, 'replay_fps': replay['fps'],
+               'replay_fps_wall': replay.get('fps_wall', math.nan),
+               'peak_rss_mb': replay['peak_rss_mb']}
+    if math.isfinite(replay.get('model_load_s', math.nan)):
+        # The node's case: one load in a fresh process.
+        figures['model_load_s'] = replay['model_load_s']
+    return figures
 
 
 # ---------------------------------------------------------------------------------- report
@@ -789,7 +832,7 @@ def _stage_table_lines(report: dict) -> list[str]:
     """A blank line, then per stage the median, p90 and p99 (ms) at each resolution."""
     res = report['resolutions']
     head = f"{'stage':<18}" + ''.join(f"{r + ' med':>13}{'p90':>8}{'p99':>8}" for r in res)
-    lines = ['', head + '   (ms)', '-' * len(head)]
+    lines = ['', head + '   (ms, first pass)', '-' * len(head)]
     for stage in STAGES:
         row = f'{stage:<18}'
         for r in res:
@@ -805,22 +848,29 @@ def _speed_lines(report: dict) -> list[str]:
     res = report['resolutions']
     lines = ['']
     for r in res:
-        lines.append(f"{r}: {_fmt(res[r]['fps'], '.1f')} frames/s (1000 / median end to end), "
-                     f"{_fmt(res[r]['throughput_fps'], '.1f')} frames/s throughput, hands found "
+        pooled = res[r]['all_passes']
+        lines.append(f"{r}: {_fmt(pooled['fps'], '.1f')} frames/s (1000 / median end to end over "
+                     f"{pooled['repeats']} passes, {pooled['n']} frame times; p99 "
+                     f"{_fmt(pooled['p99_ms'], '.2f')} ms), hands found "
                      f"{res[r]['hands']}/{report['frames']}")
+        lines.append(f"  first pass: {_fmt(res[r]['fps'], '.1f')} frames/s (1000 / median), "
+                     f"{_fmt(res[r]['throughput_fps'], '.1f')} frames/s throughput, p99 "
+                     f"{_fmt(res[r]['stages']['end_to_end']['p99_ms'], '.2f')} ms")
         best = res[r].get('best_of')
         if best:
-            lines.append(f"  each frame's best of {best['repeats']} passes (without the host's "
-                         f"interruptions): median {_fmt(best['median_ms'], '.2f')} ms = "
-                         f"{_fmt(best['fps'], '.1f')} frames/s, p99 "
-                         f"{_fmt(best['p99_ms'], '.2f')} ms")
+            lines.append(f"  each frame's best of {best['repeats']} passes (the cost without the "
+                         f"host's interruptions): median {_fmt(best['median_ms'], '.2f')} ms = "
+                         f"{_fmt(best['fps'], '.1f')} frames/s")
     return lines
 
 
 def _model_lines(report: dict) -> list[str]:
     """The models' load time (median and first, s) and the size of their files (MB)."""
-    return [f"model load {_fmt(report['model_load_s'], '.3f')} s (first "
-            f"{_fmt(report['model_load_first_s'], '.3f')} s), model files "
+    fresh = 'model_load_s' in report.get('replay', {})
+    where = "in a fresh process, the replay child's" if fresh else 'the first in this process'
+    return [f"model load {_fmt(report['model_load_s'], '.3f')} s ({where}; in this process "
+            f"first {_fmt(report['model_load_first_s'], '.3f')} s, median of reloads "
+            f"{_fmt(report.get('model_load_warm_s'), '.3f')} s), model files "
             f"{report['model_bytes'] / 1e6:.2f} MB"]
 
 
@@ -856,7 +906,8 @@ def _peer_lines(report: dict) -> list[str]:
         f"{_fmt(p['tracker_named_mean_mm'], '.1f')} mm (median "
         f"{_fmt(p['tracker_named_median_mm'], '.1f')}); peer nearest tip without pairing: mean "
         f"{_fmt(p['peer_nearest_mean_mm'], '.1f')} mm; peer "
-        f"{_fmt(p['peer_ms']['median_ms'], '.2f')} ms per frame")
+        f"{_fmt(p['peer_ms']['median_ms'], '.2f')} ms per frame with its segmentation "
+        f"({_fmt(p['peer_hull_ms']['median_ms'], '.2f')} ms given the mask)")
     return lines
 
 

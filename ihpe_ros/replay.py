@@ -249,7 +249,6 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
         if info is not None:
             _prime_camera_info(source, info, core)
         detector = GestureDetector(gesture_config) if gestures else None
-        summary.setup_s = time.perf_counter() - start
         overlays = _Overlays(Path(overlay_dir)) if overlay_dir is not None else None
         total = source.message_count(depth)
         writer = SafeWriter(output, storage=storage, typestore=factory.typestore)
@@ -258,6 +257,8 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
         try:
             with writer, _progress_bar(total, progress) as bar:
                 _add_output_topics(writer, core.config.publish_debug_image, gestures)
+                # The setup: opening the bag, the models, the output bag and its serialisers.
+                summary.setup_s = time.perf_counter() - start
                 try:
                     main_pass.run(bar)
                 except KeyboardInterrupt:

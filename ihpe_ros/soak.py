@@ -258,10 +258,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--json', action='store_true', help='print the figures as JSON')
     parser.add_argument('--quiet', action='store_true', help='no progress lines')
     args = parser.parse_args(argv)
+    from ihpe_ros.bench import limit_threads
     from ihpe_ros.errors import IhpeError
     try:
-        result = soak(args.frames, args.models, pool=args.pool, warmup=args.warmup,
-                      seed=args.seed, progress=not args.quiet)
+        with limit_threads(1):      # one core, as the bench and the node's figures
+            result = soak(args.frames, args.models, pool=args.pool, warmup=args.warmup,
+                          seed=args.seed, progress=not args.quiet)
     except (IhpeError, ValueError) as err:
         print(f'ihpe_ros.soak: {err}', file=sys.stderr)
         return 2

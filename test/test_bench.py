@@ -154,3 +154,48 @@ def test_a_failed_replay_reports_the_last_line_of_its_error(tmp_path):
     result = bench_replay(tmp_path / 'no_models', seed=1, seconds=0.1, workdir=tmp_path)
     assert result['error'].startswith('ihpe_ros.errors.ModelFileError: model folder')
     assert math.isnan(result['fps']) and math.isnan(result['peak_rss_mb'])
+
+
+def test_headline_times_pool_every_pass_and_say_how_many(report):
+    # The p99 of 150 frames rests on two of them; the headline pools the three passes.
+    for res in ('320x240', '640x480'):
+        pooled = report['resolutions'][res]['all_passes']
+        assert pooled['repeats'] == 3 and pooled['n'] == 9 == report[f'samples_{res}']
+        assert report[f'p99_ms_{res}'] == pooled['p99_ms']
+        assert report[f'fps_{res}'] == pytest.approx(1000.0 / pooled['median_ms'])
+        first = report['resolutions'][res]['stages']['end_to_end']
+        assert report[f'p99_ms_{res}_first_pass'] == first['p99_ms']
+        # The pooled times hold the first pass's and the best passes' alike.
+        best = report['resolutions'][res]['best_of']
+        assert best['median_ms'] <= pooled['p99_ms'] + 1e-9
+
+
+def test_model_load_is_a_fresh_process_and_the_peer_pays_its_segmentation(report):
+    # The node loads its models once, in a new process: the headline is the replay child's.
+    assert report['model_load_s'] == report['replay']['model_load_s']
+    assert report['model_load_warm_s'] > 0 and report['model_load_first_s'] > 0
+    # The peer's speed on its own includes making its mask.
+    peer = report['peer']
+    assert peer['peer_ms']['median_ms'] > peer['peer_hull_ms']['median_ms'] > 0
+    assert 'with its segmentation' in format_report(report)
+
+
+def test_the_replay_child_runs_on_the_threads_it_is_given(tmp_path, tiny_models_dir,
+                                                          monkeypatch):
+    # OpenCV ignores OMP_NUM_THREADS: the child must pin it itself.
+    import subprocess
+
+    from ihpe_ros import bench
+
+    seen = {}
+    real_run = subprocess.run
+
+    def spy(cmd, **kwargs):
+        seen['cmd'] = cmd
+        return real_run(cmd, **kwargs)
+
+    monkeypatch.setattr(bench.subprocess, 'run', spy)
+    out = bench.bench_replay(tiny_models_dir, 1, 0.2, tmp_path, threads=1)
+    assert out['frames'] == 6
+    script = seen['cmd'][2]
+    assert 'limit_threads(int(sys.argv[5]))' in script and seen['cmd'][-1] == '1'

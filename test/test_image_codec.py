@@ -290,3 +290,15 @@ def test_property_decode_never_misbehaves(height, width, encoding, big, pad, ext
     assert encoding in DEPTH_ENCODINGS
     assert depth.shape == (height, width) and depth.dtype == np.float32
     assert np.isfinite(depth).all() and (depth >= 0).all()
+
+
+def test_integer_depth_in_another_unit_is_scaled_to_mm_and_metres_are_not():
+    # An SR305's driver sends 16UC1 in 1/8 mm: 3600 units are 450 mm.
+    from ihpe_ros.ros.image_codec import decode_depth, encode_depth
+
+    mm = np.full((4, 5), 450.0, np.float32)
+    sr305 = SimpleNamespace(**encode_depth(mm * 8, '16UC1'))
+    np.testing.assert_allclose(decode_depth(sr305, integer_unit_mm=0.125), mm)
+    np.testing.assert_allclose(decode_depth(sr305), mm * 8)
+    metres = SimpleNamespace(**encode_depth(mm, '32FC1'))
+    np.testing.assert_allclose(decode_depth(metres, integer_unit_mm=0.125), mm, rtol=1e-6)

@@ -221,3 +221,36 @@ def test_diagnostics_are_named_after_the_node(namespace, name):
     kwargs = {} if namespace is None else {'namespace': namespace}
     node = tracker_node.TrackerNode(tracker=BlobTracker(), factory=F, **kwargs)
     assert node.core.diagnostics(0).status[0].name == name
+
+
+def test_a_depth_unit_parameter_scales_integer_depth_before_tracking():
+    # The node tracks an SR305's 1/8-mm 16UC1 depth as millimetres with depth_unit_mm 0.125.
+    seen = []
+
+    class Recording(BlobTracker):
+        def track_mm(self, depth_mm, intrinsics):
+            seen.append(float(np.max(depth_mm)))
+            return super().track_mm(depth_mm, intrinsics)
+
+    from rclpy.parameter import Parameter
+
+    node = tracker_node.TrackerNode(tracker=Recording(), factory=F,
+                                    parameter_overrides=[Parameter('depth_unit_mm', value=0.125)])
+    assert node.core.config.depth_unit_mm == 0.125
+    node.info_sub.callback(info())
+    node.image_sub.callback(image(disk() * 8))
+    node.work.callback()
+    assert seen and seen[0] == pytest.approx(float(np.max(disk())))
+
+
+def test_gestures_main_turns_a_wrong_parameter_type_into_one_line(monkeypatch, capsys):
+    from rclpy.parameter import Parameter
+
+    from ihpe_ros.ros import gestures_node
+
+    node_class = gestures_node.GesturesNode
+    monkeypatch.setattr(gestures_node, 'GesturesNode', lambda: node_class(
+        factory=F, parameter_overrides=[Parameter('press_mm', value=30)]))
+    assert gestures_node.main([]) == 1
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and 'ihpe_ros gestures: error' in err

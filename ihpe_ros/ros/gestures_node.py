@@ -135,7 +135,8 @@ def main(args: list[str] | None = None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ValueError as err:       # parameters that disagree (press_mm >= release_mm): one line
+    except Exception as err:  # noqa: BLE001 - start-up errors (a parameter of the wrong type,
+        # out of its range, or two that disagree): one line
         print(f'ihpe_ros gestures: error: bad parameters: {err}', file=sys.stderr)
         return 1
     finally:

@@ -180,13 +180,17 @@ def _int_field(msg: object, name: str) -> int:
     return int(value)
 
 
-def decode_depth(msg: object) -> np.ndarray:
+def decode_depth(msg: object, integer_unit_mm: float = 1.0) -> np.ndarray:
     """Decode a depth ``sensor_msgs/Image`` into millimetres.
 
     Parameters
     ----------
     msg : sensor_msgs/Image (rclpy or rosbags) or any object with its fields
         Encoding one of :data:`DEPTH_ENCODINGS`.
+    integer_unit_mm : float
+        Millimetres per unit of an integer encoding (``16UC1``, ``mono16``): 1 as REP 118 says
+        and RealSense D400 cameras send; 0.125 for an SR300/SR305, 0.25 for an L515, whose
+        drivers publish the sensor's own units. Float (metre) encodings are not affected.
 
     Returns
     -------
@@ -226,9 +230,10 @@ def decode_depth(msg: object) -> np.ndarray:
     rows = buf.reshape(height, step)[:, :width * pixel]
     pixels = np.ascontiguousarray(rows).view(dtype).reshape(height, width)
     depth = pixels.astype(np.float32)
-    if enc.mm_per_unit != 1.0:
+    unit = enc.mm_per_unit * (integer_unit_mm if enc.dtype[0] in 'ui' else 1.0)
+    if unit != 1.0:
         with np.errstate(over='ignore', invalid='ignore'):
-            depth *= np.float32(enc.mm_per_unit)
+            depth *= np.float32(unit)
     if depth.dtype.kind == 'f' and enc.dtype.startswith('f'):
         depth[~np.isfinite(depth) | (depth < 0)] = 0.0
     return depth

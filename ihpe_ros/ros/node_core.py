@@ -23,6 +23,7 @@ messages described in :mod:`ihpe_ros.ros.messages`.
 from __future__ import annotations
 
 import dataclasses
+import math
 import threading
 import time
 from collections import Counter
@@ -86,6 +87,7 @@ class NodeConfig:
     vote_radius_mm: float = 10.0
     max_width: int = 400
     min_focal_px: float = 120.0
+    depth_unit_mm: float = 1.0
 
     @classmethod
     def from_parameters(cls, values: dict[str, Any], base: NodeConfig | None = None
@@ -97,6 +99,9 @@ class NodeConfig:
         return dataclasses.replace(base or cls(), **given)
 
     def __post_init__(self) -> None:
+        if not (math.isfinite(self.depth_unit_mm) and self.depth_unit_mm > 0):
+            raise ValueError(f'depth_unit_mm must be a finite number > 0, got '
+                             f'{self.depth_unit_mm!r}')
         if not self.min_depth_m < self.max_depth_m:
             # (Each has its range; a window the wrong way round would find no hand, silently.)
             raise ValueError(f'min_depth_m ({self.min_depth_m!r}) must be below max_depth_m '
@@ -455,7 +460,7 @@ class TrackerCore:
             self._reject('header', f'image without a usable header: {err!r}')
             return None
         try:
-            depth = decode_depth(msg)
+            depth = decode_depth(msg, self.config.depth_unit_mm)
         except ImageDecodeError as err:
             self._reject(getattr(err, 'reason', 'data'), f'rejecting depth image: {err}')
             return None

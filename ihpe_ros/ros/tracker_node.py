@@ -90,6 +90,8 @@ PARAMETERS: dict[str, tuple[Any, str, tuple | None, bool]] = {
                      'f = 211 px stays whole)', (0.0, 2000.0), True),
     'model_dir': ('', 'Tracker model folder; empty: the models shipped with the package',
                   None, True),
+    'depth_unit_mm': (1.0, 'Millimetres per unit of a 16UC1 depth image: 1 (REP 118, RealSense '
+                      'D400); 0.125 for an SR300/SR305, 0.25 for an L515', (0.01, 10.0), True),
 }
 
 
@@ -231,7 +233,8 @@ class TrackerNode(Node):
             learned_naming=bool(values['learned_naming']),
             cascade_starts=int(values['cascade_starts']),
             vote_radius_mm=float(values['vote_radius_mm']),
-            max_width=int(values['max_width']), min_focal_px=float(values['min_focal_px']))
+            max_width=int(values['max_width']), min_focal_px=float(values['min_focal_px']),
+            depth_unit_mm=float(values['depth_unit_mm']))
 
     def _log_rejection(self, reason: str, text: str) -> None:
         """Log a rejection at most once per ``log_throttle`` seconds per reason, with the count
@@ -303,7 +306,7 @@ def main(args: list[str] | None = None) -> int:
     if rclpy is None:
         sys.exit(_missing_ros('tracker'))
     rclpy.init(args=args)
-    node = None
+    node = executor = None
     try:
         node = TrackerNode()
         executor = MultiThreadedExecutor(num_threads=2)
@@ -315,6 +318,8 @@ def main(args: list[str] | None = None) -> int:
         print(f'ihpe_ros tracker: error: {err}', file=sys.stderr)
         return 1
     finally:
+        if executor is not None:
+            executor.shutdown()     # (its threads out of the callbacks before the node goes)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
