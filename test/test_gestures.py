@@ -413,12 +413,18 @@ def test_config_refuses_values_that_would_disable_or_break_a_gesture(change):
         GestureConfig(**change)
 
 
-def test_gestures_node_with_disagreeing_thresholds_stops_with_one_line(monkeypatch, capsys):
+@pytest.mark.parametrize('value, message', [
+    (50.0, 'press_mm < release_mm'),           # two values that disagree
+    (30, 'press_mm'),                          # an int for a float parameter (rclpy refuses it)
+])
+def test_gestures_node_with_bad_start_up_parameters_stops_with_one_line(monkeypatch, capsys,
+                                                                        value, message):
     from rclpy.parameter import Parameter
 
     node_class = gestures_node.GesturesNode
     monkeypatch.setattr(gestures_node, 'GesturesNode', lambda: node_class(
-        factory=F, parameter_overrides=[Parameter('press_mm', value=50.0)]))
+        factory=F, parameter_overrides=[Parameter('press_mm', value=value)]))
     assert gestures_node.main([]) == 1
     err = capsys.readouterr().err
-    assert 'bad parameters' in err and 'press_mm < release_mm' in err and 'Traceback' not in err
+    assert err.count('\n') == 1 and 'bad parameters' in err and message in err
+    assert 'Traceback' not in err

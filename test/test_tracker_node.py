@@ -242,15 +242,3 @@ def test_a_depth_unit_parameter_scales_integer_depth_before_tracking():
     node.work.callback()
     assert seen and seen[0] == pytest.approx(float(np.max(disk())))
 
-
-def test_gestures_main_turns_a_wrong_parameter_type_into_one_line(monkeypatch, capsys):
-    from rclpy.parameter import Parameter
-
-    from ihpe_ros.ros import gestures_node
-
-    node_class = gestures_node.GesturesNode
-    monkeypatch.setattr(gestures_node, 'GesturesNode', lambda: node_class(
-        factory=F, parameter_overrides=[Parameter('press_mm', value=30)]))
-    assert gestures_node.main([]) == 1
-    err = capsys.readouterr().err
-    assert err.count('\n') == 1 and 'ihpe_ros gestures: error' in err

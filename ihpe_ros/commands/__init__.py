@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from typing import Any, Callable
 
 
 def add_synthetic_view_arguments(parser: argparse.ArgumentParser) -> None:
@@ -23,59 +24,35 @@ def add_synthetic_view_arguments(parser: argparse.ArgumentParser) -> None:
                              'cameras, or half of the frames each (default msra)')
 
 
-def positive_int(text: str) -> int:
-    """An argparse type: an integer >= 1 (forest sizes, counts)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected an integer >= 1, got {text!r}') from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f'expected an integer >= 1, got {text!r}')
-    return value
+def _checked(parse: Callable[[str], Any], accept: Callable[[Any], bool], expected: str,
+             name: str, doc: str) -> Callable[[str], Any]:
+    """An argparse type: ``parse`` the text, keep the value if ``accept`` it, else a usage error
+    saying what was ``expected``."""
+    def check(text: str) -> Any:
+        try:
+            value = parse(text)
+        except ValueError:
+            value = None
+        if value is None or not accept(value):
+            raise argparse.ArgumentTypeError(f'expected {expected}, got {text!r}')
+        return value
+
+    check.__name__ = check.__qualname__ = name
+    check.__doc__ = doc
+    return check
 
 
-def nonnegative_int(text: str) -> int:
-    """An argparse type: an integer >= 0 (counts where 0 turns a step off)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected an integer >= 0, got {text!r}') from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f'expected an integer >= 0, got {text!r}')
-    return value
-
-
-def positive_number(text: str) -> float:
-    """An argparse type: a finite number > 0 (strengths, scales)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected a finite number > 0, got {text!r}') from None
-    if not (math.isfinite(value) and value > 0.0):
-        raise argparse.ArgumentTypeError(f'expected a finite number > 0, got {text!r}')
-    return value
-
-
-def seconds(text: str) -> float:
-    """An argparse type: a finite number of seconds >= 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected a finite number >= 0, got {text!r}') from None
-    if not (math.isfinite(value) and value >= 0.0):
-        raise argparse.ArgumentTypeError(f'expected a finite number >= 0, got {text!r}')
-    return value
-
-
-def fraction(text: str) -> float:
-    """An argparse type: a number from 0 to 1."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected a number from 0 to 1, got {text!r}') from None
-    if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f'expected a number from 0 to 1, got {text!r}')
-    return value
+positive_int = _checked(int, lambda v: v >= 1, 'an integer >= 1', 'positive_int',
+                        'An argparse type: an integer >= 1 (forest sizes, counts).')
+nonnegative_int = _checked(int, lambda v: v >= 0, 'an integer >= 0', 'nonnegative_int',
+                           'An argparse type: an integer >= 0 (counts where 0 turns a step off).')
+positive_number = _checked(float, lambda v: math.isfinite(v) and v > 0.0, 'a finite number > 0',
+                           'positive_number',
+                           'An argparse type: a finite number > 0 (strengths, scales).')
+seconds = _checked(float, lambda v: math.isfinite(v) and v >= 0.0, 'a finite number >= 0',
+                   'seconds', 'An argparse type: a finite number of seconds >= 0.')
+fraction = _checked(float, lambda v: 0.0 <= v <= 1.0, 'a number from 0 to 1', 'fraction',
+                    'An argparse type: a number from 0 to 1.')
 
 
 def image_side(text: str) -> int:
