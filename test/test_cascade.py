@@ -330,3 +330,18 @@ def test_train_command_refuses_an_unusable_test_subject_before_training(
                               '--test-subject', subject, '--out', str(tmp_path / 'out')])
     with pytest.raises(IhpeError, match=message):
         train.run(args)
+
+
+@pytest.mark.parametrize('subjects, test, expected', [
+    ('0-2', 'P1', ['0', '2']), ('0-2', '1', ['0', '2']), ('P0,P1', 'p1', ['P0']),
+    ('0-7', '8', [str(i) for i in range(8)]),
+])
+def test_the_held_out_subject_is_left_out_of_training_however_it_is_named(subjects, test,
+                                                                          expected):
+    # '--test-subject P8' with '--subjects 0-8' used to train on subject 8 too (strings compared).
+    import argparse
+
+    from ihpe_ros.commands import train
+
+    args = argparse.Namespace(subjects=subjects, test_subject=test)
+    assert train.training_subjects(args) == expected

@@ -431,3 +431,23 @@ def test_msra_ground_truth_with_stretched_labels_in_some_folders_only_is_refused
         results.load_joints_file(tmp_path / 'msra', 'msra')
     with pytest.raises(results.DatasetFormatError, match=r'stretched\.txt in 2 of 3 gesture'):
         results.load_joints_file(tmp_path / 'msra' / 'P8', 'msra')
+
+
+def test_convert_keeps_frame_names_and_stretched_flags(tmp_path):
+    # Names are how evaluate pairs frames; a convert that drops them pairs by order silently.
+    names = [f'seq/{i:04d}.png' for i in range(4)]
+    rng = np.random.default_rng(2)
+    joints = rng.uniform(-50, 50, (4, 21, 3)) + [0, 0, 500]
+    flags = rng.random((4, 5)) < 0.5
+    results.write_result_file(tmp_path / 'in.csv', joints, MSRA21, names=names, stretched=flags)
+    for to, out in (('result', 'out.csv'), ('uvd', 'out.txt')):
+        assert convert.run(_parse(convert, [str(tmp_path / 'in.csv'), str(tmp_path / out),
+                                            '--format', 'msra', '--to', to])) == 0
+    assert results.read_result_file(tmp_path / 'out.csv')[3] == names
+    assert results.read_uvd_labels_with_names(tmp_path / 'out.txt', 21)[0] == names
+    (tmp_path / 'm').mkdir()
+    joint_txt = str(tmp_path / 'm' / 'joint.txt')
+    assert convert.run(_parse(convert, [str(tmp_path / 'in.csv'), joint_txt, '--format', 'msra',
+                                        '--to', 'msra-joints'])) == 0
+    _, _, back = results.load_joints_file(tmp_path / 'm' / 'joint.txt', 'msra')
+    np.testing.assert_array_equal(back, flags)

@@ -42,12 +42,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
     import numpy as np
 
     from ihpe_ros.commands.evaluate import _intrinsics
     from ihpe_ros.datasets import msra
     from ihpe_ros.datasets.results import (
-        load_joints_file,
+        load_joints_and_names,
         write_result_file,
         write_uvd_labels,
         xyz_to_uvd,
@@ -56,8 +58,8 @@ def run(args: argparse.Namespace) -> int:
     from ihpe_ros.joints import MSRA21, convert_joints, layout_by_name
 
     intrinsics = _intrinsics(args)
-    joints, layout, stretched = load_joints_file(args.input, args.format, intrinsics,
-                                                 args.stretched)
+    joints, layout, stretched, names = load_joints_and_names(args.input, args.format, intrinsics,
+                                                             args.stretched)
     if args.to == 'msra-joints' and args.layout is None:
         args.layout = 'msra'
     if args.layout is not None and args.layout != layout.name:
@@ -65,16 +67,24 @@ def run(args: argparse.Namespace) -> int:
         joints = convert_joints(joints, layout, target)
         layout = target
     if args.to == 'result':
-        write_result_file(args.output, joints, layout, stretched=stretched)
+        write_result_file(args.output, joints, layout, names=names, stretched=stretched)
     else:
         if np.isnan(joints).any():
             raise IhpeError(f'some {layout.name} joints are missing (NaN) in {args.input}; '
                             f'{args.to} files cannot hold them')
         if args.to == 'uvd':
-            write_uvd_labels(args.output, xyz_to_uvd(joints, intrinsics))
+            # (A uvd name column holds names without spaces; other names are left out.)
+            usable = names is not None and all(n and not any(c.isspace() for c in n)
+                                               for n in names)
+            write_uvd_labels(args.output, xyz_to_uvd(joints, intrinsics),
+                             names=names if usable else None)
         else:
             if layout.name != MSRA21.name:
                 raise IhpeError('msra-joints needs the msra layout')
             msra.write_msra_joints(args.output, joints)
+            if stretched is not None:
+                beside = Path(args.output).with_name(msra.STRETCHED_FILE)
+                msra.write_stretched(beside, stretched)
+                print(f'wrote the stretched-finger flags to {beside}')
     print(f'wrote {len(joints)} frames ({layout.name}, {args.to}) to {args.output}')
     return 0

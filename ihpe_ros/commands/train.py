@@ -69,6 +69,22 @@ def parse_subjects(text: str) -> list[str]:
     return list(dict.fromkeys(out))
 
 
+def _subject_id(subject: str) -> int | str:
+    """A subject's number (``'8'``, ``'P8'`` and ``'p8'`` alike), or the text as given."""
+    text = str(subject).strip()
+    text = text[1:] if text[:1] in ('P', 'p') else text
+    return int(text) if text.isdecimal() else text
+
+
+def training_subjects(args: argparse.Namespace) -> list[str]:
+    """``--subjects`` without ``--test-subject`` (however either names it: ``8`` or ``P8``)."""
+    subjects = parse_subjects(args.subjects)
+    test = getattr(args, 'test_subject', None)
+    if test is None:
+        return subjects
+    return [s for s in subjects if _subject_id(s) != _subject_id(test)]
+
+
 def _score_threshold(text: str) -> float:
     """A verifier threshold: a finite number >= 0 (above 1: nothing is added by its score)."""
     value = float(text)
@@ -306,9 +322,7 @@ def _evaluate(model, frames) -> dict:
 def _train_baseline(args) -> int:
     from ihpe_ros.cascade import CascadedHandRegressor
 
-    subjects = parse_subjects(args.subjects)
-    if args.format == 'msra' and args.test_subject is not None:
-        subjects = [s for s in subjects if s != args.test_subject]
+    subjects = training_subjects(args)
     frames, total = _frames(args, subjects, args.frames_per_gesture, args.seed)
     model = CascadedHandRegressor(
         n_trees=args.trees, max_depth=args.max_depth, max_features=args.max_features,
@@ -351,9 +365,7 @@ def _train_voting(args) -> int:
     from ihpe_ros.errors import IhpeError
     from ihpe_ros.voting import VotingForest
 
-    subjects = parse_subjects(args.subjects)
-    if args.test_subject is not None:
-        subjects = [s for s in subjects if s != args.test_subject]
+    subjects = training_subjects(args)
     frames, total = _frames(args, subjects, args.frames_per_gesture, args.seed)
     model = VotingForest(n_trees=args.trees, max_depth=args.max_depth,
                          max_features=args.max_features, min_samples_leaf=args.min_samples_leaf,
@@ -389,9 +401,7 @@ def _train_voting(args) -> int:
 def _labelled_frames(args) -> tuple[list[str], Any]:
     """The training subjects (without ``--test-subject``) and their MSRA-labelled frames, with a
     progress bar."""
-    subjects = parse_subjects(args.subjects)
-    if args.test_subject is not None:
-        subjects = [s for s in subjects if s != args.test_subject]
+    subjects = training_subjects(args)
     frames, total = _frames(args, subjects, args.frames_per_gesture, args.seed)
     return subjects, (f for f in _counted(frames, total, 'frames')
                       if f.joints_mm is not None and f.layout.name == 'msra')
