@@ -100,6 +100,14 @@ class Intrinsics:
         return (f'principal point ({self.cx:g}, {self.cy:g}) lies more than '
                 f'{MAX_PRINCIPAL_POINT_PX} pixels from the image')
 
+    def same_camera(self, other: Intrinsics) -> bool:
+        """Whether ``other`` has this image size and these focal lengths and principal point
+        (to a millionth of a pixel)."""
+        mine = (self.fx, self.fy, self.cx, self.cy)
+        theirs = (other.fx, other.fy, other.cx, other.cy)
+        return ((self.width, self.height) == (other.width, other.height)
+                and all(abs(a - b) <= 1e-6 for a, b in zip(mine, theirs)))
+
     def k_matrix(self) -> np.ndarray:
         """Return the (3, 3) float64 camera matrix."""
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])

@@ -8,9 +8,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ihpe_ros.camera import Intrinsics
+from ihpe_ros.errors import DatasetFormatError
 from ihpe_ros.joints import MSRA21, JointLayout
 
-__all__ = ['LabelledFrame']
+__all__ = ['LabelledFrame', 'check_dataset_camera']
 
 
 @dataclass
@@ -31,7 +32,8 @@ class LabelledFrame:
     stretched : ndarray of shape (5,), bool, or None
         Stretched-out flags per finger (index, middle, ring, little, thumb), where known.
     mask : ndarray of shape (H, W), bool, or None
-        Ground-truth hand mask (synthetic frames only).
+        Ground-truth hand mask (synthetic frames; MSRA15 frames: their valid pixels, the
+        dataset storing the segmented hand).
     subject : str
         Subject id (``'P0'`` … for MSRA15, ``'0'`` … for synthetic data).
     gesture : str
@@ -49,3 +51,18 @@ class LabelledFrame:
     subject: str = ''
     gesture: str = ''
     name: str = ''
+
+
+def check_dataset_camera(frame: LabelledFrame, camera: Intrinsics, dataset: str) -> None:
+    """Raise DatasetFormatError unless ``frame`` was taken through ``camera``.
+
+    The MSRA15, ICVL and NYU layouts keep no camera of their own: their readers take the
+    dataset's, so a frame of another camera would be read back with its joints misplaced.
+    """
+    if not camera.same_camera(frame.intrinsics):
+        k = frame.intrinsics
+        raise DatasetFormatError(
+            f'frame {frame.name!r} was taken through fx={k.fx:g} fy={k.fy:g} cx={k.cx:g} '
+            f'cy={k.cy:g} ({k.width}x{k.height}); the {dataset} layout keeps no camera and its '
+            f'readers assume fx={camera.fx:g} fy={camera.fy:g} cx={camera.cx:g} cy={camera.cy:g} '
+            f'({camera.width}x{camera.height}): render through that camera')

@@ -565,3 +565,53 @@ def test_an_output_path_that_cannot_be_written_is_one_error_line(tmp_path, capsy
     err = capsys.readouterr().err
     assert code == 1 and 'ihpe-ros evaluate: error:' in err and 'adir' in err
     assert 'Traceback' not in err
+
+
+def test_msra_frames_carry_their_hand_mask_so_voting_trains_on_them(tmp_path):
+    # MSRA15 stores the segmented hand: its valid pixels are the mask. Without one, the
+    # README's `train voting --format msra` found 0 training samples.
+    from ihpe_ros.cli import main
+    from ihpe_ros.synth import generate_frames
+
+    with msra.MsraWriter(tmp_path / 'msra') as writer:
+        for frame in generate_frames(['0', '1'], 1, 0, gestures=['1', '5']):
+            writer.write(frame)
+    frames = list(msra.iter_msra(tmp_path / 'msra'))
+    assert all(f.mask is not None and f.mask.any() for f in frames)
+    np.testing.assert_array_equal(frames[0].mask, frames[0].depth_mm > 0)
+    assert main(['train', 'voting', '--format', 'msra', '--data', str(tmp_path / 'msra'),
+                 '--subjects', '0-1', '--trees', '1', '--max-depth', '4', '--candidates', '20',
+                 '--max-features', '10', '--out', str(tmp_path / 'model')]) == 0
+
+
+@pytest.mark.parametrize('writer', ['msra', 'icvl', 'nyu'])
+def test_dataset_writers_refuse_a_frame_of_another_camera(tmp_path, writer):
+    # Their layouts keep no camera: read back through the dataset's, a frame projected with
+    # fx 300 would come back with joints 24 % off the true ones.
+    from dataclasses import replace
+
+    from ihpe_ros.camera import Intrinsics
+    from ihpe_ros.commands.synth import to_icvl_frame
+    from ihpe_ros.synth import generate_frames
+
+    frame = next(generate_frames(['0'], 1, 0, gestures=['5']))
+    other = replace(frame, intrinsics=Intrinsics(300.0, 300.0, 160.0, 120.0, 320, 240))
+    if writer == 'msra':
+        out = msra.MsraWriter(tmp_path)
+    elif writer == 'icvl':
+        out, other = icvl.IcvlWriter(tmp_path), to_icvl_frame(other)
+    else:
+        pytest.importorskip('cv2')
+        out = nyu.NyuWriter(tmp_path)
+        other = replace(other, layout=NYU14, joints_mm=np.zeros((14, 3), np.float32) + 400)
+    with out, pytest.raises(DatasetFormatError, match='keeps no camera'):
+        out.write(other)
+
+
+def test_synth_dataset_formats_refuse_another_camera_before_rendering(tmp_path, capsys):
+    from ihpe_ros.cli import main
+
+    code = main(['synth', '--format', 'icvl', '--out', str(tmp_path / 'o'), '--fx', '300',
+                 '--frames-per-gesture', '1'])
+    assert code != 0 and 'read back through the dataset camera' in capsys.readouterr().err
+    assert not (tmp_path / 'o').exists()

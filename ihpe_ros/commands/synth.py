@@ -278,6 +278,12 @@ def _write_frames(args: argparse.Namespace, subjects: list[int], gestures: list[
     from ihpe_ros.progress import Progress
     from ihpe_ros.synth import generate_frames
     intr = _intrinsics(args, MSRA_INTRINSICS)
+    if args.out and (isinstance(intr, str) or not MSRA_INTRINSICS.same_camera(intr)):
+        from ihpe_ros.errors import IhpeError
+        # (The dataset layouts keep no camera: their readers take the dataset's, MSRA15's.)
+        raise IhpeError(f'--format {args.format} frames are read back through the dataset '
+                        'camera (fx 241.42, 320x240): no --fx/--width/--realsense with it; '
+                        '--format bag keeps any camera in its CameraInfo')
     total = len(subjects) * len(gestures) * args.frames_per_gesture
     frames = generate_frames(subjects, args.frames_per_gesture, args.seed, intrinsics=intr,
                              scene=args.scene, noise=noise, gestures=gestures,

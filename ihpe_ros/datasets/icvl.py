@@ -26,7 +26,7 @@ import numpy as np
 from ihpe_ros.camera import MSRA_INTRINSICS, Intrinsics
 from ihpe_ros.datasets.missing import MissingFiles
 from ihpe_ros.errors import DatasetFormatError, ImageDecodeError
-from ihpe_ros.frames import LabelledFrame
+from ihpe_ros.frames import LabelledFrame, check_dataset_camera
 from ihpe_ros.joints import ICVL16, JointLayout
 
 __all__ = [
@@ -214,6 +214,7 @@ def iter_icvl(root: str | Path, label_file: str | Path | None = None,
     return iter_labelled_images(root, label_file, ICVL16, intrinsics, read_icvl_depth, list_file)
 
 
+
 class UvdImageWriter:
     """Write frames as depth images plus a uvd label file with a name column (context manager).
 
@@ -230,9 +231,12 @@ class UvdImageWriter:
     """
 
     def __init__(self, root: str | Path, layout: JointLayout,
-                 write_depth: Callable[[Path, np.ndarray], None], label_name: str):
+                 write_depth: Callable[[Path, np.ndarray], None], label_name: str,
+                 camera: Intrinsics, dataset: str):
         self.root = Path(root)
         self.layout = layout
+        self.camera = camera
+        self.dataset = dataset
         self.label_path = self.root / label_name
         self.count = 0
         self._write_depth = write_depth
@@ -260,6 +264,7 @@ class UvdImageWriter:
             raise DatasetFormatError(
                 f'this writer needs {self.layout.name} joints, frame {frame.name!r} has '
                 f'{"none" if frame.joints_mm is None else frame.layout.name}')
+        check_dataset_camera(frame, self.camera, self.dataset)
         name = frame.name if frame.name.endswith('.png') else f'image_{self.count:06d}.png'
         if ' ' in name or Path(name).is_absolute() or '..' in Path(name).parts:
             raise DatasetFormatError(f'frame name {name!r} must be a relative path without spaces')
@@ -276,4 +281,5 @@ class IcvlWriter(UvdImageWriter):
     """Write ICVL16 frames as 16-bit PNG images plus ``labels.txt`` (a context manager)."""
 
     def __init__(self, root: str | Path, label_name: str = 'labels.txt'):
-        super().__init__(root, ICVL16, write_icvl_depth, label_name)
+        super().__init__(root, ICVL16, write_icvl_depth, label_name, ICVL_IMAGE_INTRINSICS,
+                         'ICVL')

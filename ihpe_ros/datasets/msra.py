@@ -23,7 +23,7 @@ import numpy as np
 from ihpe_ros.camera import MSRA_INTRINSICS, Intrinsics
 from ihpe_ros.datasets.missing import MissingFiles
 from ihpe_ros.errors import DatasetFormatError
-from ihpe_ros.frames import LabelledFrame
+from ihpe_ros.frames import LabelledFrame, check_dataset_camera
 from ihpe_ros.joints import MSRA21, NUM_FINGERS, NUM_JOINTS
 
 __all__ = [
@@ -322,8 +322,9 @@ def iter_msra(root: str | Path, subjects: Iterable[str | int] | None = None,
     Yields
     ------
     LabelledFrame
-        ``depth_mm`` (H, W) float32 mm, zero outside the stored box; ``joints_mm`` (21, 3)
-        float32 mm, optical frame; ``stretched`` (5,) bool or None; ``subject`` ``'P0'`` ...;
+        ``depth_mm`` (H, W) float32 mm, zero outside the stored box; ``mask`` (H, W) bool, its
+        valid pixels (MSRA15 stores the segmented hand); ``joints_mm`` (21, 3) float32 mm,
+        optical frame; ``stretched`` (5,) bool or None; ``subject`` ``'P0'`` ...;
         ``gesture``; ``name`` like ``'P0/1/000000_depth.bin'``.
     """
     root = Path(root)
@@ -343,9 +344,11 @@ def iter_msra(root: str | Path, subjects: Iterable[str | int] | None = None,
                 raise DatasetFormatError(
                     f'{path}: image is {depth.shape[1]}x{depth.shape[0]}, the intrinsics are for '
                     f'{intrinsics.width}x{intrinsics.height}; pass matching intrinsics')
+            # (MSRA15's files hold the segmented hand: its valid pixels are its mask.)
             yield LabelledFrame(
                 depth_mm=depth, intrinsics=intrinsics, joints_mm=joints[index].copy(),
-                layout=MSRA21, stretched=None if stretched is None else stretched[index].copy(),
+                layout=MSRA21, mask=depth > 0,
+                stretched=None if stretched is None else stretched[index].copy(),
                 subject=subject, gesture=gesture, name=f'{subject}/{gesture}/{path.name}')
     missing.finish(found > 0,
                    lambda n: f'none of the {n} frames labelled under {root} has its .bin file',
@@ -389,6 +392,7 @@ class MsraWriter:
         if not frame.gesture or '/' in frame.gesture:
             raise DatasetFormatError(f'frame {frame.name!r}: gesture {frame.gesture!r} is not a '
                                      'folder name; set LabelledFrame.gesture')
+        check_dataset_camera(frame, MSRA_INTRINSICS, 'MSRA15')
         folder = self.root / msra_subject(frame.subject or '0') / frame.gesture
         if folder not in self._joints:
             if folder.is_dir() and any(folder.glob('*_depth.bin')):

@@ -82,4 +82,4 @@ class NyuWriter(UvdImageWriter):
     """Write NYU14 frames as NYU depth PNGs plus ``labels.txt`` (a context manager)."""
 
     def __init__(self, root: str | Path, label_name: str = 'labels.txt'):
-        super().__init__(root, NYU14, write_nyu_depth, label_name)
+        super().__init__(root, NYU14, write_nyu_depth, label_name, NYU_INTRINSICS, 'NYU')
