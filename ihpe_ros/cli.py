@@ -43,8 +43,11 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     except OSError as err:
         # A file the command reads or writes: a missing folder, a folder where a file should
-        # be, a full disk. (The message names the path.)
-        print(f'ihpe-ros {args.command}: error: {err}', file=sys.stderr)
+        # be, a full disk. (Named when the error does not name it: a full disk's does not.)
+        text = str(err)
+        if err.filename is not None and str(err.filename) not in text:
+            text = f'{err.filename}: {text}'
+        print(f'ihpe-ros {args.command}: error: {text}', file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f'ihpe-ros {args.command}: interrupted', file=sys.stderr)

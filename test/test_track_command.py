@@ -95,6 +95,9 @@ def test_track_msra_bin_uses_the_msra_camera(tmp_path, test_frames, capsys):
     ('json_in_no_folder', 'does not exist'),
     ('overlay_of_no_image_kind', 'give a .png file'),
     ('overlay_in_no_folder', 'does not exist'),
+    ('overlay_over_the_input', 'would overwrite the input image'),
+    ('json_over_the_overlay', 'would overwrite the --json output'),
+    ('empty_json', 'an empty path'),
 ])
 def test_track_mistakes_give_a_clear_error(tmp_path, capsys, mistake, message):
     png = tmp_path / 'd.png'
@@ -110,10 +113,31 @@ def test_track_mistakes_give_a_clear_error(tmp_path, capsys, mistake, message):
             'json_in_no_folder': [str(png), '--json', str(tmp_path / 'no' / 'o.json')],
             'overlay_of_no_image_kind': [str(png), '--overlay', str(tmp_path / 'o.txt')],
             'overlay_in_no_folder': [str(png), '--overlay', str(tmp_path / 'no' / 'o.png')],
+            'overlay_over_the_input': [str(png), '--fx', '385', '--fy', '385', '--cx', '320',
+                                       '--cy', '240', '--overlay', str(png)],
+            'json_over_the_overlay': [str(png), '--fx', '385', '--fy', '385', '--cx', '320',
+                                      '--cy', '240', '--json', str(tmp_path / 'o.png'),
+                                      '--overlay', str(tmp_path / 'o.png')],
+            'empty_json': [str(png), '--json', ''],
             }[mistake]
     write_msra_bin(tmp_path / 'd.bin', np.full((240, 320), 500, np.float32))
     cv2.imwrite(str(tmp_path / 'e.png'), np.zeros((240, 320), np.uint8))
+    before = png.read_bytes()
     code = main(['track', *args])
     assert code != 0
     assert message in capsys.readouterr().err
     assert not list(tmp_path.glob('o.*'))
+    assert png.read_bytes() == before
+
+
+def test_a_binned_nyu_image_gets_nyus_camera_not_msras():
+    from types import SimpleNamespace
+
+    from ihpe_ros.camera import MSRA_INTRINSICS, NYU_INTRINSICS
+    from ihpe_ros.commands.track import intrinsics_for
+
+    none = SimpleNamespace(fx=None, fy=None, cx=None, cy=None)
+    half = intrinsics_for(none, 'nyu', 320, 240)
+    assert half.fx == pytest.approx(NYU_INTRINSICS.fx / 2) and half.width == 320
+    assert intrinsics_for(none, 'nyu', 640, 480) == NYU_INTRINSICS
+    assert intrinsics_for(none, 'png16', 320, 240) == MSRA_INTRINSICS

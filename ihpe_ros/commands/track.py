@@ -88,8 +88,8 @@ def intrinsics_for(args: argparse.Namespace, image_format: str, width: int, heig
         return camera
     if any(v is not None for v in given):
         raise IntrinsicsError('give all of --fx --fy --cx --cy, or none')
-    if image_format == 'nyu' and (width, height) == (640, 480):
-        return NYU_INTRINSICS
+    if image_format == 'nyu' and (width, height) in ((640, 480), (320, 240)):
+        return NYU_INTRINSICS.scaled(width / 640)     # (NYU's own camera, binned at 320x240)
     if (width, height) == (320, 240):
         return MSRA_INTRINSICS
     raise IntrinsicsError(f'no default camera for a {width}x{height} {image_format} image: '
@@ -164,9 +164,16 @@ def check_outputs(args: argparse.Namespace) -> None:
 
     from ihpe_ros.errors import IhpeError
 
+    taken = {os.path.realpath(args.image): 'the input image'}
     for flag, path in (('--json', args.json), ('--overlay', args.overlay)):
         if path is None:
             continue
+        if not path:
+            raise IhpeError(f'{flag}: an empty path')
+        clash = taken.get(os.path.realpath(path))
+        if clash is not None:
+            raise IhpeError(f'{flag} {path!r} would overwrite {clash}')
+        taken[os.path.realpath(path)] = f'the {flag} output'
         folder = os.path.dirname(os.path.abspath(path))
         if not os.path.isdir(folder) or os.path.isdir(path):
             raise IhpeError(f'{flag} {path!r}: ' + ('is a folder' if os.path.isdir(path) else
