@@ -41,6 +41,8 @@ OUTPUT_TOPICS: Mapping[str, str] = MappingProxyType({
     '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
 })
 DEBUG_TOPIC = '/hand/debug_image'
+#: The status name of the replay's ``/diagnostics``: the live node's, at its default name.
+REPLAY_DIAGNOSTIC_NAME = '/hand_tracker: hand tracker'
 
 
 @dataclass
@@ -244,7 +246,9 @@ def replay_bag(bag: str | Path, output: str | Path, *, tracker: Any = None,
         depth, info = _pick_topics(source, depth_topic, info_topic)
         summary = _new_summary(bag, output, depth, info, depth_topic, gestures, info_topic)
         factory = RosbagsFactory()
-        core = TrackerCore(factory, tracker=tracker, config=config)
+        # (The live node's status name, which diagnostic aggregators are set up for.)
+        core = TrackerCore(factory, tracker=tracker, config=config,
+                           diagnostic_name=REPLAY_DIAGNOSTIC_NAME)
         core.ensure_tracker()
         if info is not None:
             _prime_camera_info(source, info, core)
@@ -374,8 +378,8 @@ class _MainPass:
         read (the first period starts there); None before it.
     frame_id : str
         The latest processed frame's ``frame_id`` (the diagnostics' ``hardware_id``).
-    written_diagnostics_ns : int or None
-        Log time of the last ``/diagnostics`` written, ns; None before the first.
+    frames_since_diagnostics : int
+        Depth frames handled since the last ``/diagnostics`` written.
     """
 
     source: BagSource
@@ -391,7 +395,7 @@ class _MainPass:
     last_ns: int = field(default=0, init=False)
     last_diagnostics_ns: int | None = field(default=None, init=False)
     frame_id: str = field(default='', init=False)
-    written_diagnostics_ns: int | None = field(default=None, init=False)
+    frames_since_diagnostics: int = field(default=0, init=False)
 
     def run(self, bar: Any) -> None:
         """Feed every depth and CameraInfo message to the core, in log-time order.
@@ -450,6 +454,7 @@ class _MainPass:
         from ihpe_ros.overlay import render_overlay
 
         self.summary.frames += 1
+        self.frames_since_diagnostics += 1
         out = self.core.process(msg)
         if out is not None:
             self.frame_id = out.stamp.frame_id
@@ -465,10 +470,10 @@ class _MainPass:
         bar.update(1)
 
     def finish(self) -> None:
-        """Write the last ``/diagnostics`` (at the latest message's log time) if any frame was
-        read and the last one written is not already at that time (it would report an empty
-        period); also after Ctrl-C."""
-        if self.summary.frames and self.written_diagnostics_ns != self.last_ns:
+        """Write the last ``/diagnostics`` (at the latest message's log time) if a depth frame
+        came since the last one written (else it would report an empty period, as after a
+        CameraInfo logged just after the last image); also after Ctrl-C."""
+        if self.frames_since_diagnostics:
             self._write_diagnostics(self.last_ns)
 
     def _write_diagnostics(self, log_time_ns: int) -> None:
@@ -476,7 +481,7 @@ class _MainPass:
         at that log time."""
         self.writer.write('/diagnostics', log_time_ns, self.core.diagnostics(
             log_time_ns, self.frame_id, _ros_time(log_time_ns, self.summary)))
-        self.written_diagnostics_ns = log_time_ns
+        self.frames_since_diagnostics = 0
 
 
 def _close_overlays(overlays: _Overlays | None, summary: ReplaySummary) -> None:

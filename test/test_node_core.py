@@ -177,6 +177,19 @@ def test_smoothing_reduces_jitter():
     assert np.ptp(zs[20:]) < 8.0
 
 
+def test_smoothing_starts_afresh_for_another_cameras_frames():
+    # A second camera remapped in within the filter's gap used to get the first one's joints
+    # blended in (56 mm for a hand 100 mm away from the last).
+    c = core(smoothing=True, smoothing_min_cutoff=0.5, smoothing_beta=0.0)
+    c.on_camera_info(info())
+    left = c.process(image(disk(500.0), sec=0, nanosec=0, frame='left_depth'))
+    right = c.process(image(disk(560.0), sec=0, nanosec=33_000_000, frame='right_depth'))
+    assert left.result.joints_mm[0, 2] == pytest.approx(500.0, abs=1.0)
+    assert right.result.joints_mm[0, 2] == pytest.approx(560.0, abs=1.0)   # not blended
+    again = c.process(image(disk(500.0), sec=0, nanosec=66_000_000, frame='right_depth'))
+    assert 500.0 < again.result.joints_mm[0, 2] < 560.0      # same camera: smoothed
+
+
 def test_other_parameter_changes_keep_the_smoothing_state():
     from dataclasses import replace
 

@@ -433,3 +433,30 @@ def test_no_diagnostics_about_an_empty_last_period(tmp_path, n):
     assert len(times) == len(set(times))
     assert all(msg.status[0].level == 0 for _, msg in diagnostics), [
         msg.status[0].message for _, msg in diagnostics]
+
+
+def test_a_camera_info_logged_after_the_last_image_adds_no_empty_diagnostics(tmp_path):
+    # Drivers often log the CameraInfo just after its image; the final /diagnostics then came
+    # 1 us after the periodic one and reported an empty period as a warning.
+    ts = _store()
+    f = RosbagsFactory(ts)
+    with Writer(tmp_path / 'in', version=8, storage_plugin=StoragePlugin.MCAP) as w:
+        c_img = w.add_connection(DEPTH, 'sensor_msgs/msg/Image', typestore=ts)
+        c_info = w.add_connection(INFO, 'sensor_msgs/msg/CameraInfo', typestore=ts)
+        for k in range(32):
+            t = T0 + k * PERIOD
+            head = f.new('std_msgs/msg/Header', stamp=f.new(
+                'builtin_interfaces/msg/Time', sec=t // 10**9, nanosec=t % 10**9), frame_id=FRAME)
+            fields = encode_depth(disk(450.0), '16UC1')
+            fields['data'] = f.uint8_array(fields['data'])
+            w.write(c_img, t, ts.serialize_cdr(f.new('sensor_msgs/msg/Image', header=head,
+                                                     **fields), 'sensor_msgs/msg/Image'))
+            cam = f.new('sensor_msgs/msg/CameraInfo', header=head, width=80, height=60,
+                        k=K.copy(), distortion_model='plumb_bob')
+            w.write(c_info, t + 1000, ts.serialize_cdr(cam, 'sensor_msgs/msg/CameraInfo'))
+    replay_bag(tmp_path / 'in', tmp_path / 'out', tracker=BlobTracker(), progress=False)
+    diagnostics = read_out(tmp_path / 'out')['/diagnostics']
+    assert all(msg.status[0].level == 0 for _, msg in diagnostics), [
+        msg.status[0].message for _, msg in diagnostics]
+    # The live node's status name, which diagnostic aggregators are set up for.
+    assert {msg.status[0].name for _, msg in diagnostics} == {'/hand_tracker: hand tracker'}

@@ -287,6 +287,7 @@ class TrackerCore:
         self._window = _Window(None)
         self._filter: OneEuroFilter | None = None
         self._smoothing: tuple | None = None       # the settings the filter was made with
+        self._smoothed_frame_id: str | None = None  # the frame the filter's state is in
         self.configure(self.config)
 
     # -- setup -------------------------------------------------------------------------------
@@ -446,8 +447,13 @@ class TrackerCore:
         smoother = self._filter
         if smoother is None:
             return result
-        if not result.hand:
+        if not result.hand or stamp.frame_id != self._smoothed_frame_id:
+            # (Another camera's joints are not blended into this one's.)
             smoother.reset()
+            self._smoothed_frame_id = stamp.frame_id
+        if not result.hand:
+            return result
+        if stamp.ns == 0:       # unstamped: no time to filter over
             return result
         result.joints_mm = smoother(result.joints_mm, stamp.ns * 1e-9).astype(np.float32)
         return result

@@ -60,19 +60,29 @@ class OneEuroFilter:
         x : ndarray
             The sample; same shape every call (a new shape restarts the filter).
         t_s : float
-            Its time, seconds; samples at the same or an earlier time restart the filter.
+            Its time, seconds.
 
         Returns
         -------
         ndarray of x's shape, float64
+            The filtered sample. A sample with a coordinate that is not finite resets the filter
+            and comes back as it is. A repeated time gives the current estimate; a late sample
+            (earlier by at most ``reset_after_s``) comes back as it is, the estimate untouched.
+            A gap, or time going back, longer than ``reset_after_s`` restarts the filter.
         """
         x = np.asarray(x, dtype=np.float64)
-        if (self._x is None or self._t is None or self._x.shape != x.shape
-                or not np.isfinite(x).all()):
+        if not np.isfinite(x).all():
+            self.reset()
+            return x.copy()
+        if self._x is None or self._t is None or self._x.shape != x.shape:
             return self._start(x, t_s)
         dt = t_s - self._t
-        if dt <= 0 or dt > self.reset_after_s:
+        if abs(dt) > self.reset_after_s:
             return self._start(x, t_s)
+        if dt == 0:
+            return self._x.copy()
+        if dt < 0:
+            return x.copy()
         dx = (x - self._x) / dt
         a_d = _alpha(self.d_cutoff_hz, dt)
         dx_hat = a_d * dx + (1 - a_d) * self._dx
