@@ -907,28 +907,34 @@ class CascadedHandRegressor:
                                  f'{manifest["mean_palm_length_mm"]!r}')
             model.mean_palm_ = arrays['mean_palm'].astype(np.float64)
             model.mean_fingers_ = arrays['mean_fingers'].astype(np.float64)
+            if not (np.isfinite(model.mean_palm_).all()
+                    and np.isfinite(model.mean_fingers_).all()):
+                raise ValueError('mean_palm and mean_fingers must be finite')
             n_palm = len(model.layout_.palm_joints)
             fingers = np.asarray(model.layout_.finger_joints)
             if model.mean_palm_.shape != (n_palm, 3) or model.mean_fingers_.shape != (
                     fingers.shape[0], fingers.shape[1] - 1, 3):
                 raise ValueError('mean shapes do not match the layout')
             model.n_training_frames_ = manifest.get('n_training_frames')
-            model.palm_stages_ = [cls._load_stage(arrays, f'palm{t}_', n_palm * 3)
+            model.palm_stages_ = [cls._load_stage(arrays, f'palm{t}_', n_palm * 3, 1)
                                   for t in range(model.n_palm_stages)]
             model.finger_stages_ = [
-                cls._load_stage(arrays, f'finger{t}_', (fingers.shape[1] - 1) * 3)
+                cls._load_stage(arrays, f'finger{t}_', (fingers.shape[1] - 1) * 3,
+                                fingers.shape[0])
                 for t in range(model.n_finger_stages)]
             for stage in model.palm_stages_ + model.finger_stages_:
-                if stage['joint'].size and stage['joint'].max() >= model.layout_.num_joints:
+                joint = stage['joint']
+                if joint.size and (joint.min() < 0 or joint.max() >= model.layout_.num_joints):
                     raise ValueError('a feature refers to a joint outside the layout')
         return model
 
     @staticmethod
-    def _load_stage(arrays: dict[str, np.ndarray], prefix: str, n_outputs: int) -> dict:
+    def _load_stage(arrays: dict[str, np.ndarray], prefix: str, n_outputs: int,
+                    n_groups: int) -> dict:
         forest = CompactForest.from_arrays(arrays, prefix)
-        if forest.n_outputs != n_outputs:
-            raise ValueError(f'{prefix}values has {forest.n_outputs} outputs, '
-                             f'expected {n_outputs}')
+        if forest.n_outputs != n_outputs or forest.n_groups != n_groups:
+            raise ValueError(f'{prefix}values has {forest.n_groups} forests of '
+                             f'{forest.n_outputs} outputs, expected {n_groups} of {n_outputs}')
         stage = {'forest': forest, 'joint': arrays[prefix + 'joint'].astype(np.intp),
                  'offsets': arrays[prefix + 'offsets'].astype(np.float32),
                  'use_ref_depth': arrays[prefix + 'use_ref_depth'].astype(bool)}
@@ -936,6 +942,8 @@ class CascadedHandRegressor:
         if stage['joint'].shape != (n,) or stage['offsets'].shape != (n, 2, 2) or stage[
                 'use_ref_depth'].shape != (n,):
             raise ValueError(f"{prefix} feature arrays do not match the forest's {n} features")
+        if not np.isfinite(stage['offsets']).all():
+            raise ValueError(f'{prefix}offsets must be finite')
         return stage
 
     @property

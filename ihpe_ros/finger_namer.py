@@ -34,7 +34,7 @@ import numpy as np
 from ihpe_ros.convex_hull_peer import match_tips_one_to_one
 from ihpe_ros.fingers import DetectedFinger, assign_fingers, best_assignment
 from ihpe_ros.joints import FINGER_JOINTS, FINGER_NAMES, FINGERTIPS, NUM_FINGERS, WRIST
-from ihpe_ros.model_io import inconsistent_model, load_model, save_model
+from ihpe_ros.model_io import inconsistent_model, load_model, require_msra_layout, save_model
 
 __all__ = ['FingerNamer', 'NAMING_FEATURES', 'match_detections', 'namer_samples',
            'naming_features', 'train_finger_namer']
@@ -293,11 +293,15 @@ class FingerNamer:
             'mean': ((n,), 'f'), 'scale': ((n,), 'f'), 'coef': ((NUM_FINGERS, n), 'f'),
             'intercept': ((NUM_FINGERS,), 'f')})
         with inconsistent_model('finger namer', directory):
+            require_msra_layout(manifest)
             if list(manifest['features']) != list(NAMING_FEATURES):
                 raise ValueError(f'features {manifest["features"]} are not this version\'s '
                                  f'{list(NAMING_FEATURES)}')
             if list(manifest['outputs']) != list(FINGER_NAMES):
                 raise ValueError(f'outputs {manifest["outputs"]} are not {list(FINGER_NAMES)}')
+            if not all(np.isfinite(arrays[k]).all() for k in ('mean', 'scale', 'coef',
+                                                               'intercept')):
+                raise ValueError('mean, scale, coef and intercept must be finite')
             return cls(mean=arrays['mean'], scale=arrays['scale'], coef=arrays['coef'],
                        intercept=arrays['intercept'], match_mm=float(manifest['match_mm']),
                        manifest=manifest)

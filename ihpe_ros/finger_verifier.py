@@ -35,7 +35,7 @@ from ihpe_ros.fingers import (
 )
 from ihpe_ros.forest import CompactForest
 from ihpe_ros.joints import FINGER_JOINTS, FINGERTIPS
-from ihpe_ros.model_io import inconsistent_model, load_model, save_model
+from ihpe_ros.model_io import inconsistent_model, load_model, require_msra_layout, save_model
 
 __all__ = ['BASELINE_FEATURES', 'CANDIDATE_PARAMS', 'FEATURE_NAMES', 'FingerVerifier',
            'candidate_features', 'train_finger_verifier', 'verifier_samples']
@@ -237,6 +237,7 @@ class FingerVerifier:
         """Load from ``directory``; :class:`~ihpe_ros.errors.ModelFileError` if bad."""
         arrays, manifest = load_model(directory, kind=MODEL_KIND, name=MODEL_NAME)
         with inconsistent_model('finger verifier', directory):
+            require_msra_layout(manifest)
             if list(manifest['features']) != list(FEATURE_NAMES):
                 raise ValueError(f'features {manifest["features"]} are not this version\'s '
                                  f'{list(FEATURE_NAMES)}')

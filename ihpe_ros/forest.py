@@ -46,6 +46,19 @@ def _next_node_left(children_right: np.ndarray) -> np.ndarray:
     return np.where(children_right >= 0, ids + 1, -1).astype(children_right.dtype)
 
 
+def _check_depth(children_left: np.ndarray, children_right: np.ndarray, roots: np.ndarray,
+                 leaf: np.ndarray, max_depth: int) -> None:
+    """Raise ValueError unless every path from the roots ends on a leaf within ``max_depth``
+    splits (a deeper tree, or a cycle, would make a fixed-length traversal end inside it)."""
+    frontier = np.asarray(roots, dtype=np.intp)
+    for _ in range(max(int(max_depth), 0) + 1):
+        splits = frontier[~leaf[frontier]]
+        if splits.size == 0:
+            return
+        frontier = np.concatenate([children_left[splits], children_right[splits]]).astype(np.intp)
+    raise ValueError(f'forest is deeper than its max_depth {max_depth} (or its children loop)')
+
+
 @dataclass
 class CompactForest:
     """A forest (or several stacked forests) as flat numpy arrays; see the module docstring.
@@ -94,6 +107,11 @@ class CompactForest:
             raise ValueError('forest leaf_index must be >= 0 exactly at the leaves')
         if n and int(self.leaf_index.max()) >= self.values.shape[0]:
             raise ValueError('forest leaf_index points past the values array')
+        if not np.isfinite(self.values).all():
+            raise ValueError('forest values must be finite')
+        if self.tree_group.size and int(self.tree_group.min()) < 0:
+            raise ValueError('forest tree_group must be >= 0')
+        _check_depth(self.children_left, self.children_right, self.roots, leaf, self.max_depth)
         # Traversal arrays: leaves loop onto themselves, so a fixed number of steps suffices.
         # intp, not int32: ndarray.take converts int32 indices on every call, a quarter of a
         # traversal's time on these small index arrays (the cost: 12 more bytes a node, about
@@ -101,6 +119,8 @@ class CompactForest:
         ids = np.arange(n, dtype=np.intp)
         self._feature = np.where(leaf, 0, self.feature).astype(np.intp)
         self._threshold = np.where(leaf, np.float32(np.inf), self.threshold).astype(np.float32)
+        if np.isnan(self._threshold).any():
+            raise ValueError('forest thresholds must be numbers at the splits')
         self._is_split = ~leaf
         # child[2 * node + (x > threshold)]: one gather per level instead of two and a select.
         self._child = np.empty(2 * n, dtype=np.intp)

@@ -24,7 +24,8 @@ import numpy as np
 
 from ihpe_ros.errors import ModelFileError
 
-__all__ = ['FORMAT_VERSION', 'inconsistent_model', 'load_model', 'model_paths', 'save_model']
+__all__ = ['FORMAT_VERSION', 'inconsistent_model', 'load_model', 'model_paths',
+           'require_msra_layout', 'save_model']
 
 #: Version of the on-disk layout; files of another version are refused.
 FORMAT_VERSION = 1
@@ -402,3 +403,12 @@ def inconsistent_model(what: str, directory: str | Path) -> Iterator[None]:
         yield
     except (KeyError, TypeError, ValueError, AttributeError, IndexError) as err:
         raise ModelFileError(f'{what} in {str(directory)!r} is inconsistent: {err}') from err
+
+
+def require_msra_layout(manifest: dict) -> None:
+    """Raise ValueError unless the manifest's ``joint_layout`` is ``'msra'`` (the refinement's
+    models work on MSRA's 21 joints; use inside :func:`inconsistent_model`)."""
+    layout = manifest.get('joint_layout')
+    if layout != 'msra':
+        raise ValueError(f"joint_layout is {layout!r}; this model must be trained on MSRA-layout "
+                         "joints ('msra')")

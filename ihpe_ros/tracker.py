@@ -323,6 +323,24 @@ def _mask_at_input_size(mask: np.ndarray, factor: int, shape: tuple[int, ...]) -
     return mask
 
 
+def _has_model(model_dir: str | Path | None, name: str) -> bool:
+    """Whether ``model_dir`` holds ``name.json`` or ``name.npz``."""
+    return model_dir is not None and any(
+        (Path(model_dir) / f'{name}.{ext}').exists() for ext in ('json', 'npz'))
+
+
+def _require_msra_cascade(cascade: object, model_dir: str | Path | None) -> None:
+    """ModelFileError unless the cascade gives MSRA's 21 joints (the refinement, the nodes and
+    the other models work on them); a cascade of another layout (trained on ICVL) would find
+    "no finite estimate" on every frame."""
+    layout = getattr(getattr(cascade, 'layout_', None), 'name', 'msra')
+    if layout != 'msra':
+        from ihpe_ros.errors import ModelFileError
+        where = f' in {str(model_dir)!r}' if model_dir is not None else ''
+        raise ModelFileError(f'the cascade{where} gives {layout!r} joints; the tracker needs a '
+                             "cascade trained on MSRA-layout joints ('msra')")
+
+
 class HandTracker:
     """IHPE hand tracker: cascaded regression refined on the stretched-out fingers.
 
@@ -362,13 +380,14 @@ class HandTracker:
         self.config = config or TrackerConfig()
         t0 = time.perf_counter()
         self.cascade = cascade if cascade is not None else CascadedHandRegressor.load(model_dir)
+        _require_msra_cascade(self.cascade, model_dir)
         self.voting = voting if voting is not None else VotingForest.load(model_dir)
-        if verifier is None and model_dir is not None and (
-                Path(model_dir) / f'{VERIFIER_NAME}.json').exists():
+        # Optional models: loaded when either of their two files is there (a missing half is
+        # the loader's clear error, not a model silently left out).
+        if verifier is None and _has_model(model_dir, VERIFIER_NAME):
             verifier = FingerVerifier.load(model_dir)
         self.verifier = verifier
-        if namer is None and model_dir is not None and (
-                Path(model_dir) / f'{NAMER_NAME}.json').exists():
+        if namer is None and _has_model(model_dir, NAMER_NAME):
             namer = FingerNamer.load(model_dir)
         self.namer = namer
         if self.config.cascade_starts != 1 and not _takes_n_starts(self.cascade):

@@ -42,7 +42,7 @@ from ihpe_ros.features import (
 from ihpe_ros.forest import CompactForest, train_forest
 from ihpe_ros.frames import LabelledFrame
 from ihpe_ros.joints import FINGER_JOINTS, NUM_JOINTS
-from ihpe_ros.model_io import inconsistent_model, load_model, save_model
+from ihpe_ros.model_io import inconsistent_model, load_model, require_msra_layout, save_model
 
 __all__ = ['VotingForest', 'VotingParams', 'VoteResult', 'shift_along_fingers',
            'vote_joints', 'voting_samples']
@@ -482,6 +482,7 @@ class VotingForest:
         """Load ``voting.npz`` and ``voting.json`` from ``directory``; ModelFileError if bad."""
         arrays, manifest = load_model(directory, kind=MODEL_KIND, name=MODEL_NAME)
         with inconsistent_model('voting model', directory):
+            require_msra_layout(manifest)
             params = {k: v for k, v in manifest['params'].items() if k in cls._PARAMS}
             model = cls(**params)
             model.forest_ = CompactForest.from_arrays(arrays, 'forest_')

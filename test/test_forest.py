@@ -186,14 +186,14 @@ def test_a_forest_deeper_than_its_recorded_depth_is_an_error_not_a_wrong_answer(
                                                            max_features=10))
     arrays = forest.to_arrays()
     arrays['meta'] = np.array([forest.n_features, forest.max_depth - 2], np.int64)
-    shallow = CompactForest.from_arrays(arrays)
-    with pytest.raises(ValueError, match='deeper than its recorded max_depth'):
-        shallow.predict(X[:20, used])
+    # Refused when built (a model file's load), not on the first frame it meets.
+    with pytest.raises(ValueError, match='deeper than its max_depth'):
+        CompactForest.from_arrays(arrays)
 
 
 def test_a_cycle_or_a_shared_child_is_an_error_not_a_hang():
-    """Node arrays that are not a forest: the level-order numbering fails instead of looping, and
-    a traversal that ends on an inner node is an error, not a wrong answer."""
+    """Node arrays that are not a forest (children looping back to a root) are refused when the
+    forest is built, instead of a traversal that loops or ends on an inner node."""
     X, y = _data()
     forest, _ = CompactForest.from_sklearn(train_forest(X, y, n_trees=2, max_depth=6,
                                                         max_features=10))
@@ -205,8 +205,5 @@ def test_a_cycle_or_a_shared_child_is_an_error_not_a_hang():
     # Every split's right child is its tree's root: cycles everywhere.
     right = forest.children_right.copy()
     right[inner] = np.where(inner >= forest.roots[-1], forest.roots[-1], forest.roots[0])
-    looped = CompactForest(forest.children_left, right, **fields)
-    with pytest.raises(ValueError, match='more than once'):
-        looped.level_order()
-    with pytest.raises(ValueError, match='ended on an inner node'):
-        looped.predict(np.full((4, forest.n_features), 1e9, np.float32))
+    with pytest.raises(ValueError, match='children loop'):
+        CompactForest(forest.children_left, right, **fields)

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -130,3 +131,99 @@ def test_inconsistent_model_names_the_model_and_folder():
     with pytest.raises(RuntimeError):          # anything else is not a file problem
         with inconsistent_model('voting model', '/m'):
             raise RuntimeError('bug')
+
+
+# --------------------------------------------------- model files that are consistent but wrong
+def _tampered(tmp_path, source, name, change):
+    """A copy of the models in ``source`` with ``change(arrays, manifest)`` applied to
+    ``name``'s files, re-saved (so the checksum and the array table agree: only the content is
+    wrong)."""
+    import shutil
+
+    from ihpe_ros.model_io import load_model
+
+    folder = tmp_path / 'models'
+    shutil.copytree(source, folder)
+    arrays, manifest = load_model(folder, name=name)
+    arrays = {k: np.array(v) for k, v in arrays.items()}
+    change(arrays, manifest)
+    for stale in (folder / f'{name}.npz', folder / f'{name}.json'):
+        stale.unlink()
+    save_model(folder, arrays, manifest, name=name)
+    return folder
+
+
+def _set(key, value):
+    def change(arrays, manifest):
+        arrays[key] = np.full_like(arrays[key], value)
+    return change
+
+
+@pytest.mark.parametrize('name, change, message', [
+    ('cascade', _set('palm0_values', np.nan), 'values must be finite'),
+    ('cascade', _set('finger0_values', np.inf), 'values must be finite'),
+    ('cascade', _set('mean_palm', np.nan), 'mean_palm and mean_fingers must be finite'),
+    ('cascade', _set('palm0_threshold', np.nan), 'thresholds must be numbers'),
+    ('cascade', _set('palm0_offsets', np.nan), 'offsets must be finite'),
+    ('cascade', _set('palm0_joint', -1), 'joint outside the layout'),
+    ('cascade', _set('finger0_tree_group', 0), 'expected 5 of'),
+    ('voting', _set('forest_values', np.nan), 'values must be finite'),
+    ('voting', lambda a, m: m.update(joint_layout='icvl'), "joint_layout is 'icvl'"),
+])
+def test_a_model_file_with_wrong_content_is_refused_at_load(tmp_path, tiny_models_dir, name,
+                                                            change, message):
+    # Such files used to load and then give NaN or silently other poses on every frame.
+    from ihpe_ros.errors import ModelFileError
+    from ihpe_ros.tracker import HandTracker
+
+    folder = _tampered(tmp_path, tiny_models_dir, name, change)
+    with pytest.raises(ModelFileError, match=message) as caught:
+        HandTracker(folder)
+    assert str(folder) in str(caught.value) or name in str(caught.value)
+
+
+SHIPPED = Path(__file__).resolve().parents[1] / 'models'
+
+
+@pytest.mark.parametrize('name, change, message', [
+    ('finger_verifier', lambda a, m: m.update(joint_layout='icvl'), "joint_layout is 'icvl'"),
+    ('finger_verifier', _set('forest_values', np.nan), 'values must be finite'),
+    ('finger_namer', _set('coef', np.nan), 'must be finite'),
+    ('finger_namer', lambda a, m: m.update(joint_layout='nyu'), "joint_layout is 'nyu'"),
+])
+def test_a_verifier_or_namer_with_wrong_content_is_refused(tmp_path, name, change, message):
+    from ihpe_ros.errors import ModelFileError
+    from ihpe_ros.finger_namer import FingerNamer
+    from ihpe_ros.finger_verifier import FingerVerifier
+
+    folder = _tampered(tmp_path, SHIPPED, name, change)
+    loader = FingerVerifier if name == 'finger_verifier' else FingerNamer
+    with pytest.raises(ModelFileError, match=message):
+        loader.load(folder)
+
+
+def test_a_cascade_of_another_layout_or_half_a_model_is_refused(tmp_path, tiny_models_dir):
+    import shutil
+
+    from ihpe_ros.errors import ModelFileError
+    from ihpe_ros.tracker import HandTracker
+
+    folder = tmp_path / 'partial'
+    shutil.copytree(tiny_models_dir, folder)
+    shutil.copy(SHIPPED / 'finger_namer.npz', folder)  # a partial copy: the manifest missing
+    with pytest.raises(ModelFileError, match='finger_namer.json'):
+        HandTracker(folder)
+
+    class IcvlCascade:
+        layout_ = type('Layout', (), {'name': 'icvl'})()
+
+    with pytest.raises(ModelFileError, match="gives 'icvl' joints"):
+        HandTracker(tiny_models_dir, cascade=IcvlCascade())
+    # A cascade trained on another layout (ICVL's 16 joints) found "no finite estimate" on
+    # every frame; now it is refused when the tracker is made.
+
+    class IcvlCascade:
+        layout_ = type('Layout', (), {'name': 'icvl'})()
+
+    with pytest.raises(ModelFileError, match="gives 'icvl' joints"):
+        HandTracker(tiny_models_dir, cascade=IcvlCascade())
