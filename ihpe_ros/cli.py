@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import shlex
 import sys
 
 from ihpe_ros import __version__
@@ -36,6 +37,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
+    # What the models' manifests record as their command (quoted as a shell would need).
+    args.command_line = 'ihpe-ros ' + shlex.join(sys.argv[1:] if argv is None else argv)
     try:
         return int(args.run(args) or 0)
     except IhpeError as err:

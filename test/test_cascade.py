@@ -306,7 +306,7 @@ def test_starts_run_batched_as_alone_and_fuse_by_the_median(trained):
 @pytest.mark.parametrize('fmt, subject, message', [
     ('synthetic', '9', r'--test-subject: subject must be 0\.\.8'),
     ('msra', '3', r'--test-subject 3: .*P3 does not exist'),
-    ('icvl', '1', '--test-subject is for synthetic and msra data'),
+    ('icvl', '1', '--test-subject is for synthetic and msra data|needs MSRA-layout joints'),
 ])
 def test_train_command_refuses_an_unusable_test_subject_before_training(
         tmp_path, monkeypatch, kind, fmt, subject, message):
@@ -345,3 +345,41 @@ def test_the_held_out_subject_is_left_out_of_training_however_it_is_named(subjec
 
     args = argparse.Namespace(subjects=subjects, test_subject=test)
     assert train.training_subjects(args) == expected
+
+
+def test_manifests_describe_the_training_data_and_the_command_as_run(tmp_path):
+    # The command came from sys.argv (the host process's when called from Python, unquoted);
+    # the baseline did not record how its frames were rendered, the voting forest no held-out
+    # subject.
+    import json
+
+    from ihpe_ros.cli import main
+
+    out = tmp_path / 'my models'
+    argv = ['train', 'voting', '--subjects', '0', '--test-subject', '8', '--frames-per-gesture',
+            '1', '--trees', '1', '--max-depth', '4', '--candidates', '20', '--max-features', '10',
+            '--scene', '--out', str(out)]
+    assert main(argv) == 0
+    manifest = json.loads((out / 'voting.json').read_text())
+    assert manifest['command'] == "ihpe-ros " + " ".join(
+        a if ' ' not in a else f"'{a}'" for a in argv)
+    data = manifest['training_data']
+    assert (data['scene'], data['cameras'], data['random_poses']) == (True, 'msra', 0.0)
+    assert data['subjects'] == ['0'] and manifest['held_out']['subject'] == '8'
+    base = _train_tiny_baseline(tmp_path / 'b', '--subjects', '0', '--scene')
+    assert base['training_data']['scene'] is True and base['training_data']['cameras'] == 'msra'
+
+
+def test_the_refinement_models_refuse_icvl_data_up_front(tmp_path):
+    import argparse
+
+    from ihpe_ros.commands import train
+    from ihpe_ros.errors import IhpeError
+
+    parser = argparse.ArgumentParser()
+    train.add_arguments(parser)
+    for kind in ('voting', 'fingers', 'names'):
+        args = parser.parse_args([kind, '--format', 'icvl', '--data', str(tmp_path),
+                                  '--out', str(tmp_path / 'o')])
+        with pytest.raises(IhpeError, match='needs MSRA-layout joints'):
+            train.run(args)

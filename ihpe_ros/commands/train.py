@@ -246,12 +246,9 @@ def _add_shipped(kinds: Any) -> None:
 
 
 def _command_of(args) -> str:
-    """The manifest's ``command``: the step's own when ``train shipped`` runs it, else the
-    command line ('' when not run from one)."""
-    given = getattr(args, 'command_line', None)
-    if given:
-        return given
-    return 'ihpe-ros train ' + ' '.join(sys.argv[2:]) if len(sys.argv) > 2 else ''
+    """The manifest's ``command``: the command line the arguments were parsed from (set by
+    :func:`ihpe_ros.cli.main`, and per step by ``train shipped``), '' without one."""
+    return getattr(args, 'command_line', None) or ''
 
 
 def _gestures_trained(args) -> list[str] | None:
@@ -347,12 +344,8 @@ def _train_baseline(args) -> int:
                       f'{100 * metrics[key]["found_fraction"]:.0f} %')
     manifest = {
         'command': _command_of(args),
-        'training_data': {'format': args.format, 'data': args.data, 'subjects': subjects,
-                          'frames_per_gesture': args.frames_per_gesture
-                          if args.format == 'synthetic' else None,
-                          'gestures': _gestures_trained(args),
-                          'stride': args.stride, 'seed': args.seed,
-                          'n_frames': model.n_training_frames_},
+        'training_data': dict(_training_data(args, subjects),
+                              n_frames=model.n_training_frames_),
         'held_out': {'subject': args.test_subject, 'metrics': metrics},
         'training_wall_s': train_s,
     }
@@ -382,14 +375,11 @@ def _train_voting(args) -> int:
     train_s = time.perf_counter() - t0
     manifest = {
         'command': _command_of(args),
-        'training_data': {'format': args.format, 'data': args.data, 'subjects': subjects,
-                          'frames_per_gesture': args.frames_per_gesture
-                          if args.format == 'synthetic' else None,
-                          'scene': args.scene,
-                          'gestures': _gestures_trained(args),
-                          'cameras': args.cameras, 'seed': args.seed,
-                          'n_frames': model.n_training_frames_,
-                          'n_samples': model.n_training_samples_},
+        'training_data': dict(_training_data(args, subjects),
+                              n_frames=model.n_training_frames_,
+                              n_samples=model.n_training_samples_),
+        # (No held-out check of its own: the subject is only left out of its training.)
+        'held_out': {'subject': args.test_subject, 'metrics': None},
         'training_wall_s': train_s,
     }
     npz, _ = model.save(args.out, extra_manifest=manifest)
@@ -407,12 +397,37 @@ def _labelled_frames(args) -> tuple[list[str], Any]:
                       if f.joints_mm is not None and f.layout.name == 'msra')
 
 
+def _training_data(args, subjects: list[str]) -> dict:
+    """The manifest's ``training_data``: where the frames came from and how they were made.
+
+    The rendering settings (frames per gesture, gestures, scene, cameras, random poses) are
+    recorded for synthetic data only, the label file for ICVL, the subjects for synthetic and
+    MSRA15 data (ICVL has none), the stride for real data.
+    """
+    synthetic = args.format == 'synthetic'
+    return {'format': args.format, 'data': args.data,
+            'subjects': None if args.format == 'icvl' else subjects,
+            'frames_per_gesture': args.frames_per_gesture if synthetic else None,
+            'gestures': _gestures_trained(args),
+            'scene': args.scene if synthetic else None,
+            'cameras': args.cameras if synthetic else None,
+            'random_poses': args.random_poses if synthetic else None,
+            'stride': None if synthetic else args.stride,
+            'label_file': _label_file(args), 'seed': args.seed}
+
+
+def _label_file(args) -> str | None:
+    """The ICVL label file read (``--label-file`` or the default one); None for other data."""
+    if args.format != 'icvl' or not args.data:
+        return None
+    from ihpe_ros.datasets.icvl import default_label_file
+    return str(args.label_file or default_label_file(args.data))
+
+
 def _data_description(args, subjects: list[str], n_frames: int, tracker) -> dict:
     """The manifest's ``training_data`` of a model trained on the tracker's own outputs."""
-    return {'format': args.format, 'data': args.data, 'subjects': subjects,
-            'frames_per_gesture': args.frames_per_gesture if args.format == 'synthetic' else None,
-            'scene': args.scene, 'gestures': _gestures_trained(args), 'cameras': args.cameras,
-            'seed': args.seed, 'n_frames': n_frames, 'baseline': str(tracker.model_dir)}
+    return dict(_training_data(args, subjects), n_frames=n_frames,
+                baseline=str(tracker.model_dir))
 
 
 def _held_out_check(args, evaluate) -> dict:
@@ -428,7 +443,11 @@ def _held_out_check(args, evaluate) -> dict:
 
 
 def _detection_with_and_without(tracker, verifier, frames) -> dict:
-    """Stretched-finger precision/recall of the tracker with ``verifier`` and with thresholds."""
+    """Stretched-finger precision/recall of the tracker with ``verifier`` and with thresholds.
+
+    The fingers are named by Eq. 3 in both, so that a namer left in ``--models`` (by an earlier
+    run into the same folder) does not move these figures.
+    """
     from dataclasses import replace
 
     import numpy as np
@@ -440,7 +459,6 @@ def _detection_with_and_without(tracker, verifier, frames) -> dict:
     out = {'n_frames': len(frames)}
     for key, verify in (('verifier', True), ('thresholds', False)):
         variant = HandTracker(cascade=tracker.cascade, voting=tracker.voting, verifier=verifier,
-                              namer=tracker.namer,
                               config=replace(tracker.config, verify_fingers=verify))
         detected = np.array([variant.track_mm(f.depth_mm.astype(np.float32),
                                               f.intrinsics).stretched for f in frames])
@@ -661,5 +679,10 @@ def check_test_subject(args: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ihpe_ros.errors import IhpeError
+
+    if getattr(args, 'kind', None) in ('voting', 'fingers', 'names') and args.format == 'icvl':
+        raise IhpeError(f'train {args.kind} needs MSRA-layout joints (21, as the refinement '
+                        'uses them); ICVL has 16: train it on synthetic or MSRA15 data')
     check_test_subject(args)
     return int(args.train(args))
