@@ -680,6 +680,9 @@ class CascadedHandRegressor:
                 delta[held] = compact.predict(X[held][:, used])
                 continue
             part = self._train(X[~held], y[~held], rng)
+            # One thread: with several, scikit-learn adds the trees in the order the threads
+            # finish, and the last bit of a sum (so, rarely, the model) would depend on --jobs.
+            part.set_params(n_jobs=1)
             delta[held] = part.predict(X[held]).reshape(int(held.sum()), -1)
         return compact, used, delta
 
