@@ -361,7 +361,7 @@ def test_manifests_describe_the_training_data_and_the_command_as_run(tmp_path):
             '--scene', '--out', str(out)]
     assert main(argv) == 0
     manifest = json.loads((out / 'voting.json').read_text())
-    assert manifest['command'] == "ihpe-ros " + " ".join(
+    assert manifest['command'] == 'ihpe-ros ' + ' '.join(
         a if ' ' not in a else f"'{a}'" for a in argv)
     data = manifest['training_data']
     assert (data['scene'], data['cameras'], data['random_poses']) == (True, 'msra', 0.0)
