@@ -88,4 +88,6 @@ def test_replay_gestures_follow_the_files_thresholds(tmp_path, capsys):
     strict = _write(tmp_path, 'hand_gestures:\n  ros__parameters:\n    zoom_start_mm: 200.0\n')
     assert main(['replay', str(zoom), '--output', str(tmp_path / 'b'), '--gestures',
                  '--no-progress', '--params-file', str(strict)]) == 0
-    assert '0 clicks, 0 zoom messages' in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert '0 clicks, 0 zoom messages' in out
+    assert 'not the defaults: zoom_start_mm=200.0' in out      # what the file changed, said

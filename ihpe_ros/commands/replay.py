@@ -55,6 +55,11 @@ def _configs(args: argparse.Namespace) -> tuple:
         data = read_params_file(args.params_file)
         tracker = node_parameters(data, 'hand_tracker', PARAMETERS, args.params_file)
         gestures = node_parameters(data, 'hand_gestures', GESTURE_PARAMETERS, args.params_file)
+        changed = {name: value for name, value in {**tracker, **gestures}.items()
+                   if value != {**PARAMETERS, **GESTURE_PARAMETERS}[name][0]}
+        print(f'{args.params_file}: {len(tracker)} hand_tracker and {len(gestures)} '
+              f'hand_gestures parameters; not the defaults: '
+              + (', '.join(f'{k}={v!r}' for k, v in changed.items()) or 'none'))
     try:
         config = NodeConfig.from_parameters(tracker)
         gesture_config = GestureConfig(**gestures)

@@ -96,8 +96,10 @@ def node_parameters(data: dict, node: str, declared: dict[str, tuple], path: str
                                 f'{", ".join(sorted(declared))})')
             default, _, bounds = declared[name][:3]
             if type(value) is not type(default):
-                raise IhpeError(f'{path}: {key}: {name} must be a {type(default).__name__} '
-                                f'(like {default!r}), got {value!r}')
+                kind = {bool: 'a bool', int: 'an int', float: 'a float', str: 'a string'}.get(
+                    type(default), type(default).__name__)
+                raise IhpeError(f'{path}: {key}: {name} must be {kind} (like {default!r}), '
+                                f'got {value!r}')
             if bounds is not None and not bounds[0] <= value <= bounds[1]:
                 raise IhpeError(f'{path}: {key}: {name} = {value!r} is outside '
                                 f'{bounds[0]}..{bounds[1]}')
