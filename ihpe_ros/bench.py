@@ -358,8 +358,9 @@ def compare_sklearn(tracker: Any, frames: list, large_batch: int = 4096) -> dict
     for xs, forest, sk in zip(stage_x + [voting_x], forests, sk_models):
         if not xs:
             continue
-        for X in xs:
-            max_diff = max(max_diff, float(np.max(np.abs(forest.predict(X) - _sk_predict(sk, X)))))
+        pooled = np.concatenate(xs)
+        max_diff = max(max_diff, float(np.max(np.abs(forest.predict(pooled)
+                                                     - _sk_predict(sk, pooled)))))
         per_frame_ours += sum(_best_of(lambda X=X: forest.predict(X)) for X in xs) / n_frames
         per_frame_sk += sum(_best_of(lambda X=X: _sk_predict(sk, X)) for X in xs) / n_frames
     large_ours = large_sk = 0.0
@@ -478,22 +479,16 @@ class ErrorRecordingTracker:
             raise
 
 
-from ihpe_ros.bench import limit_threads
+from ihpe_ros.bench import _peak_rss_mb, limit_threads
 
 config = TrackerConfig(cascade_starts=int(sys.argv[4]))
 with limit_threads(int(sys.argv[5])):    # OpenCV ignores the environment variables
     hand_tracker = HandTracker(sys.argv[3], config=config)
     tracker = ErrorRecordingTracker(hand_tracker)
     s = replay_bag(sys.argv[1], sys.argv[2], progress=False, tracker=tracker)
-import resource
-kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-try:  # ru_maxrss survives exec (it would count the parent); VmHWM is this process's own
-    with open("/proc/self/status") as fh:
-        kb = [int(l.split()[1]) for l in fh if l.startswith("VmHWM:")][0]
-except (OSError, IndexError, ValueError):
-    pass
 print(json.dumps({"frames": s.frames, "hands": s.hands, "wall_s": s.wall_s,
-                  "setup_s": s.setup_s, "maxrss_kb": kb, "load_s": hand_tracker.model_load_s,
+                  "setup_s": s.setup_s, "peak_rss_mb": _peak_rss_mb(),
+                  "load_s": hand_tracker.model_load_s,
                   "rejected": dict(s.rejected), "first_error": tracker.first_error,
                   "cascade_starts": config.cascade_starts}))
 '''
@@ -530,7 +525,7 @@ def bench_replay(model_dir: Path, seed: int, seconds: float, workdir: Path,
             'setup_s': child['setup_s'], 'model_load_s': child['load_s'],
             'fps': child['frames'] / loop_s if loop_s > 0 else math.nan,
             'fps_wall': child['frames'] / child['wall_s'] if child['wall_s'] > 0 else math.nan,
-            'peak_rss_mb': child['maxrss_kb'] / 1024.0, 'rejected': child['rejected'],
+            'peak_rss_mb': child['peak_rss_mb'], 'rejected': child['rejected'],
             'first_tracker_error': child['first_error'],
             'cascade_starts': child['cascade_starts']}
 
@@ -558,9 +553,9 @@ def run_bench(model_dir: str | Path | None = None, frames: int = 150, seed: int 
     progress : callable(str), optional
         Told what is being done.
     repeats : int
-        Passes over the frames for the per-frame best times (``best_of``, keys
-        ``p99_ms_<res>_best_of`` and ``fps_<res>_best_of``); 1 skips them. The headline keys
-        are those of the first pass.
+        Passes over the frames: the headline keys pool every pass's frame times, the
+        ``*_first_pass`` keys are the first's, and with 2 or more each frame's best is given
+        beside (``best_of``, ``fps_<res>_best_of``, ``p99_ms_<res>_best_of``).
     cascade_starts : int
         ``TrackerConfig.cascade_starts`` of the tracker timed (and replayed); 1 is the shipped
         setting.
@@ -636,7 +631,8 @@ def _load_tracker(model_dir: Path, config: Any, loads: int = 3) -> tuple[Any, di
     model_dir : Path
     config : TrackerConfig
     loads : int
-        How many times to load (the median load time is the headline figure).
+        How many times to load: the first is ``model_load_first_s``, the median of the others
+        ``model_load_warm_s``.
 
     Returns
     -------
@@ -657,7 +653,7 @@ def _load_tracker(model_dir: Path, config: Any, loads: int = 3) -> tuple[Any, di
     # (model_load_s: replaced by the replay child's load, in a fresh process, when it runs.)
     return tracker, {'model_load_s': float(load_s[0]),
                      'model_load_first_s': float(load_s[0]),
-                     'model_load_warm_s': float(np.median(load_s)),
+                     'model_load_warm_s': float(np.median(load_s[1:] or load_s)),
                      'model_bytes': _model_bytes(model_dir)}
 
 
@@ -865,7 +861,8 @@ def _speed_lines(report: dict) -> list[str]:
 
 
 def _model_lines(report: dict) -> list[str]:
-    """The models' load time (median and first, s) and the size of their files (MB)."""
+    """The models' load time (fresh process, first and reloads in this one, s) and the size of
+    their files (MB)."""
     fresh = 'model_load_s' in report.get('replay', {})
     where = "in a fresh process, the replay child's" if fresh else 'the first in this process'
     return [f"model load {_fmt(report['model_load_s'], '.3f')} s ({where}; in this process "

@@ -26,6 +26,7 @@ from ihpe_ros.finger_verifier import MODEL_NAME as VERIFIER_NAME
 from ihpe_ros.finger_verifier import FingerVerifier
 from ihpe_ros.fingers import FingerParams, assign_fingers, detect_stretched_fingers
 from ihpe_ros.joints import FINGER_JOINTS, NUM_FINGERS, NUM_JOINTS
+from ihpe_ros.model_io import model_paths
 from ihpe_ros.result import TrackResult
 from ihpe_ros.segmentation import SegmentationParams, segment_hand
 from ihpe_ros.voting import VotingForest, VotingParams, shift_along_fingers, vote_joints
@@ -242,7 +243,8 @@ def _baseline_answer(baseline: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.n
 
 
 def _place_named_fingers(assigned: dict, joints: np.ndarray, stretched: np.ndarray) -> list[int]:
-    """Put each named finger's detected joints into ``joints``; mark it stretched (in place).
+    """Put each named finger's detected joints into ``joints`` and mark it stretched, in place,
+    where all its detected joints are finite.
 
     Parameters
     ----------
@@ -252,7 +254,7 @@ def _place_named_fingers(assigned: dict, joints: np.ndarray, stretched: np.ndarr
         Written in place: a finger's three joints after its root, when all three detected ones
         are finite.
     stretched : ndarray of shape (5,), bool
-        Set in place for every named finger.
+        Set in place for every named finger whose detected joints are finite.
 
     Returns
     -------
@@ -325,8 +327,7 @@ def _mask_at_input_size(mask: np.ndarray, factor: int, shape: tuple[int, ...]) -
 
 def _has_model(model_dir: str | Path | None, name: str) -> bool:
     """Whether ``model_dir`` holds ``name.json`` or ``name.npz``."""
-    return model_dir is not None and any(
-        (Path(model_dir) / f'{name}.{ext}').exists() for ext in ('json', 'npz'))
+    return model_dir is not None and any(p.exists() for p in model_paths(model_dir, name))
 
 
 def _require_msra_cascade(cascade: object, model_dir: str | Path | None) -> None:

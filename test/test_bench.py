@@ -117,14 +117,15 @@ def test_command_writes_json(tiny_models_dir, tmp_path, capsys):
     assert data['sklearn_speedup'] is None and data['fps_320x240'] > 0
 
 
-def test_command_rejects_bad_frame_count():
+@pytest.mark.parametrize('flag', ['--frames', '--threads', '--repeats'])
+def test_command_rejects_bad_counts_before_any_work(flag, capsys):
     from ihpe_ros.commands import bench
-    from ihpe_ros.errors import IhpeError
 
     parser = argparse.ArgumentParser()
     bench.add_arguments(parser)
-    with pytest.raises(IhpeError, match='--frames must be at least 1'):
-        bench.run(parser.parse_args(['--frames', '0']))
+    with pytest.raises(SystemExit):
+        parser.parse_args([flag, '0'])
+    assert 'expected an integer >= 1' in capsys.readouterr().err
 
 
 def test_command_times_the_tracker_with_more_cascade_starts(tiny_models_dir, tmp_path):

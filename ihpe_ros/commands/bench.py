@@ -6,20 +6,20 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ihpe_ros.commands import nonnegative_int, seconds
+from ihpe_ros.commands import nonnegative_int, positive_int, seconds
 
 HELP = ('benchmark the tracker per stage at 320x240 and 640x480 (single-threaded by default), '
         'against scikit-learn predict, the convex-hull peer and bag replay')
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument('--frames', type=int, default=150, metavar='N',
+    parser.add_argument('--frames', type=positive_int, default=150, metavar='N',
                         help='synthetic frames per resolution (default: 150, as in the README)')
     parser.add_argument('--json', default=None, metavar='OUT',
                         help='also write the report as JSON')
     parser.add_argument('--models', default=None, metavar='DIR',
                         help='model folder (default: the shipped models)')
-    parser.add_argument('--threads', type=int, default=1, metavar='N',
+    parser.add_argument('--threads', type=positive_int, default=1, metavar='N',
                         help='BLAS/OpenMP/OpenCV threads (default: 1, one core)')
     parser.add_argument('--seed', type=nonnegative_int, default=0,
                         help='seed of the synthetic frames')
@@ -30,21 +30,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--cascade-starts', type=int, default=1, metavar='K',
                         help='initial palms of the cascade (TrackerConfig.cascade_starts, '
                              '1 to 9; default: 1, the shipped setting)')
-    parser.add_argument('--repeats', type=int, default=3, metavar='R',
-                        help='passes over the frames for the best time of each frame, reported '
-                             'beside the first pass (default: 3; 1: one pass)')
+    parser.add_argument('--repeats', type=positive_int, default=3, metavar='R',
+                        help='passes over the frames: the headline figures pool them, each '
+                             "frame's best is reported beside (default: 3; 1: one pass)")
 
 
 def run(args: argparse.Namespace) -> int:
-    from ihpe_ros.errors import IhpeError
-
-    if args.frames < 1:
-        raise IhpeError(f'--frames must be at least 1, got {args.frames}')
-    if args.threads < 1:
-        raise IhpeError(f'--threads must be at least 1, got {args.threads}')
-    if args.repeats < 1:
-        raise IhpeError(f'--repeats must be at least 1, got {args.repeats}')
     import os
+
+    from ihpe_ros.errors import IhpeError
 
     # Before numpy is imported (when it is not yet): BLAS/OpenMP read these once, at load time.
     for name in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):

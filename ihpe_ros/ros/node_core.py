@@ -90,13 +90,12 @@ class NodeConfig:
     depth_unit_mm: float = 1.0
 
     @classmethod
-    def from_parameters(cls, values: dict[str, Any], base: NodeConfig | None = None
-                        ) -> NodeConfig:
-        """The config with the node's parameters ``values`` (name -> value; names that are
-        not fields, such as ``queue_depth``, are the node's own and left out) over ``base``."""
+    def from_parameters(cls, values: dict[str, Any]) -> NodeConfig:
+        """The config of the node's parameters ``values`` (name -> value, typed as the node
+        declares them; names that are not fields, such as ``queue_depth``, are the node's own
+        and left out; missing ones take their defaults)."""
         fields = {f.name for f in dataclasses.fields(cls)}
-        given = {name: value for name, value in values.items() if name in fields}
-        return dataclasses.replace(base or cls(), **given)
+        return cls(**{name: value for name, value in values.items() if name in fields})
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.depth_unit_mm) and self.depth_unit_mm > 0):

@@ -221,20 +221,7 @@ class TrackerNode(Node):
     def _config(self, overrides: dict | None = None) -> NodeConfig:
         values = {name: self.get_parameter(name).value for name in PARAMETERS}
         values.update(overrides or {})
-        return NodeConfig(
-            publish_debug_image=bool(values['publish_debug_image']),
-            smoothing=bool(values['smoothing']),
-            smoothing_min_cutoff=float(values['smoothing_min_cutoff']),
-            smoothing_beta=float(values['smoothing_beta']),
-            smoothing_d_cutoff=float(values['smoothing_d_cutoff']),
-            model_dir=str(values['model_dir']),
-            min_depth_m=float(values['min_depth_m']), max_depth_m=float(values['max_depth_m']),
-            refine=bool(values['refine']), verify_fingers=bool(values['verify_fingers']),
-            learned_naming=bool(values['learned_naming']),
-            cascade_starts=int(values['cascade_starts']),
-            vote_radius_mm=float(values['vote_radius_mm']),
-            max_width=int(values['max_width']), min_focal_px=float(values['min_focal_px']),
-            depth_unit_mm=float(values['depth_unit_mm']))
+        return NodeConfig.from_parameters(values)
 
     def _log_rejection(self, reason: str, text: str) -> None:
         """Log a rejection at most once per ``log_throttle`` seconds per reason, with the count
