@@ -62,3 +62,26 @@ def image_side(text: str) -> int:
         raise argparse.ArgumentTypeError(f'expected 1 to 4096 pixels, got {text!r}')
     return value
 
+
+def refuse_overwrites(inputs: dict[str, str], outputs: dict[str, str | None]) -> None:
+    """Raise IhpeError when an output path names an input or another output.
+
+    Parameters
+    ----------
+    inputs : dict
+        Path -> what it is (``'the input image'``); paths compared once resolved.
+    outputs : dict
+        Option -> path (None or '' when not given), in the order they are checked.
+    """
+    import os
+
+    from ihpe_ros.errors import IhpeError
+
+    taken = {os.path.realpath(path): label for path, label in inputs.items() if path}
+    for option, path in outputs.items():
+        if not path:
+            continue
+        clash = taken.get(os.path.realpath(path))
+        if clash is not None:
+            raise IhpeError(f'{option} {path!r} would overwrite {clash}')
+        taken[os.path.realpath(path)] = f'the {option} output'

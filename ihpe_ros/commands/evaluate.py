@@ -9,7 +9,12 @@ from __future__ import annotations
 
 import argparse
 
-from ihpe_ros.commands import add_synthetic_view_arguments, nonnegative_int, positive_int
+from ihpe_ros.commands import (
+    add_synthetic_view_arguments,
+    nonnegative_int,
+    positive_int,
+    refuse_overwrites,
+)
 
 HELP = "Score hand-pose predictions with the paper's metrics (per joint, fingers, fingertips)."
 
@@ -120,20 +125,8 @@ def _refuse_unused_options(args: argparse.Namespace) -> None:
 
 def _refuse_outputs_over_inputs(args: argparse.Namespace) -> None:
     """Raise IhpeError when --json or --csv names an input file or the other output."""
-    from pathlib import Path
-
-    from ihpe_ros.errors import IhpeError
-
-    inputs = [p for p in [args.gt, args.stretched, args.labels, *(args.pred or [])] if p]
-    taken = {Path(p).resolve(): p for p in inputs}
-    for option in ('json', 'csv'):
-        out = getattr(args, option)
-        if not out:
-            continue
-        clash = taken.get(Path(out).resolve())
-        if clash is not None:
-            raise IhpeError(f'--{option} {out} would overwrite {clash}')
-        taken[Path(out).resolve()] = f'the --{option} output'
+    inputs = [args.gt, args.stretched, args.labels, *(args.pred or [])]
+    refuse_overwrites({p: p for p in inputs if p}, {'--json': args.json, '--csv': args.csv})
 
 
 def _synthetic_frames(args: argparse.Namespace):

@@ -7,6 +7,8 @@ import argparse
 import math
 import os
 
+from ihpe_ros.commands import refuse_overwrites
+
 HELP = 'track the hand in one depth image file and print (or save) the joints'
 
 #: Image formats: name -> help text.
@@ -164,16 +166,13 @@ def check_outputs(args: argparse.Namespace) -> None:
 
     from ihpe_ros.errors import IhpeError
 
-    taken = {os.path.realpath(args.image): 'the input image'}
-    for flag, path in (('--json', args.json), ('--overlay', args.overlay)):
+    outputs = {'--json': args.json, '--overlay': args.overlay}
+    refuse_overwrites({args.image: 'the input image'}, outputs)
+    for flag, path in outputs.items():
         if path is None:
             continue
         if not path:
             raise IhpeError(f'{flag}: an empty path')
-        clash = taken.get(os.path.realpath(path))
-        if clash is not None:
-            raise IhpeError(f'{flag} {path!r} would overwrite {clash}')
-        taken[os.path.realpath(path)] = f'the {flag} output'
         folder = os.path.dirname(os.path.abspath(path))
         if not os.path.isdir(folder) or os.path.isdir(path):
             raise IhpeError(f'{flag} {path!r}: ' + ('is a folder' if os.path.isdir(path) else
