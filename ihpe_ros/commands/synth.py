@@ -108,16 +108,9 @@ def _unrenderable(camera) -> str:
 
 
 def _subjects(text: str) -> list[int]:
-    from ihpe_ros.errors import IhpeError
-    try:
-        ids = [int(s) for s in text.split(',') if s.strip()]
-    except ValueError:
-        raise IhpeError(f'--subjects must be comma-separated integers 0..8, '
-                        f'got {text!r}') from None
-    bad = [s for s in ids if not 0 <= s <= 8]
-    if bad or not ids:
-        raise IhpeError(f'--subjects must list ids 0..8, got {text!r}')
-    return ids
+    """``--subjects`` as the engine's subject ids (:func:`evaluate.synthetic_subjects`)."""
+    from ihpe_ros.commands.evaluate import synthetic_subjects
+    return [int(s) for s in synthetic_subjects([text])]
 
 
 def to_icvl_frame(frame):

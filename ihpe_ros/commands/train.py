@@ -69,20 +69,16 @@ def parse_subjects(text: str) -> list[str]:
     return list(dict.fromkeys(out))
 
 
-def _subject_id(subject: str) -> int | str:
-    """A subject's number (``'8'``, ``'P8'`` and ``'p8'`` alike), or the text as given."""
-    text = str(subject).strip()
-    text = text[1:] if text[:1] in ('P', 'p') else text
-    return int(text) if text.isdecimal() else text
-
-
 def training_subjects(args: argparse.Namespace) -> list[str]:
     """``--subjects`` without ``--test-subject`` (however either names it: ``8`` or ``P8``)."""
+    from ihpe_ros.datasets.msra import msra_subject
+
     subjects = parse_subjects(args.subjects)
     test = getattr(args, 'test_subject', None)
     if test is None:
         return subjects
-    return [s for s in subjects if _subject_id(s) != _subject_id(test)]
+    # ('8' and 'P8' name one subject, in MSRA15's folder names as in the engine's ids.)
+    return [s for s in subjects if msra_subject(s) != msra_subject(test)]
 
 
 def _score_threshold(text: str) -> float:
@@ -284,9 +280,9 @@ def _frames(args, subjects: list[str], per_gesture: int, seed: int, held_out: bo
         from ihpe_ros.datasets.msra import iter_msra
         frames = iter_msra(args.data, subjects=subjects)
     else:
-        from ihpe_ros.datasets.icvl import default_label_file, iter_icvl
-        frames = iter_icvl(args.data, args.label_file or default_label_file(args.data))
-    return itertools.islice(frames, 0, None, max(1, args.stride)), 0
+        from ihpe_ros.datasets.icvl import iter_icvl
+        frames = iter_icvl(args.data, _label_file(args))
+    return itertools.islice(frames, 0, None, args.stride), 0
 
 
 def _evaluate(model, frames) -> dict:
