@@ -426,6 +426,15 @@ def check_new_bag(path: Path, storage: str) -> None:
         raise BagError(f'folder {str(path.parent)!r} of the output bag does not exist')
 
 
+def compression_mode(storage: str) -> Any:
+    """The rosbags ``CompressionMode`` of zstd for a storage: the mcap file's own chunk
+    compression (what ``ros2 bag record -s mcap`` with a zstd preset writes, which every MCAP
+    reader opens), each message for sqlite3 (which has none of its own)."""
+    from rosbags.rosbag2 import CompressionMode
+
+    return CompressionMode.STORAGE if storage == 'mcap' else CompressionMode.MESSAGE
+
+
 class SafeWriter:
     """Write a new rosbag2 at ``path`` via a temporary folder, renamed into place on close.
 
@@ -463,7 +472,7 @@ class SafeWriter:
         self._connections: dict[str, Any] = {}
 
     def __enter__(self) -> SafeWriter:
-        from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+        from rosbags.rosbag2 import CompressionFormat, StoragePlugin, Writer
 
         if self.temp_parent.exists():
             shutil.rmtree(self.temp_parent)
@@ -471,8 +480,7 @@ class SafeWriter:
         plugin = StoragePlugin.MCAP if self.storage == 'mcap' else StoragePlugin.SQLITE3
         self._writer = Writer(self.temp_path, version=8, storage_plugin=plugin)
         if self.compress:
-            mode = CompressionMode.STORAGE if self.storage == 'mcap' else CompressionMode.MESSAGE
-            self._writer.set_compression(mode, CompressionFormat.ZSTD)
+            self._writer.set_compression(compression_mode(self.storage), CompressionFormat.ZSTD)
         self._writer.open()
         return self
 

@@ -426,5 +426,5 @@ def test_gestures_node_with_bad_start_up_parameters_stops_with_one_line(monkeypa
         factory=F, parameter_overrides=[Parameter('press_mm', value=value)]))
     assert gestures_node.main([]) == 1
     err = capsys.readouterr().err
-    assert err.count('\n') == 1 and 'bad parameters' in err and message in err
+    assert err.count('\n') == 1 and 'ihpe_ros gestures: error' in err and message in err
     assert 'Traceback' not in err

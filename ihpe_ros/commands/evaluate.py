@@ -230,7 +230,8 @@ def _in_ground_truth_order(pred, pred_names, gt_names, pred_path, gt_path):
     if len(row) != len(pred_names) or len(set(gt_names)) != len(gt_names):
         raise IhpeError(f'frame names repeat in {pred_path} or {gt_path}: cannot pair the frames')
     absent = [name for name in gt_names if name not in row]
-    extra = [name for name in pred_names if name not in set(gt_names)]
+    known = set(gt_names)
+    extra = [name for name in pred_names if name not in known]
     if absent or extra:
         raise IhpeError(f'{pred_path} and {gt_path} name different frames (e.g. '
                         f'{(absent or extra)[0]!r} is only in '

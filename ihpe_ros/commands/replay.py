@@ -55,8 +55,9 @@ def _configs(args: argparse.Namespace) -> tuple:
         data = read_params_file(args.params_file)
         tracker = node_parameters(data, 'hand_tracker', PARAMETERS, args.params_file)
         gestures = node_parameters(data, 'hand_gestures', GESTURE_PARAMETERS, args.params_file)
+        declared = {**PARAMETERS, **GESTURE_PARAMETERS}
         changed = {name: value for name, value in {**tracker, **gestures}.items()
-                   if value != {**PARAMETERS, **GESTURE_PARAMETERS}[name][0]}
+                   if value != declared[name][0]}
         print(f'{args.params_file}: {len(tracker)} hand_tracker and {len(gestures)} '
               f'hand_gestures parameters; not the defaults: '
               + (', '.join(f'{k}={v!r}' for k, v in changed.items()) or 'none'))
@@ -68,7 +69,10 @@ def _configs(args: argparse.Namespace) -> tuple:
     config = replace(config, publish_debug_image=args.debug_image or config.publish_debug_image,
                      smoothing=args.smoothing or config.smoothing,
                      model_dir=args.model_dir or config.model_dir)
-    return config, gesture_config, float(tracker.get('diagnostics_period', 1.0))
+    from ihpe_ros.ros.tracker_node import PARAMETERS as NODE_PARAMETERS
+
+    period_s = tracker.get('diagnostics_period', NODE_PARAMETERS['diagnostics_period'][0])
+    return config, gesture_config, float(period_s)
 
 
 def run(args: argparse.Namespace) -> int:

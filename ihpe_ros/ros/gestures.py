@@ -173,12 +173,16 @@ class GestureDetector:
         self.reset()
 
     def reset(self) -> None:
-        """Forget every gesture in progress (and the last frame's stamp and frame)."""
+        """Forget every gesture in progress and the last frame's stamp and frame."""
+        self._last: tuple[int, str] | None = None
+        self._forget_gestures()
+
+    def _forget_gestures(self) -> None:
+        """Forget every gesture in progress (the last frame's stamp and frame stay)."""
         self.pressed = False
         self._pinch_frames = 0
         self._pinch_start_ns = 0
         self._lost = 0
-        self._last: tuple[int, str] | None = None
         self._end_zoom()
 
     def _end_zoom(self) -> None:
@@ -245,8 +249,7 @@ class GestureDetector:
             return True
         step_ms = (tips.stamp_ns - last[0]) / 1e6
         if tips.frame_id != last[1] or abs(step_ms) > self.config.max_gap_ms:
-            self.reset()
-            self._last = (tips.stamp_ns, tips.frame_id)
+            self._forget_gestures()
             return True
         if step_ms <= 0:
             self._last = last
@@ -257,9 +260,7 @@ class GestureDetector:
         """A frame without the hand (see :meth:`update`); no events."""
         self._lost += 1
         if self._lost > self.config.lost_grace_frames:
-            last = self._last
-            self.reset()
-            self._last = last
+            self._forget_gestures()
             return []
         if not self.pressed:
             self._pinch_frames = 0

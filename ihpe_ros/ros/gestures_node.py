@@ -137,7 +137,7 @@ def main(args: list[str] | None = None) -> int:
         pass
     except Exception as err:  # noqa: BLE001 - start-up errors (a parameter of the wrong type,
         # out of its range, or two that disagree): one line
-        print(f'ihpe_ros gestures: error: bad parameters: {err}', file=sys.stderr)
+        print(f'ihpe_ros gestures: error: {err}', file=sys.stderr)
         return 1
     finally:
         if node is not None:

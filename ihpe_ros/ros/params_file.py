@@ -42,13 +42,19 @@ def read_params_file(path: str | Path) -> dict:
     return data
 
 
+def _node_name(key: str) -> str:
+    """The node name part of a parameter file's top-level key (``/**/hand_tracker`` ->
+    ``hand_tracker``; may hold ``*`` wildcards, or be ``**``)."""
+    return str(key).strip('/').rsplit('/', 1)[-1]
+
+
 def _matches(key: str, node: str) -> bool:
     """Whether a top-level key of a parameter file applies to the node ``node``.
 
-    The name (the key's last part, ``*`` wildcards allowed, ``**`` any) is compared; the
-    namespace is not (the replay's nodes stand for a node in whatever namespace it was run).
+    The name (``*`` wildcards allowed, ``**`` any) is compared; the namespace is not (the
+    replay's nodes stand for a node in whatever namespace it was run).
     """
-    name = str(key).strip('/').rsplit('/', 1)[-1]
+    name = _node_name(key)
     return name == '**' or fnmatch.fnmatchcase(node, name)
 
 
@@ -87,7 +93,7 @@ def node_parameters(data: dict, node: str, declared: dict[str, tuple], path: str
         params = section.get('ros__parameters') if isinstance(section, dict) else None
         if not isinstance(params, dict):
             raise IhpeError(f'{path}: {key}: expected a ros__parameters mapping')
-        wildcard = '*' in str(key).strip('/').rsplit('/', 1)[-1]
+        wildcard = '*' in _node_name(key)
         for name, value in params.items():
             if name not in declared:
                 if wildcard or name in _EVERY_NODE:

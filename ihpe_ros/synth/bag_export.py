@@ -134,12 +134,11 @@ def write_sequence_bag(out_dir: Path, name: str, kind: str, seed: int, storage: 
                 _write_camera_messages(writer, connections, typestore, intrinsics,
                                        frame.depth_mm, stamp_ns)
                 rows.append(_groundtruth_row(stamp_ns, frame))
-    except OSError as err:
-        shutil.rmtree(bag_dir, ignore_errors=True)
-        raise BagError(f'could not write bag {str(bag_dir)!r}: {err}') from err
-    except BaseException:
+    except BaseException as err:
         # (Interrupted or failed: no half bag that would block the next export.)
         shutil.rmtree(bag_dir, ignore_errors=True)
+        if isinstance(err, OSError):
+            raise BagError(f'could not write bag {str(bag_dir)!r}: {err}') from err
         raise
     _write_groundtruth_csv(out_dir / f'{name}.groundtruth.csv', rows)
     script = _script_record(kind, seed, fps, seconds, len(frames), subject, intrinsics,
@@ -266,13 +265,14 @@ def _bag_writer(bag_dir: Path, plugin, compression: bool):
     rosbags.rosbag2.Writer
         To be opened as a context manager.
     """
-    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+    from rosbags.rosbag2 import CompressionFormat, StoragePlugin, Writer
+
+    from ihpe_ros.bagio import compression_mode
 
     writer = Writer(bag_dir, version=9, storage_plugin=plugin)
     if compression:
-        mode = (CompressionMode.STORAGE if plugin == StoragePlugin.MCAP
-                else CompressionMode.MESSAGE)
-        writer.set_compression(mode, CompressionFormat.ZSTD)
+        storage = 'mcap' if plugin == StoragePlugin.MCAP else 'sqlite3'
+        writer.set_compression(compression_mode(storage), CompressionFormat.ZSTD)
     return writer
 
 
