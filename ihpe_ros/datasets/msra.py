@@ -280,9 +280,17 @@ def _folder_labels(folder: Path) -> tuple[np.ndarray, np.ndarray | None]:
 
 
 def read_msra_labels(root: str | Path, subjects: Iterable[str | int] | None = None,
-                     gestures: Iterable[str] | None = None
+                     gestures: Iterable[str] | None = None, all_or_none: bool = False
                      ) -> tuple[np.ndarray, np.ndarray | None]:
     """Read only the labels of an MSRA15 tree, in :func:`iter_msra` order (no depth files).
+
+    Parameters
+    ----------
+    root, subjects, gestures
+        As :func:`iter_msra` takes them.
+    all_or_none : bool
+        Raise DatasetFormatError when some gesture folders have a ``stretched.txt`` and others
+        not (instead of returning no flags).
 
     Returns
     -------
@@ -298,8 +306,12 @@ def read_msra_labels(root: str | Path, subjects: Iterable[str | int] | None = No
         all_flags.append(flags)
     joints = np.concatenate(all_joints) if all_joints else np.zeros((0, NUM_JOINTS, 3),
                                                                     np.float32)
-    if all_flags and all(f is not None for f in all_flags):
+    labelled = sum(f is not None for f in all_flags)
+    if all_flags and labelled == len(all_flags):
         return joints, np.concatenate(all_flags)
+    if all_or_none and labelled:
+        raise DatasetFormatError(f'{root}: {STRETCHED_FILE} in {labelled} of {len(all_flags)} '
+                                 'gesture folders; give it in all of them, or none')
     return joints, None
 
 

@@ -400,21 +400,12 @@ def _msra_folder_labels(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
         joints = msra.read_msra_joints(path / msra.JOINT_FILE).astype(np.float64)
         beside = path / msra.STRETCHED_FILE
         return joints, (msra.read_stretched(beside) if beside.is_file() else None)
+    # (Stretched labels in some folders only would make the stretched metrics cover another
+    # set of frames than the rest: an error.)
     is_subject = path.name[:1] in 'Pp' and path.name[1:].isdecimal()
     if is_subject and not any(p.is_dir() and p.name[:1] == 'P' for p in path.iterdir()):
-        joints, flags = msra.read_msra_labels(path.parent, [path.name])
-        pattern = '*/'
-    else:
-        joints, flags = msra.read_msra_labels(path)
-        pattern = 'P*/*/'
-    labelled = len(list(path.glob(pattern + msra.STRETCHED_FILE)))
-    if flags is None and labelled:
-        # (Scored on the labelled folders only, the stretched metrics would silently cover
-        # another set of frames than the rest.)
-        total = len(list(path.glob(pattern + msra.JOINT_FILE)))
-        raise DatasetFormatError(f'{path}: {msra.STRETCHED_FILE} in {labelled} of {total} '
-                                 f'gesture folders; give it in all of them, or none')
-    return joints, flags
+        return msra.read_msra_labels(path.parent, [path.name], all_or_none=True)
+    return msra.read_msra_labels(path, all_or_none=True)
 
 
 def load_joints_file(path: str | Path, format: str, intrinsics: Intrinsics | None = None,
@@ -439,9 +430,9 @@ def load_joints_and_names(path: str | Path, format: str, intrinsics: Intrinsics 
 
     - a project result file (first line ``# ihpe_ros joints v1``): any layout;
     - with ``format='msra'``: an MSRA15 dataset folder (every ``P*/<gesture>/joint.txt`` in
-      order, with ``stretched.txt`` where present), one subject's folder (``P8``) or one
-      gesture's, or one MSRA ``joint.txt`` (first line the frame count); joints are converted
-      from MSRA's y-up, z-negative frame;
+      order, with ``stretched.txt`` in every folder or none), one subject's folder (``P8``) or
+      one gesture's, or one MSRA ``joint.txt`` (first line the frame count); joints are
+      converted from MSRA's y-up, z-negative frame;
     - otherwise a uvd label file of the format's layout (16 ICVL, 14 NYU or 21 MSRA joints), with
       or without a name column, back-projected with ``intrinsics``.
 
