@@ -214,7 +214,6 @@ def iter_icvl(root: str | Path, label_file: str | Path | None = None,
     return iter_labelled_images(root, label_file, ICVL16, intrinsics, read_icvl_depth, list_file)
 
 
-
 class UvdImageWriter:
     """Write frames as depth images plus a uvd label file with a name column (context manager).
 
