@@ -8,8 +8,8 @@
    enough (relative to the palm radius, with a floor in mm) and sharp enough (k-curvature angle,
    with k an arc length in mm): the stretched-out fingertips.
 3. Each finger's base is where the contour reaches the nearer of the two valleys beside the tip
-   (the web between fingers); the root (MCP) lies a fraction of the visible length further into
-   the palm. PIP and DIP are interpolated at anatomical fractions of root -> tip, kept inside the
+   (the web between fingers); the root (MCP) is where the finger's axis enters the circle of
+   ``root_radius_r`` palm radii, else ``root_extension`` of the visible length beyond the base. PIP and DIP are interpolated at anatomical fractions of root -> tip, kept inside the
    mask, and lifted to 3D with a robust local median depth plus the finger's radius.
 4. :func:`assign_fingers` names the detections by Eq. 3 against the baseline's five fingers,
    minimising the total cost with no finger claimed twice.
@@ -78,7 +78,7 @@ class FingerParams:
         With a forearm direction given, tips whose direction from the palm centre has a cosine
         above this with it are dropped (the corners of the wrist cut).
     max_fingers : int
-        At most this many fingers are returned (the farthest tips first).
+        At most ``max(max_fingers, 1)`` fingers are returned (the farthest tips first).
     bridge_gap_px : int
         Mask pieces split from the hand's outline by seams of invalid pixels up to
         ``2 * bridge_gap_px`` wide are joined to it before the contour is scanned (0: off;
@@ -404,8 +404,8 @@ def detect_stretched_fingers(mask: np.ndarray, depth_mm: np.ndarray, intrinsics:
     Returns
     -------
     list of DetectedFinger
-        Farthest tips first, at most ``params.max_fingers``; empty for an empty mask, a depth
-        image of another shape than the mask, or no valid depth on the hand.
+        Farthest tips first, at most ``max(params.max_fingers, 1)``; empty for an empty mask, a
+        depth image of another shape than the mask, or no valid depth on the hand.
     """
     # Work on the mask's bounding box (plus a margin): local pixel coordinates until the end.
     crop = _hand_crop(mask, depth_mm)
@@ -1116,7 +1116,8 @@ def _median4(values: np.ndarray) -> np.ndarray:
 
 def assign_fingers(detected: list[DetectedFinger],
                    baseline_joints_mm: np.ndarray) -> dict[int, DetectedFinger]:
-    """Name detected fingers by Eq. 3: minimal total joint distance, no finger claimed twice.
+    """Name detected fingers by Eq. 3: minimal total squared joint distance, no finger claimed
+    twice.
 
     Parameters
     ----------

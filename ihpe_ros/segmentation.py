@@ -3,9 +3,10 @@
 
 The pipeline (all OpenCV / numpy, no per-pixel Python loop):
 
-1. Keep the pixels in ``[min_depth_mm, max_depth_mm]`` (0, NaN and inf are invalid); fill
-   one-pixel dropouts with the nearest neighbouring depth, so that sensor holes do not break a
-   hand into pieces.
+1. Keep the pixels in ``[min_depth_mm, max_depth_mm]`` (0, NaN and inf are invalid); every
+   pixel then takes the least depth of its 3x3 neighbourhood (``fill_holes_px`` times), which
+   fills one-pixel dropouts, so that sensor holes do not break a hand into pieces (nearer
+   surfaces and the outline grow by a working pixel, trimmed at full resolution).
 2. Break the image at depth steps: a pixel with a neighbour nearer by more than
    ``depth_edge_mm`` is dropped, so a hand in front of the body is a blob of its own even where
    the two touch in the image (only the far side of a step is dropped; the hand keeps its outline).
@@ -127,8 +128,9 @@ class SegmentationParams:
         are added to it. 0 reach disables it.
     regrow_bridge_mm : float
     fill_holes_px : int
-        Invalid pixels up to this many (working-resolution) pixels from a valid one take the
-        nearest neighbouring depth before the blob search.
+        How many times every working-image pixel takes the least depth of its 3x3
+        neighbourhood before the blob search: invalid pixels up to this far from a valid one
+        are filled (and nearer surfaces grow as far).
     structure_radius_mm : float
         Parts of a blob holding a disk of this radius (mm) are a torso, head, table or wall, and
         are removed (0 turns the step off).
@@ -212,13 +214,15 @@ class HandSegment:
     mask : ndarray of shape (H, W), bool, or None
         Hand pixels (forearm cut at the wrist).
     center_mm : ndarray of shape (3,), float32, or None
-        3D centroid of the hand pixels, mm, camera optical frame.
+        3D centroid of the hand pixels as cut at the wrist (before the fingers are regrown
+        into ``mask``), mm, camera optical frame.
     center_uv : ndarray of shape (2,), float32, or None
-        Pixel centroid ``(u, v)`` of the hand pixels.
+        Pixel centroid ``(u, v)`` of the same pixels.
     depth_ref_mm : float
-        Median depth of the hand pixels, mm (NaN when not found).
+        Median depth of the same pixels, mm (NaN when not found).
     bbox : tuple of int, or None
-        ``(x0, y0, x1, y1)`` of the mask, x1 and y1 exclusive.
+        ``(x0, y0, x1, y1)`` of the same pixels, x1 and y1 exclusive: the regrown ``mask`` may
+        reach beyond it (the cascade reads its features within it).
     wrist_uv : ndarray of shape (2,), float32, or None
         Centre of the wrist cut, pixels; None when no forearm was visible.
     forearm_dir_uv : ndarray of shape (2,), float32, or None

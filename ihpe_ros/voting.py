@@ -8,8 +8,9 @@ the offset from depth-difference features centred on the pixel.
 
 Testing (Algorithm 3): given the pose after interpolation (the baseline with each detected
 stretched finger replaced by the joints the finger detector interpolated), the foreground pixels
-whose nearest joint is a joint to update and lies closer than ``radius_mm`` vote for it: each vote
-is the pixel's surface point plus the forest's offset, and the joint becomes the mean of its votes.
+whose nearest joint is a joint to update and lies closer than ``radius_mm`` vote for it (its
+``max_voters`` nearest, 32 by default): each vote is the pixel's surface point plus the forest's
+offset, and the joint becomes the mean of its votes.
 
 Deviations from the paper, each measured (see the README):
 
