@@ -9,8 +9,9 @@
    with k an arc length in mm): the stretched-out fingertips.
 3. Each finger's base is where the contour reaches the nearer of the two valleys beside the tip
    (the web between fingers); the root (MCP) is where the finger's axis enters the circle of
-   ``root_radius_r`` palm radii, else ``root_extension`` of the visible length beyond the base. PIP and DIP are interpolated at anatomical fractions of root -> tip, kept inside the
-   mask, and lifted to 3D with a robust local median depth plus the finger's radius.
+   ``root_radius_r`` palm radii, else ``root_extension`` of the visible length beyond the base.
+   PIP and DIP are interpolated at anatomical fractions of root -> tip, kept inside the mask, and
+   lifted to 3D with a robust local median depth plus the finger's radius.
 4. :func:`assign_fingers` names the detections by Eq. 3 against the baseline's five fingers,
    minimising the total cost with no finger claimed twice.
 
