@@ -44,13 +44,13 @@ def _configs(args: argparse.Namespace) -> tuple:
     from ihpe_ros.errors import IhpeError
     from ihpe_ros.ros.gestures import GestureConfig
     from ihpe_ros.ros.node_core import NodeConfig
+    from ihpe_ros.ros.tracker_node import PARAMETERS
 
     tracker: dict = {}
     gestures: dict = {}
     if args.params_file:
         from ihpe_ros.ros.gestures_node import GESTURE_PARAMETERS
         from ihpe_ros.ros.params_file import node_parameters, read_params_file
-        from ihpe_ros.ros.tracker_node import PARAMETERS
 
         data = read_params_file(args.params_file)
         tracker = node_parameters(data, 'hand_tracker', PARAMETERS, args.params_file)
@@ -69,9 +69,7 @@ def _configs(args: argparse.Namespace) -> tuple:
     config = replace(config, publish_debug_image=args.debug_image or config.publish_debug_image,
                      smoothing=args.smoothing or config.smoothing,
                      model_dir=args.model_dir or config.model_dir)
-    from ihpe_ros.ros.tracker_node import PARAMETERS as NODE_PARAMETERS
-
-    period_s = tracker.get('diagnostics_period', NODE_PARAMETERS['diagnostics_period'][0])
+    period_s = tracker.get('diagnostics_period', PARAMETERS['diagnostics_period'][0])
     return config, gesture_config, float(period_s)
 
 
